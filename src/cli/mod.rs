@@ -1,0 +1,52 @@
+//! The command line: `prepare`, `run`, `bench`. Parsing and output only; the
+//! work is done by `protocol` and `sim`.
+
+mod bench;
+mod prepare;
+mod run;
+
+use clap::{Parser, Subcommand};
+
+/// A virtual oscillatory rheometer for frictional granular matter.
+#[derive(Debug, Parser)]
+#[command(name = "granrheo", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Prepare a packing at constant pressure and save it as a checkpoint.
+    Prepare(prepare::PrepareArgs),
+    /// Integrate a scene file and optionally dump the final state as JSON.
+    Run(run::RunArgs),
+    /// Performance benchmarks.
+    Bench(bench::BenchArgs),
+}
+
+/// Runs a parsed command line inside a rayon pool of the requested size.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Prepare(a) => prepare::run(a),
+        Command::Run(a) => run::run(a),
+        Command::Bench(a) => bench::run(a),
+    }
+}
+
+/// Runs `f` on a rayon pool of `threads` workers (0 = all cores).
+pub(crate) fn with_threads<T: Send>(
+    threads: usize,
+    f: impl FnOnce() -> T + Send,
+) -> anyhow::Result<T> {
+    if threads > 1024 {
+        anyhow::bail!("invalid --threads: must be in [0, 1024] (got {threads})");
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|k| format!("granrheo-worker-{k}"))
+        .build()?;
+    Ok(pool.install(f))
+}

@@ -1,0 +1,165 @@
+//! `granrheo prepare`: the preparation protocol with a progress bar, saved
+//! as a checkpoint.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::protocol::checkpoint;
+use crate::protocol::prepare::{GrowthFriction, PrepareEvent, PrepareParams, prepare};
+use crate::sim::params::SimParams;
+
+/// Friction during growth, as a flag value.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum GrowthFrictionArg {
+    /// Frictional until the packing jams, then frictionless.
+    Auto,
+    /// Always frictional.
+    On,
+    /// Always frictionless.
+    Off,
+}
+
+impl From<GrowthFrictionArg> for GrowthFriction {
+    fn from(a: GrowthFrictionArg) -> Self {
+        match a {
+            GrowthFrictionArg::Auto => Self::Auto,
+            GrowthFrictionArg::On => Self::On,
+            GrowthFrictionArg::Off => Self::Off,
+        }
+    }
+}
+
+/// Flags of `prepare`.
+#[derive(Debug, Args)]
+pub struct PrepareArgs {
+    /// Target wall pressure P̂ = P/k_n.
+    #[arg(long, default_value_t = 1e-3)]
+    pub pressure: f64,
+    /// Coulomb friction coefficient μ of the packing.
+    #[arg(long, default_value_t = 1.0)]
+    pub friction: f64,
+    /// Number of grains N (a positive multiple of 4).
+    #[arg(long, default_value_t = 1000)]
+    pub grains: usize,
+    /// Seed of the random placement.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output checkpoint file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Friction during the growth stages.
+    #[arg(long, value_enum, default_value_t = GrowthFrictionArg::Auto)]
+    pub growth_friction: GrowthFrictionArg,
+    /// Time step Δt.
+    #[arg(long, default_value_t = 0.05)]
+    pub dt: f64,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Builds the protocol settings from the flags.
+pub fn settings(a: &PrepareArgs) -> (PrepareParams, SimParams) {
+    let prep = PrepareParams {
+        grains: a.grains,
+        seed: a.seed,
+        pressure: a.pressure,
+        growth_friction: a.growth_friction.into(),
+        ..PrepareParams::default()
+    };
+    let mut sim = SimParams::default();
+    sim.material.friction_coeff = a.friction;
+    sim.numerics.dt = a.dt;
+    (prep, sim)
+}
+
+pub fn run(a: PrepareArgs) -> anyhow::Result<()> {
+    let (prep, sim) = settings(&a);
+    prep.validate()?;
+    sim.validate()?;
+    let bar = if a.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(prep.stages() as u64 + 1)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let t0 = Instant::now();
+    let prepared = super::with_threads(a.threads, || {
+        prepare(&prep, &sim, &mut |e| match *e {
+            PrepareEvent::Relax {
+                stage,
+                stages,
+                packing_fraction,
+                overlap_energy_per_grain,
+                steps,
+            } => {
+                bar.set_position(stage as u64 - 1);
+                bar.set_message(format!(
+                    "growth {stage}/{stages}  φ = {packing_fraction:.4}  V_n/N = {overlap_energy_per_grain:.2e}  steps {steps}"
+                ));
+            }
+            PrepareEvent::FrictionOff { stage } => {
+                bar.println(format!(
+                    "stage {stage}: frictional packing jammed, growing without friction from here"
+                ));
+            }
+            PrepareEvent::Compress {
+                steps,
+                overlap_energy_per_grain,
+                relative_change,
+                wall_pressure,
+                packing_fraction,
+            } => {
+                bar.set_position(prep.stages() as u64);
+                bar.set_message(format!(
+                    "compress  φ = {packing_fraction:.4}  V_n/N = {overlap_energy_per_grain:.3e}  ΔV/V = {relative_change:.1e}  P_w = {:.4e} {:.4e}  steps {steps}",
+                    wall_pressure[0], wall_pressure[1]
+                ));
+            }
+        })
+    })??;
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    let r = &prepared.report;
+    let metadata = serde_json::to_string(&serde_json::json!({ "prepare": r, "sim": sim }))?;
+    checkpoint::save(&a.out, &prepared.world, Some(&prepared.rng), &metadata)
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    let c = &r.compression;
+    println!(
+        "prepared {} grains, P̂ = {:e}, μ = {} in {:.1} s ({} steps)",
+        prep.grains, prep.pressure, r.friction_coeff, secs, r.total_steps
+    );
+    println!("growth: {}", r.growth_path);
+    println!(
+        "compression: {} after {} steps (|ΔV_n|/V_n = {:.2e} over {} steps, tol {:e}; wall pressure tol {:e})",
+        if c.converged {
+            "converged"
+        } else {
+            "NOT converged (step cap)"
+        },
+        c.steps,
+        c.relative_change,
+        prep.compress_window,
+        prep.compress_tol,
+        prep.compress_pressure_tol
+    );
+    println!("phi = {:.5}", r.packing_fraction);
+    println!("z = {:.4}", r.coordination);
+    println!("L_y = {:.5}  (L_0 = {:.5})", r.height, r.box_length);
+    println!(
+        "wall pressure = {:.6e} (bottom), {:.6e} (top)",
+        c.wall_pressure[0], c.wall_pressure[1]
+    );
+    println!("checkpoint: {}", a.out.display());
+    Ok(())
+}

@@ -1,0 +1,23 @@
+//! granrheo: a virtual oscillatory rheometer for frictional granular matter.
+//!
+//! Data flows `sim` (pure engine) → `protocol` (preparation, measurement,
+//! checkpoints, scenes) → front ends (`cli`). Nothing in `sim` or `protocol`
+//! imports a front end.
+//!
+//! # Units
+//! Reduced units throughout (spec `model.md`): lengths in d0 (largest grain
+//! diameter), masses in m0 (mass of the largest grain), forces in k_n d0,
+//! time in sqrt(m0/k_n); 2D stresses and moduli in k_n.
+//!
+//! # Determinism contract
+//! f64 physics; for a given input the state after any number of steps is
+//! bitwise identical for any rayon thread count and across a checkpoint
+//! round trip. Pair forces are never summed in a thread-dependent order
+//! (see `sim::forces`).
+
+pub mod cli;
+pub mod protocol;
+pub mod sim;
+
+/// The crate version, written into checkpoints and summaries.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

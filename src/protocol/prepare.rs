@@ -1,0 +1,505 @@
+//! The preparation protocol of the spec: random placement of shrunken grains,
+//! growth in stages with relaxation, then compression by the walls at the
+//! target pressure until the overlap energy is stationary.
+
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+use super::rng::Rng;
+use crate::sim::error::{ParamError, SimError};
+use crate::sim::grains::GrainSpec;
+use crate::sim::observe;
+use crate::sim::params::{SimParams, in_range, positive};
+use crate::sim::walls::WallControl;
+use crate::sim::world::{BoxSpec, World};
+
+/// Steps over which a relaxation must make progress before it counts as jammed.
+const JAM_WINDOW: u64 = 2000;
+
+/// The four diameters of the tetradisperse mixture, N/4 grains each.
+pub const DIAMETERS: [f64; 4] = [1.0, 0.9, 0.8, 0.7];
+
+/// Friction during the growth stages.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GrowthFriction {
+    /// Grow with friction; if the packing jams (grains at rest while V_n stays
+    /// above the threshold) switch friction off for the rest of the growth.
+    #[default]
+    Auto,
+    /// Always grow with friction (a jammed stage runs to the step cap).
+    On,
+    /// Grow without friction (the common practice).
+    Off,
+}
+
+/// Settings of the protocol; defaults follow the spec.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PrepareParams {
+    /// Number of grains N (a positive multiple of 4).
+    pub grains: usize,
+    /// Seed of the placement.
+    pub seed: u64,
+    /// Target wall pressure P̂ of the compression.
+    pub pressure: f64,
+    /// Final area fraction φ of the growth in the L_0 × L_0 box (0.82).
+    pub packing_fraction: f64,
+    /// Diameter reduction at placement (0.4 d0).
+    pub initial_shrink: f64,
+    /// Diameter increment per growth stage (0.02 d0).
+    pub growth_step: f64,
+    /// Relaxation ends when V_n/(N k_n d0²) falls below this (2e-7).
+    pub relax_threshold: f64,
+    /// Cap on the steps of one relaxation (1e6).
+    pub relax_max_steps: u64,
+    /// Steps between two V_n checks during relaxation (20).
+    pub relax_check_interval: u64,
+    /// Friction during growth.
+    pub growth_friction: GrowthFriction,
+    /// Compression: V_n is compared over windows of this many steps (2000).
+    pub compress_window: u64,
+    /// Compression ends when |ΔV_n|/V_n over a window is below this (1e-4)…
+    pub compress_tol: f64,
+    /// …and both wall pressures are within this relative distance of P (1e-3).
+    pub compress_pressure_tol: f64,
+    /// Cap on the compression steps (5e6).
+    pub compress_max_steps: u64,
+}
+
+impl Default for PrepareParams {
+    fn default() -> Self {
+        Self {
+            grains: 1000,
+            seed: 1,
+            pressure: 1e-3,
+            packing_fraction: 0.82,
+            initial_shrink: 0.4,
+            growth_step: 0.02,
+            relax_threshold: 2e-7,
+            relax_max_steps: 1_000_000,
+            relax_check_interval: 20,
+            growth_friction: GrowthFriction::Auto,
+            compress_window: 2000,
+            compress_tol: 1e-4,
+            compress_pressure_tol: 1e-3,
+            compress_max_steps: 5_000_000,
+        }
+    }
+}
+
+impl PrepareParams {
+    /// Checks every field against its allowed range.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if self.grains == 0 || self.grains % 4 != 0 || self.grains > 4_000_000 {
+            return Err(ParamError::new(
+                "grains",
+                format!(
+                    "must be a positive multiple of 4, at most 4000000 (got {})",
+                    self.grains
+                ),
+            ));
+        }
+        in_range("pressure", self.pressure, 1e-8, 1.0)?;
+        in_range("packing_fraction", self.packing_fraction, 0.05, 0.9)?;
+        in_range("initial_shrink", self.initial_shrink, 0.0, 0.65)?;
+        positive("growth_step", self.growth_step)?;
+        if self.growth_step > self.initial_shrink.max(self.growth_step) {
+            return Err(ParamError::new(
+                "growth_step",
+                "must not exceed initial_shrink",
+            ));
+        }
+        positive("relax_threshold", self.relax_threshold)?;
+        for (field, v) in [
+            ("relax_max_steps", self.relax_max_steps),
+            ("relax_check_interval", self.relax_check_interval),
+            ("compress_window", self.compress_window),
+            ("compress_max_steps", self.compress_max_steps),
+        ] {
+            if v == 0 {
+                return Err(ParamError::new(field, "must be >= 1"));
+            }
+        }
+        positive("compress_tol", self.compress_tol)?;
+        positive("compress_pressure_tol", self.compress_pressure_tol)?;
+        Ok(())
+    }
+
+    /// Number of growth stages, round(initial_shrink / growth_step).
+    pub fn stages(&self) -> usize {
+        (self.initial_shrink / self.growth_step).round() as usize
+    }
+
+    /// L_0 for φ with the final diameters.
+    pub fn box_length(&self) -> f64 {
+        let area: f64 = DIAMETERS
+            .iter()
+            .map(|d| std::f64::consts::FRAC_PI_4 * d * d)
+            .sum::<f64>()
+            * (self.grains / 4) as f64;
+        (area / self.packing_fraction).sqrt()
+    }
+}
+
+/// Progress of the preparation, for a progress bar.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PrepareEvent {
+    /// A relaxation check inside growth stage `stage` (1-based) of `stages`.
+    Relax {
+        /// Stage.
+        stage: usize,
+        /// Number of stages.
+        stages: usize,
+        /// Current φ.
+        packing_fraction: f64,
+        /// V_n/N.
+        overlap_energy_per_grain: f64,
+        /// Steps in this stage so far.
+        steps: u64,
+    },
+    /// Friction was switched off because the frictional packing jammed.
+    FrictionOff {
+        /// Stage at which it happened.
+        stage: usize,
+    },
+    /// A compression window ended.
+    Compress {
+        /// Compression steps so far.
+        steps: u64,
+        /// V_n/N.
+        overlap_energy_per_grain: f64,
+        /// |ΔV_n|/V_n over the last window.
+        relative_change: f64,
+        /// Wall pressures [bottom, top].
+        wall_pressure: [f64; 2],
+        /// φ.
+        packing_fraction: f64,
+    },
+}
+
+/// One growth stage as it ended.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StageReport {
+    /// 1-based stage.
+    pub stage: usize,
+    /// φ after growth.
+    pub packing_fraction: f64,
+    /// Relaxation steps.
+    pub steps: u64,
+    /// V_n/N at the end.
+    pub overlap_energy_per_grain: f64,
+    /// Below the threshold.
+    pub converged: bool,
+    /// Stopped early: the packing jammed above the threshold.
+    pub jammed: bool,
+    /// Friction was on at the end of the stage.
+    pub frictional: bool,
+}
+
+/// What the compression reached.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CompressionReport {
+    /// Steps.
+    pub steps: u64,
+    /// The stationarity criterion was met (else the cap was hit).
+    pub converged: bool,
+    /// |ΔV_n|/V_n over the last window.
+    pub relative_change: f64,
+    /// V_n/N at the end.
+    pub overlap_energy_per_grain: f64,
+    /// Wall pressures [bottom, top] at the end.
+    pub wall_pressure: [f64; 2],
+    /// Kinetic energy per grain at the end.
+    pub kinetic_energy_per_grain: f64,
+}
+
+/// Everything the preparation did, for output and for checkpoints.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PrepareReport {
+    /// The settings used.
+    pub params: PrepareParams,
+    /// Friction coefficient restored for compression.
+    pub friction_coeff: f64,
+    /// `frictional`, `frictionless` or `frictionless from stage K (jammed)`.
+    pub growth_path: String,
+    /// Growth stages.
+    pub stages: Vec<StageReport>,
+    /// Compression.
+    pub compression: CompressionReport,
+    /// L_0.
+    pub box_length: f64,
+    /// φ, z, L_y after compression.
+    pub packing_fraction: f64,
+    /// Mean contacts per grain after compression.
+    pub coordination: f64,
+    /// Wall separation after compression.
+    pub height: f64,
+    /// Total steps of the whole preparation.
+    pub total_steps: u64,
+}
+
+/// A prepared packing.
+#[derive(Clone, Debug)]
+pub struct Prepared {
+    /// The world at rest under pressure, step counter reset to 0, walls
+    /// under pressure control and not yet sheared.
+    pub world: World,
+    /// The generator after placement.
+    pub rng: Rng,
+    /// What happened.
+    pub report: PrepareReport,
+}
+
+/// Why a preparation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PrepareError {
+    /// Bad settings.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// The integration blew up.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// Random placement found no free spot.
+    #[error(
+        "random placement failed: no free spot for grain {0} after {1} attempts (initial packing too dense)"
+    )]
+    Placement(usize, u64),
+}
+
+/// Places `prep.grains` grains with diameters reduced by `initial_shrink` at
+/// random, without overlap, between walls at ±L_0/2, and sorts them along the
+/// box rows so that neighbours are close in memory.
+pub fn random_placement(
+    prep: &PrepareParams,
+    sim: &SimParams,
+    rng: &mut Rng,
+) -> Result<(World, Vec<f64>), PrepareError> {
+    prep.validate()?;
+    let l0 = prep.box_length();
+    let dw = sim.walls.disk_diameter;
+    let mut finals: Vec<f64> = (0..prep.grains).map(|k| DIAMETERS[k % 4]).collect();
+    rng.shuffle(&mut finals);
+    let shrink = prep.initial_shrink;
+    let dmax = DIAMETERS[0] - shrink;
+    // Occupancy grid for the overlap test (cells ≥ the largest diameter).
+    let ncx = ((l0 / dmax).floor() as usize).max(1);
+    let ncy = ncx;
+    let cell = l0 / ncx as f64;
+    let mut grid: Vec<Vec<usize>> = vec![Vec::new(); ncx * ncy];
+    let mut placed: Vec<(DVec2, f64)> = Vec::with_capacity(prep.grains);
+    const ATTEMPTS: u64 = 100_000;
+    for (k, &d_final) in finals.iter().enumerate() {
+        let d = d_final - shrink;
+        let lo = -0.5 * l0 + 0.5 * dw + 0.5 * d;
+        let hi = 0.5 * l0 - 0.5 * dw - 0.5 * d;
+        let mut found = None;
+        for _ in 0..ATTEMPTS {
+            let p = DVec2::new(rng.uniform() * l0, lo + rng.uniform() * (hi - lo));
+            let cx = ((p.x / cell) as usize).min(ncx - 1);
+            let cy = (((p.y + 0.5 * l0) / cell) as usize).min(ncy - 1);
+            let mut free = true;
+            'scan: for dy in -1i64..=1 {
+                let y = cy as i64 + dy;
+                if y < 0 || y >= ncy as i64 {
+                    continue;
+                }
+                for dx in -1i64..=1 {
+                    let x = (cx as i64 + dx).rem_euclid(ncx as i64) as usize;
+                    for &o in &grid[y as usize * ncx + x] {
+                        let (q, dq) = placed[o];
+                        let mut sep = p - q;
+                        sep.x -= l0 * (sep.x / l0).round();
+                        let reach = 0.5 * (d + dq);
+                        if sep.length_squared() < reach * reach {
+                            free = false;
+                            break 'scan;
+                        }
+                    }
+                }
+            }
+            if free {
+                found = Some((p, cy * ncx + cx));
+                break;
+            }
+        }
+        let Some((p, c)) = found else {
+            return Err(PrepareError::Placement(k, ATTEMPTS));
+        };
+        grid[c].push(placed.len());
+        placed.push((p, d));
+    }
+    // Row-major order of unit-sized bands: neighbours end up near in memory.
+    let mut order: Vec<usize> = (0..placed.len()).collect();
+    let key = |i: usize| {
+        let (p, _) = placed[i];
+        (
+            ((p.y + 0.5 * l0) / 1.0).floor() as i64,
+            (p.x / 1.0).floor() as i64,
+            i,
+        )
+    };
+    order.sort_by_key(|&i| key(i));
+    let specs: Vec<GrainSpec> = order
+        .iter()
+        .map(|&i| GrainSpec::at_rest(placed[i].0, placed[i].1))
+        .collect();
+    let finals_sorted: Vec<f64> = order.iter().map(|&i| finals[i]).collect();
+    let box_spec = BoxSpec::Walls {
+        lx: l0,
+        y_bottom: -0.5 * l0,
+        y_top: 0.5 * l0,
+    };
+    let world = World::new(*sim, box_spec, &specs)?;
+    Ok((world, finals_sorted))
+}
+
+/// Runs the whole protocol. `sim.material.friction_coeff` is the friction of
+/// the final packing. `progress` sees every relaxation check and window.
+pub fn prepare(
+    prep: &PrepareParams,
+    sim: &SimParams,
+    progress: &mut dyn FnMut(&PrepareEvent),
+) -> Result<Prepared, PrepareError> {
+    let mut rng = Rng::seed_from_u64(prep.seed);
+    let (mut world, finals) = random_placement(prep, sim, &mut rng)?;
+    let n = prep.grains as f64;
+    let mu = sim.material.friction_coeff;
+    let stages = prep.stages();
+    let mut frictional = mu > 0.0 && prep.growth_friction != GrowthFriction::Off;
+    world.set_friction_coeff(if frictional { mu } else { 0.0 })?;
+    let mut switched_at = None;
+    let mut reports = Vec::with_capacity(stages);
+    let mut total_steps = 0u64;
+
+    for stage in 1..=stages {
+        let grown = prep.initial_shrink - prep.growth_step * stage as f64;
+        for (i, &d_final) in finals.iter().enumerate() {
+            let d = if stage == stages {
+                d_final
+            } else {
+                d_final - grown
+            };
+            world.set_diameter(i, d);
+        }
+        world.rebuild_neighbors()?;
+        let phi = observe::packing_fraction(&world);
+        let mut steps = 0u64;
+        let mut window_start = (0u64, f64::INFINITY);
+        let mut jammed = false;
+        let (vn, converged) = loop {
+            let vn = observe::overlap_energy(&world) / n;
+            progress(&PrepareEvent::Relax {
+                stage,
+                stages,
+                packing_fraction: phi,
+                overlap_energy_per_grain: vn,
+                steps,
+            });
+            if vn < prep.relax_threshold {
+                break (vn, true);
+            }
+            if steps >= prep.relax_max_steps {
+                break (vn, false);
+            }
+            // Jammed: over a whole window V_n fell by less than 1 % while the
+            // grains hardly move (KE/N < 1e-3 V_n/N): relaxing cannot reach
+            // the threshold, so stop (or, frictional under Auto, drop μ).
+            if steps - window_start.0 >= JAM_WINDOW {
+                let ke = observe::kinetic_energy(&world) / n;
+                if vn > 0.99 * window_start.1 && ke < 1e-3 * vn {
+                    if frictional && prep.growth_friction == GrowthFriction::Auto {
+                        frictional = false;
+                        world.set_friction_coeff(0.0)?;
+                        switched_at = Some(stage);
+                        progress(&PrepareEvent::FrictionOff { stage });
+                    } else {
+                        jammed = true;
+                        break (vn, false);
+                    }
+                }
+                window_start = (steps, vn);
+            }
+            let chunk = prep.relax_check_interval.min(prep.relax_max_steps - steps);
+            world.run(chunk)?;
+            steps += chunk;
+        };
+        total_steps += steps;
+        reports.push(StageReport {
+            stage,
+            packing_fraction: phi,
+            steps,
+            overlap_energy_per_grain: vn,
+            converged,
+            jammed,
+            frictional,
+        });
+    }
+
+    // Compression at the target pressure with the final friction.
+    world.set_friction_coeff(mu)?;
+    world.set_wall_control(WallControl::Pressure(prep.pressure))?;
+    let mut steps = 0u64;
+    let mut prev = observe::overlap_energy(&world);
+    let compression = loop {
+        world.run(prep.compress_window)?;
+        steps += prep.compress_window;
+        let vn = observe::overlap_energy(&world);
+        let relative_change = if vn > 0.0 {
+            (vn - prev).abs() / vn
+        } else {
+            f64::INFINITY
+        };
+        prev = vn;
+        let wall_pressure = observe::wall_pressures(&world);
+        progress(&PrepareEvent::Compress {
+            steps,
+            overlap_energy_per_grain: vn / n,
+            relative_change,
+            wall_pressure,
+            packing_fraction: observe::packing_fraction(&world),
+        });
+        let pressure_ok = wall_pressure
+            .iter()
+            .all(|p| (p - prep.pressure).abs() <= prep.compress_pressure_tol * prep.pressure);
+        let converged = relative_change < prep.compress_tol && pressure_ok;
+        if converged || steps >= prep.compress_max_steps {
+            break CompressionReport {
+                steps,
+                converged,
+                relative_change,
+                overlap_energy_per_grain: vn / n,
+                wall_pressure,
+                kinetic_energy_per_grain: observe::kinetic_energy(&world) / n,
+            };
+        }
+    };
+    total_steps += steps;
+    world.step = 0;
+
+    let growth_path = match (mu > 0.0, prep.growth_friction, switched_at) {
+        (false, _, _) => "frictionless (μ = 0)".to_owned(),
+        (true, GrowthFriction::Off, _) => {
+            "frictionless growth, friction restored for compression".to_owned()
+        }
+        (true, _, Some(k)) => {
+            format!(
+                "frictional, jammed at stage {k}: frictionless from there, friction restored for compression"
+            )
+        }
+        (true, _, None) => "frictional".to_owned(),
+    };
+    let report = PrepareReport {
+        params: *prep,
+        friction_coeff: mu,
+        growth_path,
+        stages: reports,
+        compression,
+        box_length: prep.box_length(),
+        packing_fraction: observe::packing_fraction(&world),
+        coordination: observe::mean_coordination(&world),
+        height: world.height(),
+        total_steps,
+    };
+    Ok(Prepared { world, rng, report })
+}

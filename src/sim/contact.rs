@@ -1,0 +1,224 @@
+//! The contact law of the spec (Cundall–Strack linear spring–dashpot with
+//! Coulomb friction): one inlined, pure function per pair, shared by the
+//! step kernels, the observers and the state dump so that they can never
+//! disagree.
+
+use glam::DVec2;
+
+use super::params::Material;
+
+/// The law's coefficients with Δt folded in, copied into the kernels.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactLaw {
+    /// k_n.
+    pub kn: f64,
+    /// k_t.
+    pub kt: f64,
+    /// ξ_n.
+    pub xi_n: f64,
+    /// ξ_t.
+    pub xi_t: f64,
+    /// μ.
+    pub mu: f64,
+    /// Clamp the normal force at zero.
+    pub clamp: bool,
+    /// Δt, for advancing the tangential history.
+    pub dt: f64,
+}
+
+impl ContactLaw {
+    /// The law for `material` at time step `dt`.
+    pub fn new(material: &Material, dt: f64) -> Self {
+        Self {
+            kn: material.normal_stiffness,
+            kt: material.tangential_stiffness,
+            xi_n: material.normal_damping,
+            xi_t: material.tangential_damping,
+            mu: material.friction_coeff,
+            clamp: material.clamp_tensile_normal,
+            dt,
+        }
+    }
+}
+
+/// Kinematics of one pair as the kernels read them from the arrays.
+#[derive(Clone, Copy, Debug)]
+pub struct PairState {
+    /// r_i − r_j with the periodic image applied.
+    pub rij: DVec2,
+    /// d_i.
+    pub di: f64,
+    /// d_j.
+    pub dj: f64,
+    /// v_i − v_j.
+    pub dv: DVec2,
+    /// ω_i.
+    pub wi: f64,
+    /// ω_j.
+    pub wj: f64,
+}
+
+/// The outcome of the law for a pair in contact.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ContactForce {
+    /// Total force on i (f_n + f_t); j receives the opposite.
+    pub force: DVec2,
+    /// Signed normal force k_n δ − ξ_n u_n (positive = repulsive).
+    pub normal: f64,
+    /// Signed tangential force along t = ẑ × n.
+    pub tangential: f64,
+    /// δ = d_ij − r.
+    pub overlap: f64,
+    /// The contact slid this step (|F_trial| > μ|f_n|).
+    pub sliding: bool,
+    /// The updated tangential history s.
+    pub history: f64,
+}
+
+impl ContactForce {
+    /// Torque on grain i; on j it is the same with d_j (spec: T = −(d/2) t·f).
+    #[inline(always)]
+    pub fn torque_on(&self, diameter: f64) -> f64 {
+        -(0.5 * diameter) * self.tangential
+    }
+}
+
+/// Evaluates the law; `None` when the disks do not touch (the caller then
+/// forgets the history). `FRICTION = false` is the μ = 0 kernel: no history,
+/// no tangential force.
+#[inline(always)]
+pub fn evaluate<const FRICTION: bool>(
+    law: &ContactLaw,
+    s: &PairState,
+    history: f64,
+) -> Option<ContactForce> {
+    let dij = 0.5 * (s.di + s.dj);
+    let r2 = s.rij.length_squared();
+    if r2 >= dij * dij {
+        return None;
+    }
+    let r = r2.sqrt();
+    let n = s.rij * (1.0 / r);
+    let overlap = dij - r;
+    let un = s.dv.dot(n);
+    let mut normal = law.kn * overlap - law.xi_n * un;
+    if law.clamp && normal < 0.0 {
+        normal = 0.0;
+    }
+    let mut out = ContactForce {
+        force: n * normal,
+        normal,
+        overlap,
+        ..ContactForce::default()
+    };
+    if FRICTION {
+        let t = DVec2::new(-n.y, n.x);
+        let ut = s.dv.dot(t) - 0.5 * (s.di * s.wi + s.dj * s.wj);
+        let spring = history + ut * law.dt;
+        let trial = -(law.kt * spring + law.xi_t * ut);
+        let limit = law.mu * normal.abs();
+        if trial.abs() <= limit {
+            out.tangential = trial;
+            out.history = spring;
+        } else {
+            // Slip: rescale the history so that force and history agree
+            // exactly, −(k_t s + ξ_t u_t) = μ|f_n| sign(F).
+            let slip = limit.copysign(trial);
+            out.tangential = slip;
+            out.history = -(slip + law.xi_t * ut) / law.kt;
+            out.sliding = true;
+        }
+        out.force += t * out.tangential;
+    }
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn law(mu: f64) -> ContactLaw {
+        ContactLaw::new(
+            &Material {
+                friction_coeff: mu,
+                ..Material::default()
+            },
+            0.05,
+        )
+    }
+
+    fn pair(rij: DVec2, dv: DVec2, wi: f64, wj: f64) -> PairState {
+        PairState {
+            rij,
+            di: 1.0,
+            dj: 1.0,
+            dv,
+            wi,
+            wj,
+        }
+    }
+
+    #[test]
+    fn separated_disks_do_not_interact() {
+        assert!(
+            evaluate::<true>(
+                &law(1.0),
+                &pair(DVec2::new(1.0, 0.0), DVec2::ZERO, 0.0, 0.0),
+                0.0
+            )
+            .is_none()
+        );
+    }
+
+    #[test]
+    fn static_overlap_gives_a_pure_repulsion() {
+        let c = evaluate::<true>(
+            &law(1.0),
+            &pair(DVec2::new(0.0, 0.9), DVec2::ZERO, 0.0, 0.0),
+            0.0,
+        )
+        .unwrap();
+        assert!((c.overlap - 0.1).abs() < 1e-15);
+        assert!((c.force - DVec2::new(0.0, 0.1)).length() < 1e-15);
+        assert_eq!(c.tangential, 0.0);
+    }
+
+    #[test]
+    fn rolling_without_slip_has_zero_tangential_velocity() {
+        // j fixed below i; i rolls to the right: v_i = ω r with ω < 0 (clockwise),
+        // while j counter-rotates in place so the surfaces move together.
+        let r = 0.5;
+        let omega = -0.2;
+        // t = ẑ × n with n = +y is −x; contact surface of i moves at v_i + ω ẑ×(−r n).
+        // Pure rolling of i over a fixed, non-rotating j: v_i = −ω r x̂.
+        let s = pair(
+            DVec2::new(0.0, 0.999),
+            DVec2::new(-omega * r, 0.0),
+            omega,
+            0.0,
+        );
+        let c = evaluate::<true>(&law(1.0), &s, 0.0).unwrap();
+        assert!(c.history.abs() < 1e-15, "u_t dt = {}", c.history);
+        assert!(c.tangential.abs() < 1e-15);
+    }
+
+    #[test]
+    fn coulomb_limit_and_history_consistency() {
+        let l = law(0.5);
+        let s = pair(DVec2::new(0.0, 0.99), DVec2::new(0.3, 0.0), 0.0, 0.0);
+        let c = evaluate::<true>(&l, &s, 0.0).unwrap();
+        assert!(c.sliding);
+        assert!((c.tangential.abs() - 0.5 * c.normal.abs()).abs() < 1e-15);
+        // The rescaled history reproduces the force exactly.
+        let ut = s.dv.dot(DVec2::new(-1.0, 0.0));
+        assert!((-(l.kt * c.history + l.xi_t * ut) - c.tangential).abs() < 1e-15);
+    }
+
+    #[test]
+    fn frictionless_kernel_has_no_tangential_part() {
+        let s = pair(DVec2::new(0.0, 0.99), DVec2::new(0.3, 0.0), 1.0, 0.0);
+        let c = evaluate::<false>(&law(0.0), &s, 0.0).unwrap();
+        assert_eq!(c.tangential, 0.0);
+        assert_eq!(c.force.x, 0.0);
+    }
+}

@@ -1,0 +1,75 @@
+//! Errors of the engine: a bad parameter (named field, allowed range) and a
+//! run that blew up (named step, grain and quantity).
+
+use std::borrow::Cow;
+
+/// A parameter outside its allowed range. The message names the field as it
+/// is spelled in scene files and on the command line's error output.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("invalid {field}: {message}")]
+pub struct ParamError {
+    /// Dotted field name, e.g. `material.friction_coeff`.
+    pub field: Cow<'static, str>,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+impl ParamError {
+    /// A new error for `field`.
+    pub fn new(field: impl Into<Cow<'static, str>>, message: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// A failure detected while stepping: the integration is no longer
+/// trustworthy. The state is left as it was when the problem was seen, so
+/// callers can still flush what they measured before.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// A position, velocity or angular velocity is NaN or infinite.
+    #[error("blow-up at step {step}: grain {grain} has a non-finite {quantity}")]
+    NonFinite {
+        /// Step counter when detected.
+        step: u64,
+        /// Index of the first offending grain.
+        grain: usize,
+        /// `position`, `velocity`, `angular velocity` or `wall`.
+        quantity: &'static str,
+    },
+    /// Two disks overlap by more than the allowed fraction of d_ij.
+    #[error(
+        "blow-up at step {step}: grains {i} and {j} overlap by {fraction:.3} of their contact \
+         diameter (limit {limit}); reduce numerics.dt or check the parameters"
+    )]
+    Overlap {
+        /// Step counter when detected.
+        step: u64,
+        /// First disk of the pair.
+        i: usize,
+        /// Second disk of the pair (may be a wall disk).
+        j: usize,
+        /// overlap / d_ij.
+        fraction: f64,
+        /// The configured limit.
+        limit: f64,
+    },
+    /// A grain left the region between the walls.
+    #[error(
+        "blow-up at step {step}: grain {grain} escaped through a wall (y = {y:.4}, walls at {y_bottom:.4} and {y_top:.4})"
+    )]
+    Escaped {
+        /// Step counter when detected.
+        step: u64,
+        /// Grain index.
+        grain: usize,
+        /// Its y coordinate.
+        y: f64,
+        /// Bottom wall line.
+        y_bottom: f64,
+        /// Top wall line.
+        y_top: f64,
+    },
+}

@@ -1,0 +1,502 @@
+//! The step's two hot phases: contact forces over the pair list and the
+//! symplectic-Euler update of the grains, for any number of threads with
+//! bitwise identical results.
+//!
+//! Every disk k receives (Σ over pairs (·, k)) + (Σ over pairs (k, ·)), each
+//! sum formed in pair order starting from zero, the second added only if k
+//! owns pairs. The grains are split into C contiguous chunks (C = threads;
+//! pairs are sorted by i, so a chunk owns one contiguous run of pairs).
+//! - Pass (parallel over chunks): each chunk walks its pairs once. i's share
+//!   is summed in registers over its run and added once; j's share is
+//!   scattered straight into j when every pair (·, j) lies in the same
+//!   chunk, else the pair's force is stored and j is *deferred*.
+//! - Gather and integrate (parallel over chunks): a deferred grain forms its
+//!   j-side sum from the stored pair forces in pair order, then adds its
+//!   i-side sum; then the chunk's grains are integrated. Wall disks are
+//!   always deferred and gathered last.
+//!
+//! The sums and their order do not depend on C, so neither do the bits; with
+//! C = 1 nothing is deferred but the walls and no thread is involved.
+//! Everything is monomorphised on `FRICTION`, so μ = 0 runs carry no history,
+//! tangential force or torque code at all.
+
+use glam::DVec2;
+
+use super::contact::{ContactLaw, PairState, evaluate};
+use super::grains::Grains;
+use super::neighbors::{NeighborList, Pair};
+
+/// What a deferred j needs of a pair's force.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PairForce {
+    /// Force on i (j receives the opposite).
+    pub force: DVec2,
+    /// Signed tangential force (torques follow from it).
+    pub tangential: f64,
+}
+
+/// The chunking of one pair list for one chunk count.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Partition {
+    /// Chunk c holds grains `bounds[c]..bounds[c + 1]`.
+    pub bounds: Vec<usize>,
+    /// Per disk: its j-side sum is formed after the pass.
+    pub deferred: Vec<bool>,
+    /// The deferred grains (walls excluded), ascending.
+    pub deferred_grains: Vec<u32>,
+    /// (rebuild count, chunks) this partition was made for.
+    pub key: (u64, usize),
+}
+
+impl Partition {
+    /// Splits the grains into `chunks` runs of about equal pair counts.
+    pub fn build(&mut self, nl: &NeighborList, n_grains: usize, n: usize, chunks: usize) {
+        let np = nl.pairs.len();
+        self.bounds.clear();
+        self.bounds.push(0);
+        for c in 1..chunks {
+            let target = (np * c / chunks) as u32;
+            let b = nl.pair_start[..=n_grains]
+                .partition_point(|&s| s < target)
+                .min(n_grains);
+            let b = b.max(*self.bounds.last().unwrap_or(&0));
+            self.bounds.push(b);
+        }
+        self.bounds.push(n_grains);
+        self.deferred.clear();
+        self.deferred.resize(n, false);
+        self.deferred[n_grains..].fill(true);
+        let chunk_of = |k: usize, bounds: &[usize]| bounds.partition_point(|&b| b <= k);
+        for p in &nl.pairs {
+            let (i, j) = (p.i as usize, p.j as usize);
+            if j < n_grains && chunk_of(i, &self.bounds) != chunk_of(j, &self.bounds) {
+                self.deferred[j] = true;
+            }
+        }
+        self.deferred_grains.clear();
+        self.deferred_grains.extend(
+            (0..n_grains)
+                .filter(|&k| self.deferred[k])
+                .map(|k| k as u32),
+        );
+        self.key = (nl.rebuilds, chunks);
+    }
+}
+
+/// Buffers of the kernels, kept between steps so that the step loop does not
+/// allocate.
+#[derive(Clone, Debug, Default)]
+pub struct Scratch {
+    /// Per pair whose j is deferred.
+    pub pair_force: Vec<PairForce>,
+    /// Per grain, the force sum over its pairs (k, ·), for deferred grains.
+    pub i_force: Vec<DVec2>,
+    /// Per grain, the torque sum over its pairs (k, ·), for deferred grains.
+    pub i_torque: Vec<f64>,
+    /// The current chunking.
+    pub partition: Partition,
+}
+
+/// Reads the kinematics of pair `p` from the arrays.
+#[inline(always)]
+pub fn pair_state(
+    p: &Pair,
+    pos: &[DVec2],
+    vel: &[DVec2],
+    omega: &[f64],
+    diameter: &[f64],
+) -> PairState {
+    let (i, j) = (p.i as usize, p.j as usize);
+    PairState {
+        rij: pos[i] - pos[j] + p.image,
+        di: diameter[i],
+        dj: diameter[j],
+        dv: vel[i] - vel[j],
+        wi: omega[i],
+        wj: omega[j],
+    }
+}
+
+/// Shared read-only inputs of the pass.
+struct PassInputs<'a> {
+    law: &'a ContactLaw,
+    pos: &'a [DVec2],
+    vel: &'a [DVec2],
+    omega: &'a [f64],
+    diameter: &'a [f64],
+    deferred: &'a [bool],
+    pair_start: &'a [u32],
+    bounds: &'a [usize],
+}
+
+/// The per-chunk mutable slices of the pass.
+struct PassChunk<'a> {
+    first: usize,
+    force: &'a mut [DVec2],
+    torque: &'a mut [f64],
+    i_force: &'a mut [DVec2],
+    i_torque: &'a mut [f64],
+    pairs: &'a mut [Pair],
+    out: &'a mut [PairForce],
+}
+
+impl<'a> PassChunk<'a> {
+    /// Splits off the grains from `at` (absolute index) and their pairs.
+    fn split(self, at: usize, pair_start: &[u32]) -> (Self, Self) {
+        let g = at - self.first;
+        let p = (pair_start[at] - pair_start[self.first]) as usize;
+        let (fa, fb) = self.force.split_at_mut(g);
+        let (ta, tb) = self.torque.split_at_mut(g);
+        let (ia, ib) = self.i_force.split_at_mut(g);
+        let (ja, jb) = self.i_torque.split_at_mut(g);
+        let (pa, pb) = self.pairs.split_at_mut(p);
+        let (oa, ob) = self.out.split_at_mut(p);
+        (
+            Self {
+                first: self.first,
+                force: fa,
+                torque: ta,
+                i_force: ia,
+                i_torque: ja,
+                pairs: pa,
+                out: oa,
+            },
+            Self {
+                first: at,
+                force: fb,
+                torque: tb,
+                i_force: ib,
+                i_torque: jb,
+                pairs: pb,
+                out: ob,
+            },
+        )
+    }
+}
+
+/// Runs the pass on chunks `c0..c1` (recursive halving with `rayon::join`).
+fn pass_chunks<const FRICTION: bool>(inp: &PassInputs, c0: usize, c1: usize, chunk: PassChunk) {
+    if c1 - c0 == 1 {
+        pass_one::<FRICTION>(inp, chunk);
+        return;
+    }
+    let cm = (c0 + c1) / 2;
+    let (a, b) = chunk.split(inp.bounds[cm], inp.pair_start);
+    rayon::join(
+        || pass_chunks::<FRICTION>(inp, c0, cm, a),
+        || pass_chunks::<FRICTION>(inp, cm, c1, b),
+    );
+}
+
+/// One chunk's pass: a single loop over its pairs.
+#[inline(never)]
+fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) {
+    let PassChunk {
+        first,
+        force,
+        torque,
+        i_force,
+        i_torque,
+        pairs,
+        out,
+    } = c;
+    force.fill(DVec2::ZERO);
+    torque.fill(0.0);
+    let deferred = inp.deferred;
+    let mut current = usize::MAX;
+    let mut acc_f = DVec2::ZERO;
+    let mut acc_t = 0.0;
+    for (p, o) in pairs.iter_mut().zip(out.iter_mut()) {
+        let (i, j) = (p.i as usize, p.j as usize);
+        if i != current {
+            if current != usize::MAX {
+                let k = current - first;
+                if deferred[current] {
+                    i_force[k] = acc_f;
+                    i_torque[k] = acc_t;
+                } else {
+                    force[k] += acc_f;
+                    torque[k] += acc_t;
+                }
+            }
+            current = i;
+            acc_f = DVec2::ZERO;
+            acc_t = 0.0;
+        }
+        let s = pair_state(p, inp.pos, inp.vel, inp.omega, inp.diameter);
+        match evaluate::<FRICTION>(inp.law, &s, p.history) {
+            Some(r) => {
+                acc_f += r.force;
+                if FRICTION {
+                    p.history = r.history;
+                    acc_t -= 0.5 * s.di * r.tangential;
+                }
+                if deferred[j] {
+                    *o = PairForce {
+                        force: r.force,
+                        tangential: r.tangential,
+                    };
+                } else {
+                    force[j - first] -= r.force;
+                    if FRICTION {
+                        torque[j - first] -= 0.5 * s.dj * r.tangential;
+                    }
+                }
+            }
+            None => {
+                if FRICTION {
+                    p.history = 0.0;
+                }
+                if deferred[j] {
+                    *o = PairForce::default();
+                }
+            }
+        }
+    }
+    if current != usize::MAX {
+        let k = current - first;
+        if deferred[current] {
+            i_force[k] = acc_f;
+            i_torque[k] = acc_t;
+        } else {
+            force[k] += acc_f;
+            torque[k] += acc_t;
+        }
+    }
+}
+
+/// Deferred disk k's total: the j-side sum in pair order, plus the i-side sum
+/// if k owns any pairs.
+#[inline(always)]
+fn gather_deferred<const FRICTION: bool>(
+    nl: &NeighborList,
+    s: &Scratch,
+    k: usize,
+    diameter: f64,
+) -> (DVec2, f64) {
+    let mut f = DVec2::ZERO;
+    let mut t = 0.0;
+    for &e in &nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize] {
+        let pf = &s.pair_force[e as usize];
+        f -= pf.force;
+        if FRICTION {
+            t -= 0.5 * diameter * pf.tangential;
+        }
+    }
+    if nl.pair_start[k + 1] > nl.pair_start[k] {
+        f += s.i_force[k];
+        t += s.i_torque[k];
+    }
+    (f, t)
+}
+
+/// Symplectic Euler for one grain; returns true when it has moved more than
+/// half the skin since the last rebuild, or its displacement is not finite.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn advance_one<const FRICTION: bool>(
+    dt: f64,
+    half_skin2: f64,
+    pos: &mut DVec2,
+    vel: &mut DVec2,
+    angle: &mut f64,
+    omega: &mut f64,
+    force: DVec2,
+    torque: f64,
+    inv_mass: f64,
+    inv_inertia: f64,
+    ref_pos: DVec2,
+) -> bool {
+    *vel += force * (dt * inv_mass);
+    if FRICTION {
+        *omega += dt * torque * inv_inertia;
+    }
+    *pos += *vel * dt;
+    *angle += *omega * dt;
+    let d2 = (*pos - ref_pos).length_squared();
+    // NaN compares false: a non-finite grain forces a rebuild, which reports it.
+    !(d2 <= half_skin2)
+}
+
+/// The per-chunk mutable slices of gather-and-integrate.
+struct MoveChunk<'a> {
+    first: usize,
+    pos: &'a mut [DVec2],
+    vel: &'a mut [DVec2],
+    angle: &'a mut [f64],
+    omega: &'a mut [f64],
+    force: &'a mut [DVec2],
+    torque: &'a mut [f64],
+}
+
+impl<'a> MoveChunk<'a> {
+    fn split(self, at: usize) -> (Self, Self) {
+        let g = at - self.first;
+        let (pa, pb) = self.pos.split_at_mut(g);
+        let (va, vb) = self.vel.split_at_mut(g);
+        let (aa, ab) = self.angle.split_at_mut(g);
+        let (wa, wb) = self.omega.split_at_mut(g);
+        let (fa, fb) = self.force.split_at_mut(g);
+        let (ta, tb) = self.torque.split_at_mut(g);
+        (
+            Self {
+                first: self.first,
+                pos: pa,
+                vel: va,
+                angle: aa,
+                omega: wa,
+                force: fa,
+                torque: ta,
+            },
+            Self {
+                first: at,
+                pos: pb,
+                vel: vb,
+                angle: ab,
+                omega: wb,
+                force: fb,
+                torque: tb,
+            },
+        )
+    }
+}
+
+/// Shared read-only inputs of gather-and-integrate.
+struct MoveInputs<'a> {
+    nl: &'a NeighborList,
+    scratch: &'a Scratch,
+    diameter: &'a [f64],
+    inv_mass: &'a [f64],
+    inv_inertia: &'a [f64],
+    dt: f64,
+    half_skin2: f64,
+}
+
+fn move_chunks<const FRICTION: bool>(
+    inp: &MoveInputs,
+    c0: usize,
+    c1: usize,
+    chunk: MoveChunk,
+) -> bool {
+    if c1 - c0 == 1 {
+        return move_one::<FRICTION>(inp, chunk);
+    }
+    let cm = (c0 + c1) / 2;
+    let (a, b) = chunk.split(inp.scratch.partition.bounds[cm]);
+    let (x, y) = rayon::join(
+        || move_chunks::<FRICTION>(inp, c0, cm, a),
+        || move_chunks::<FRICTION>(inp, cm, c1, b),
+    );
+    x | y
+}
+
+#[inline(never)]
+fn move_one<const FRICTION: bool>(inp: &MoveInputs, c: MoveChunk) -> bool {
+    let first = c.first;
+    let end = first + c.pos.len();
+    let deferred = &inp.scratch.partition.deferred_grains;
+    let lo = deferred.partition_point(|&k| (k as usize) < first);
+    let hi = deferred.partition_point(|&k| (k as usize) < end);
+    for &k in &deferred[lo..hi] {
+        let k = k as usize;
+        let (f, t) = gather_deferred::<FRICTION>(inp.nl, inp.scratch, k, inp.diameter[k]);
+        c.force[k - first] = f;
+        c.torque[k - first] = t;
+    }
+    let mut moved = false;
+    for k in 0..c.pos.len() {
+        let i = first + k;
+        moved |= advance_one::<FRICTION>(
+            inp.dt,
+            inp.half_skin2,
+            &mut c.pos[k],
+            &mut c.vel[k],
+            &mut c.angle[k],
+            &mut c.omega[k],
+            c.force[k],
+            c.torque[k],
+            inp.inv_mass[i],
+            inp.inv_inertia[i],
+            inp.nl.ref_pos[i],
+        );
+    }
+    moved
+}
+
+/// Contact forces and grain integration for one step with `chunks` chunks
+/// (1 = serial). Fills `force` and `torque` of every disk, wall disks
+/// included, and returns true when the neighbour list must be rebuilt.
+#[allow(clippy::too_many_arguments)]
+pub fn forces_and_integrate<const FRICTION: bool>(
+    law: &ContactLaw,
+    g: &mut Grains,
+    nl: &mut NeighborList,
+    scratch: &mut Scratch,
+    chunks: usize,
+    dt: f64,
+    half_skin2: f64,
+) -> bool {
+    let ng = g.n_grains;
+    let n = g.len();
+    let chunks = chunks.clamp(1, ng.max(1));
+    if scratch.partition.key != (nl.rebuilds, chunks) || scratch.partition.deferred.len() != n {
+        scratch.partition.build(nl, ng, n, chunks);
+    }
+    let np = nl.pairs.len();
+    scratch.pair_force.resize(np, PairForce::default());
+    scratch.i_force.resize(n, DVec2::ZERO);
+    scratch.i_torque.resize(n, 0.0);
+
+    // Pass. Wall disks own no pairs (k, ·): they have the highest indices.
+    {
+        let inp = PassInputs {
+            law,
+            pos: &g.pos,
+            vel: &g.vel,
+            omega: &g.omega,
+            diameter: &g.diameter,
+            deferred: &scratch.partition.deferred,
+            pair_start: &nl.pair_start,
+            bounds: &scratch.partition.bounds,
+        };
+        let chunk = PassChunk {
+            first: 0,
+            force: &mut g.force[..ng],
+            torque: &mut g.torque[..ng],
+            i_force: &mut scratch.i_force[..ng],
+            i_torque: &mut scratch.i_torque[..ng],
+            pairs: &mut nl.pairs,
+            out: &mut scratch.pair_force,
+        };
+        if ng > 0 {
+            pass_chunks::<FRICTION>(&inp, 0, chunks, chunk);
+        }
+    }
+
+    // Gather and integrate.
+    let inp = MoveInputs {
+        nl,
+        scratch,
+        diameter: &g.diameter,
+        inv_mass: &g.inv_mass,
+        inv_inertia: &g.inv_inertia,
+        dt,
+        half_skin2,
+    };
+    let chunk = MoveChunk {
+        first: 0,
+        pos: &mut g.pos[..ng],
+        vel: &mut g.vel[..ng],
+        angle: &mut g.angle[..ng],
+        omega: &mut g.omega[..ng],
+        force: &mut g.force[..ng],
+        torque: &mut g.torque[..ng],
+    };
+    let moved = ng > 0 && move_chunks::<FRICTION>(&inp, 0, chunks, chunk);
+    for k in ng..n {
+        let (f, t) = gather_deferred::<FRICTION>(nl, scratch, k, g.diameter[k]);
+        g.force[k] = f;
+        g.torque[k] = t;
+    }
+    moved
+}

@@ -1,0 +1,19 @@
+//! The engine: a pure 2D discrete-element model of frictional disks between
+//! rough, pressure-controlled walls (spec: Units to Integrator). No files, no
+//! threads of its own (rayon inside `World::step` only), no UI.
+
+pub mod contact;
+pub mod error;
+pub mod forces;
+pub mod grains;
+pub mod neighbors;
+pub mod observe;
+pub mod params;
+pub mod walls;
+pub mod world;
+
+pub use error::{ParamError, SimError};
+pub use grains::{GrainSpec, Grains};
+pub use params::{Material, Numerics, SimParams, WallParams};
+pub use walls::{ShearDrive, WallControl, Walls};
+pub use world::{BoxSpec, World};

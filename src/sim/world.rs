@@ -1,0 +1,626 @@
+//! `World`: the whole simulated system and its one stepping entry point.
+//!
+//! `World::step` runs fixed, named phases: contact forces (histories advance
+//! here) → grain integration (symplectic Euler) → wall forces and pressure
+//! control → drive the walls' x motion for the next step → rebuild the
+//! neighbour list if any disk moved more than half the skin → periodic health
+//! check. Doing the drive and the rebuild at the end means that between two
+//! steps the world is always ready: the pure observers of `observe` see
+//! exactly the configuration, list and histories the next force evaluation
+//! will use.
+
+use glam::DVec2;
+
+use super::contact::ContactLaw;
+use super::error::{ParamError, SimError};
+use super::forces::{Scratch, forces_and_integrate};
+use super::grains::{GrainSpec, Grains};
+use super::neighbors::{Geometry, NeighborList, RebuildError};
+use super::params::{SimParams, stable_dt_bound, tangential_dt_bound};
+use super::walls::{ShearDrive, WallControl, Walls};
+
+/// Pair-list length from which the parallel kernels are used.
+pub const PARALLEL_MIN_PAIRS: usize = 4096;
+
+/// The box: x is always periodic.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BoxSpec {
+    /// Periodic in x and y.
+    Periodic {
+        /// x period.
+        lx: f64,
+        /// y period.
+        ly: f64,
+    },
+    /// Periodic in x, bounded by two rough walls at the given lines.
+    Walls {
+        /// x period.
+        lx: f64,
+        /// Bottom wall line.
+        y_bottom: f64,
+        /// Top wall line.
+        y_top: f64,
+    },
+}
+
+/// The simulated system.
+#[derive(Clone, Debug)]
+pub struct World {
+    /// Parameters (change them through the setters, which validate).
+    pub params: SimParams,
+    /// All disks.
+    pub grains: Grains,
+    /// x period L_x.
+    pub lx: f64,
+    /// y period of a fully periodic box.
+    pub ly_period: Option<f64>,
+    /// The walls, if the box has them.
+    pub walls: Option<Walls>,
+    /// Verlet list with the contact histories.
+    pub neighbors: NeighborList,
+    /// Steps taken since the world was made.
+    pub step: u64,
+    scratch: Scratch,
+}
+
+impl PartialEq for World {
+    fn eq(&self, o: &Self) -> bool {
+        self.params == o.params
+            && self.grains == o.grains
+            && self.lx == o.lx
+            && self.ly_period == o.ly_period
+            && self.walls == o.walls
+            && self.neighbors == o.neighbors
+            && self.step == o.step
+    }
+}
+
+fn escaped(step: u64, grain: usize, y: f64, walls: Option<&Walls>) -> SimError {
+    let (y_bottom, y_top) = walls.map_or((f64::NAN, f64::NAN), |w| (w.y[0], w.y[1]));
+    SimError::Escaped {
+        step,
+        grain,
+        y,
+        y_bottom,
+        y_top,
+    }
+}
+
+impl World {
+    /// A world with the given grains, validated: parameters, box size, Δt
+    /// against the stiffest pair's stability bound, grains inside the box.
+    pub fn new(
+        params: SimParams,
+        box_spec: BoxSpec,
+        specs: &[GrainSpec],
+    ) -> Result<Self, ParamError> {
+        params.validate()?;
+        for (k, s) in specs.iter().enumerate() {
+            let ok = s.pos.is_finite() && s.vel.is_finite() && s.omega.is_finite();
+            if !ok {
+                return Err(ParamError::new(
+                    format!("grain[{k}]"),
+                    "position, velocity and omega must be finite",
+                ));
+            }
+            if !(s.diameter.is_finite() && s.diameter > 0.0 && s.diameter <= 10.0) {
+                return Err(ParamError::new(
+                    format!("grain[{k}].diameter"),
+                    format!("must be in (0, 10] (got {})", s.diameter),
+                ));
+            }
+        }
+        let (lx, ly_period, walls) = match box_spec {
+            BoxSpec::Periodic { lx, ly } => (lx, Some(ly), None),
+            BoxSpec::Walls {
+                lx,
+                y_bottom,
+                y_top,
+            } => {
+                if !(y_bottom.is_finite() && y_top.is_finite() && y_top > y_bottom) {
+                    return Err(ParamError::new(
+                        "box.walls",
+                        format!("need finite y_bottom < y_top (got {y_bottom}, {y_top})"),
+                    ));
+                }
+                (
+                    lx,
+                    None,
+                    Some(Walls::new(lx, y_bottom, y_top, &params.walls)),
+                )
+            }
+        };
+        let n_wall = walls.as_ref().map_or(0, |w| 2 * w.n_disks);
+        let grains = Grains::new(specs, n_wall, params.walls.disk_diameter);
+        // Minimum image must be unique: no disk may see two images of another.
+        let reach =
+            2.0 * (grains.max_diameter().max(params.walls.disk_diameter) + params.numerics.skin);
+        if !(lx.is_finite() && lx >= reach) {
+            return Err(ParamError::new(
+                "box.lx",
+                format!("must be >= {reach:.3} (2 × (largest diameter + skin)); got {lx}"),
+            ));
+        }
+        if let Some(ly) = ly_period {
+            if !(ly.is_finite() && ly >= reach) {
+                return Err(ParamError::new(
+                    "box.ly",
+                    format!("must be >= {reach:.3} (2 × (largest diameter + skin)); got {ly}"),
+                ));
+            }
+        }
+        if let Some(w) = &walls {
+            for (k, s) in specs.iter().enumerate() {
+                if !s.fixed && !(s.pos.y > w.y[0] && s.pos.y < w.y[1]) {
+                    return Err(ParamError::new(
+                        format!("grain[{k}].y"),
+                        format!(
+                            "must lie between the walls ({}, {}); got {}",
+                            w.y[0], w.y[1], s.pos.y
+                        ),
+                    ));
+                }
+            }
+        }
+        let bound = stable_dt_bound(&params.material, grains.min_reduced_mass());
+        if params.numerics.dt >= bound {
+            return Err(ParamError::new(
+                "numerics.dt",
+                format!(
+                    "must be in (0, {bound:.4}): the symplectic Euler stability bound of the stiffest pair (got {})",
+                    params.numerics.dt
+                ),
+            ));
+        }
+        let mut world = Self {
+            params,
+            grains,
+            lx,
+            ly_period,
+            walls,
+            neighbors: NeighborList::default(),
+            step: 0,
+            scratch: Scratch::default(),
+        };
+        world.apply_drive();
+        world
+            .rebuild_neighbors()
+            .map_err(|e| ParamError::new("grains", e.to_string()))?;
+        world
+            .check_health()
+            .map_err(|e| ParamError::new("grains", e.to_string()))?;
+        Ok(world)
+    }
+
+    /// Reassembles a world from saved parts (checkpoints), checking that the
+    /// parts are consistent so that a damaged file can never panic later.
+    #[allow(clippy::too_many_arguments)]
+    pub fn restore(
+        params: SimParams,
+        grains: Grains,
+        lx: f64,
+        ly_period: Option<f64>,
+        walls: Option<Walls>,
+        mut neighbors: NeighborList,
+        step: u64,
+    ) -> Result<Self, ParamError> {
+        params.validate()?;
+        let n = grains.len();
+        let bad = |what: &str| Err(ParamError::new("checkpoint", what.to_owned()));
+        if !(lx.is_finite() && lx > 0.0)
+            || ly_period.is_some_and(|ly| !(ly.is_finite() && ly > 0.0))
+        {
+            return bad("box size is not a positive number");
+        }
+        if walls.is_some() == ly_period.is_some() {
+            return bad("a box has either walls or a y period");
+        }
+        let n_wall = walls.as_ref().map_or(0, |w| 2 * w.n_disks);
+        if grains.n_grains.checked_add(n_wall) != Some(n) {
+            return bad("wall disk count does not match the arrays");
+        }
+        if let Some(w) = &walls {
+            let finite =
+                w.y.iter()
+                    .chain(&w.vy)
+                    .chain(&w.x_offset)
+                    .chain(&w.vx)
+                    .all(|v| v.is_finite())
+                    && w.base_x.iter().all(|v| v.is_finite())
+                    && w.mass.is_finite()
+                    && w.mass > 0.0;
+            if w.base_x.len() != n_wall || !finite || !(w.y[1] > w.y[0]) {
+                return bad("wall state is inconsistent");
+            }
+        }
+        let finite = (0..n).all(|i| {
+            grains.pos[i].is_finite()
+                && grains.vel[i].is_finite()
+                && grains.angle[i].is_finite()
+                && grains.omega[i].is_finite()
+                && grains.diameter[i].is_finite()
+                && grains.diameter[i] > 0.0
+                && grains.diameter[i] <= 10.0
+                && grains.inv_mass[i].is_finite()
+                && grains.inv_mass[i] >= 0.0
+                && grains.inv_inertia[i].is_finite()
+                && grains.inv_inertia[i] >= 0.0
+        });
+        if !finite {
+            return bad("grain state holds non-finite or out-of-range values");
+        }
+        if neighbors.ref_pos.len() != n {
+            return bad("neighbour reference positions do not match the arrays");
+        }
+        let mut last = None;
+        for p in &neighbors.pairs {
+            let key = (p.i, p.j);
+            if p.i >= p.j
+                || p.j as usize >= n
+                || last.is_some_and(|l| l >= key)
+                || !p.image.is_finite()
+                || !p.history.is_finite()
+            {
+                return bad("pair list is not sorted, out of range or non-finite");
+            }
+            last = Some(key);
+        }
+        let reach = 2.0 * (grains.max_diameter() + params.numerics.skin);
+        if lx < reach || ly_period.is_some_and(|ly| ly < reach) {
+            return bad("box is smaller than 2 × (largest diameter + skin)");
+        }
+        neighbors.build_gather(n);
+        let np = neighbors.pairs.len();
+        Ok(Self {
+            params,
+            grains,
+            lx,
+            ly_period,
+            walls,
+            neighbors,
+            step,
+            scratch: Scratch {
+                pair_force: Vec::with_capacity(np + np / 4 + 16),
+                ..Scratch::default()
+            },
+        })
+    }
+
+    /// Δt bound of the tangential stick mode (reported, not enforced; see
+    /// [`tangential_dt_bound`]).
+    pub fn tangential_dt_bound(&self) -> f64 {
+        tangential_dt_bound(&self.params.material, self.grains.min_reduced_mass())
+    }
+
+    /// The contact law at the current parameters.
+    #[inline]
+    pub fn law(&self) -> ContactLaw {
+        ContactLaw::new(&self.params.material, self.params.numerics.dt)
+    }
+
+    /// Geometry of the box for the neighbour search.
+    #[inline]
+    pub fn geometry(&self) -> Geometry {
+        Geometry {
+            lx: self.lx,
+            ly_period: self.ly_period,
+        }
+    }
+
+    /// Simulated time t = step · Δt.
+    #[inline]
+    pub fn time(&self) -> f64 {
+        self.step as f64 * self.params.numerics.dt
+    }
+
+    /// Number of grains (wall disks excluded).
+    #[inline]
+    pub fn n_grains(&self) -> usize {
+        self.grains.n_grains
+    }
+
+    /// Box height L_y: the wall separation, or the y period.
+    pub fn height(&self) -> f64 {
+        match (&self.walls, self.ly_period) {
+            (Some(w), _) => w.height(),
+            (None, Some(ly)) => ly,
+            (None, None) => f64::NAN,
+        }
+    }
+
+    /// Phase Ωt of the wall drive at the current step.
+    pub fn drive_phase(&self) -> f64 {
+        self.walls.as_ref().map_or(0.0, |w| {
+            w.drive.phase_at(self.step, self.params.numerics.dt)
+        })
+    }
+
+    /// Changes μ between steps (0 switches to the frictionless kernel; the
+    /// histories are forgotten so that friction, when restored, starts fresh).
+    pub fn set_friction_coeff(&mut self, mu: f64) -> Result<(), ParamError> {
+        let mut m = self.params.material;
+        m.friction_coeff = mu;
+        m.validate()?;
+        if m.is_frictionless() {
+            for p in &mut self.neighbors.pairs {
+                p.history = 0.0;
+            }
+        }
+        self.params.material = m;
+        Ok(())
+    }
+
+    /// Sets how the walls are held in y.
+    pub fn set_wall_control(&mut self, control: WallControl) -> Result<(), ParamError> {
+        let Some(w) = &mut self.walls else {
+            return Err(ParamError::new(
+                "box",
+                "wall control needs a box with walls",
+            ));
+        };
+        if let WallControl::Pressure(p) = control {
+            super::params::positive("pressure", p)?;
+        } else {
+            w.vy = [0.0; 2];
+        }
+        w.control = control;
+        Ok(())
+    }
+
+    /// Starts (or changes) the oscillatory drive x_G^± = ±A sin(Ω (t − t_k) + phase)
+    /// at the current step; the phase is continuous if `phase` is the current one.
+    pub fn set_drive(
+        &mut self,
+        amplitude: f64,
+        angular_freq: f64,
+        phase: f64,
+    ) -> Result<(), ParamError> {
+        super::params::non_negative("drive.amplitude", amplitude)?;
+        super::params::non_negative("drive.angular_freq", angular_freq)?;
+        if !phase.is_finite() {
+            return Err(ParamError::new("drive.phase", "must be finite"));
+        }
+        let step = self.step;
+        let Some(w) = &mut self.walls else {
+            return Err(ParamError::new(
+                "box",
+                "a shear drive needs a box with walls",
+            ));
+        };
+        w.drive = ShearDrive {
+            amplitude,
+            angular_freq,
+            phase_origin: phase,
+            step_origin: step,
+        };
+        self.apply_drive();
+        Ok(())
+    }
+
+    /// Changes a mobile grain's diameter (mass and inertia follow). Call
+    /// [`World::rebuild_neighbors`] after a batch of changes.
+    pub fn set_diameter(&mut self, i: usize, d: f64) {
+        self.grains.set_diameter(i, d);
+    }
+
+    /// Puts the walls' x offsets and the wall disks where the drive says.
+    fn apply_drive(&mut self) {
+        let dt = self.params.numerics.dt;
+        let ng = self.grains.n_grains;
+        if let Some(w) = &mut self.walls {
+            w.drive_to(w.drive.phase_at(self.step, dt));
+            w.write_disks(&mut self.grains.pos[ng..], &mut self.grains.vel[ng..]);
+        }
+    }
+
+    /// Rebuilds the Verlet list now.
+    pub fn rebuild_neighbors(&mut self) -> Result<(), SimError> {
+        let geo = self.geometry();
+        let skin = self.params.numerics.skin;
+        let step = self.step;
+        self.neighbors
+            .rebuild(&mut self.grains, self.walls.as_mut(), geo, skin)
+            .map_err(|e| match e {
+                RebuildError::NonFinite(grain) => SimError::NonFinite {
+                    step,
+                    grain,
+                    quantity: "position",
+                },
+                RebuildError::Escaped(grain, y) => escaped(step, grain, y, self.walls.as_ref()),
+            })?;
+        // Headroom so that the pair arrays rarely grow inside the step loop.
+        let np = self.neighbors.pairs.len();
+        let want = np + np / 4 + 16;
+        if self.scratch.pair_force.capacity() < want {
+            self.scratch
+                .pair_force
+                .reserve(want - self.scratch.pair_force.len());
+        }
+        Ok(())
+    }
+
+    /// Advances one time step.
+    pub fn step(&mut self) -> Result<(), SimError> {
+        // Below a few thousand pairs the fork-join costs more than it saves;
+        // the bits do not depend on the chunk count, so this is a speed choice.
+        let chunks = if self.neighbors.pairs.len() >= PARALLEL_MIN_PAIRS {
+            rayon::current_num_threads()
+        } else {
+            1
+        };
+        if self.params.material.is_frictionless() {
+            self.advance::<false>(chunks)
+        } else {
+            self.advance::<true>(chunks)
+        }
+    }
+
+    /// Advances `n` steps, stopping at the first error.
+    pub fn run(&mut self, n: u64) -> Result<(), SimError> {
+        for _ in 0..n {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    fn advance<const FRICTION: bool>(&mut self, chunks: usize) -> Result<(), SimError> {
+        let law = self.law();
+        let dt = self.params.numerics.dt;
+        let half_skin = 0.5 * self.params.numerics.skin;
+        let half_skin2 = half_skin * half_skin;
+
+        // Contact forces, then grain integration.
+        let moved = forces_and_integrate::<FRICTION>(
+            &law,
+            &mut self.grains,
+            &mut self.neighbors,
+            &mut self.scratch,
+            chunks,
+            dt,
+            half_skin2,
+        );
+
+        // Wall forces and pressure control.
+        let ng = self.grains.n_grains;
+        if let Some(w) = &mut self.walls {
+            w.integrate(&self.grains.force[ng..], self.lx, dt);
+        }
+        self.step += 1;
+
+        // Drive for the next step, then the neighbour list.
+        self.apply_drive();
+        let walls_moved = self
+            .walls
+            .as_ref()
+            .is_some_and(|w| !(self.neighbors.wall_displacement2(w) <= half_skin2));
+        if moved || walls_moved || self.neighbors.needs_rebuild {
+            self.rebuild_neighbors()?;
+        }
+        if self.step % self.params.numerics.health_interval == 0 {
+            self.check_health()?;
+        }
+        Ok(())
+    }
+
+    /// Full blow-up check: finite state, grains between the walls, overlaps
+    /// below `numerics.max_overlap_fraction` of d_ij.
+    pub fn check_health(&self) -> Result<(), SimError> {
+        let g = &self.grains;
+        let step = self.step;
+        for i in 0..g.n_grains {
+            if !g.pos[i].is_finite() {
+                return Err(SimError::NonFinite {
+                    step,
+                    grain: i,
+                    quantity: "position",
+                });
+            }
+            if !g.vel[i].is_finite() {
+                return Err(SimError::NonFinite {
+                    step,
+                    grain: i,
+                    quantity: "velocity",
+                });
+            }
+            if !g.omega[i].is_finite() {
+                return Err(SimError::NonFinite {
+                    step,
+                    grain: i,
+                    quantity: "angular velocity",
+                });
+            }
+        }
+        if let Some(w) = &self.walls {
+            if !(w.y[0].is_finite()
+                && w.y[1].is_finite()
+                && w.vy[0].is_finite()
+                && w.vy[1].is_finite())
+            {
+                return Err(SimError::NonFinite {
+                    step,
+                    grain: g.n_grains,
+                    quantity: "wall",
+                });
+            }
+            for i in 0..g.n_grains {
+                let y = g.pos[i].y;
+                if g.is_mobile(i) && !(y > w.y[0] && y < w.y[1]) {
+                    return Err(escaped(step, i, y, Some(w)));
+                }
+            }
+        }
+        let limit = self.params.numerics.max_overlap_fraction;
+        for p in &self.neighbors.pairs {
+            let (i, j) = (p.i as usize, p.j as usize);
+            let dij = 0.5 * (g.diameter[i] + g.diameter[j]);
+            let r = (g.pos[i] - g.pos[j] + p.image).length();
+            let fraction = (dij - r) / dij;
+            if fraction > limit {
+                return Err(SimError::Overlap {
+                    step,
+                    i,
+                    j,
+                    fraction,
+                    limit,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// FNV-1a hash of the full dynamical state (bit patterns), for
+    /// determinism tests.
+    pub fn state_hash(&self) -> u64 {
+        let mut h = Fnv::default();
+        let g = &self.grains;
+        for i in 0..g.len() {
+            h.vec(g.pos[i]);
+            h.vec(g.vel[i]);
+            h.f(g.angle[i]);
+            h.f(g.omega[i]);
+            h.f(g.diameter[i]);
+        }
+        for p in &self.neighbors.pairs {
+            h.u(u64::from(p.i) << 32 | u64::from(p.j));
+            h.f(p.history);
+        }
+        if let Some(w) = &self.walls {
+            for s in 0..2 {
+                h.f(w.y[s]);
+                h.f(w.vy[s]);
+                h.f(w.x_offset[s]);
+            }
+        }
+        h.u(self.step);
+        h.0
+    }
+}
+
+/// 64-bit FNV-1a.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Fnv(pub u64);
+
+impl Default for Fnv {
+    fn default() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv {
+    pub(crate) fn bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= u64::from(x);
+            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    fn u(&mut self, v: u64) {
+        self.bytes(&v.to_le_bytes());
+    }
+    fn f(&mut self, v: f64) {
+        self.u(v.to_bits());
+    }
+    fn vec(&mut self, v: DVec2) {
+        self.f(v.x);
+        self.f(v.y);
+    }
+}
