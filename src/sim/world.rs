@@ -60,6 +60,10 @@ pub struct World {
     pub neighbors: NeighborList,
     /// Steps taken since the world was made.
     pub step: u64,
+    /// Pair-list length from which the step runs in parallel chunks (a speed
+    /// knob only: the results are the same bits either way). Default
+    /// [`PARALLEL_MIN_PAIRS`].
+    pub parallel_min_pairs: usize,
     scratch: Scratch,
 }
 
@@ -180,6 +184,7 @@ impl World {
             walls,
             neighbors: NeighborList::default(),
             step: 0,
+            parallel_min_pairs: PARALLEL_MIN_PAIRS,
             scratch: Scratch::default(),
         };
         world.apply_drive();
@@ -279,6 +284,7 @@ impl World {
             walls,
             neighbors,
             step,
+            parallel_min_pairs: PARALLEL_MIN_PAIRS,
             scratch: Scratch {
                 pair_force: Vec::with_capacity(np + np / 4 + 16),
                 ..Scratch::default()
@@ -443,7 +449,7 @@ impl World {
     pub fn step(&mut self) -> Result<(), SimError> {
         // Below a few thousand pairs the fork-join costs more than it saves;
         // the bits do not depend on the chunk count, so this is a speed choice.
-        let chunks = if self.neighbors.pairs.len() >= PARALLEL_MIN_PAIRS {
+        let chunks = if self.neighbors.pairs.len() >= self.parallel_min_pairs {
             rayon::current_num_threads()
         } else {
             1
