@@ -49,10 +49,10 @@ pub struct ThroughputArgs {
     #[arg(long)]
     pub packing: Option<PathBuf>,
     /// Strain amplitude γ0 of the shear.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 0.01)]
     pub amplitude: f64,
     /// Drive frequency f = Ω/2π.
-    #[arg(long, default_value_t = 1e-4)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1e-4)]
     pub frequency: f64,
 }
 
@@ -65,17 +65,17 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
 /// A prepared packing of `grains` at P̂ = 1e-3, μ = 1, seed 1, cached at
 /// `path` when given.
 pub fn bench_packing(grains: usize, path: Option<&std::path::Path>) -> anyhow::Result<World> {
-    if let Some(p) = path {
-        if p.exists() {
-            let c = checkpoint::load(p)?;
-            anyhow::ensure!(
-                c.world.n_grains() == grains,
-                "{} holds {} grains, not {grains}",
-                p.display(),
-                c.world.n_grains()
-            );
-            return Ok(c.world);
-        }
+    if let Some(p) = path
+        && p.exists()
+    {
+        let c = checkpoint::load(p)?;
+        anyhow::ensure!(
+            c.world.n_grains() == grains,
+            "{} holds {} grains, not {grains}",
+            p.display(),
+            c.world.n_grains()
+        );
+        return Ok(c.world);
     }
     let prep = PrepareParams {
         grains,

@@ -37,10 +37,10 @@ impl From<GrowthFrictionArg> for GrowthFriction {
 #[derive(Debug, Args)]
 pub struct PrepareArgs {
     /// Target wall pressure P̂ = P/k_n.
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1e-3)]
     pub pressure: f64,
     /// Coulomb friction coefficient μ of the packing.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1.0)]
     pub friction: f64,
     /// Number of grains N (a positive multiple of 4).
     #[arg(long, default_value_t = 1000)]
@@ -55,7 +55,7 @@ pub struct PrepareArgs {
     #[arg(long, value_enum, default_value_t = GrowthFrictionArg::Auto)]
     pub growth_friction: GrowthFrictionArg,
     /// Time step Δt.
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 0.05)]
     pub dt: f64,
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
@@ -141,7 +141,7 @@ pub fn run(a: PrepareArgs) -> anyhow::Result<()> {
     );
     println!("growth: {}", r.growth_path);
     println!(
-        "compression: {} after {} steps (|ΔV_n|/V_n = {:.2e} over {} steps, tol {:e}; wall pressure tol {:e})",
+        "compression: {} after {} steps (|ΔV_n|/V_n = {:.2e} over {} steps, tol {:e}; wall pressure tol {:e}; E_kin/V_n < {:e})",
         if c.converged {
             "converged"
         } else {
@@ -151,7 +151,8 @@ pub fn run(a: PrepareArgs) -> anyhow::Result<()> {
         c.relative_change,
         prep.compress_window,
         prep.compress_tol,
-        prep.compress_pressure_tol
+        prep.compress_pressure_tol,
+        prep.compress_kinetic_ratio
     );
     println!("phi = {:.5}", r.packing_fraction);
     println!("z = {:.4}", r.coordination);

@@ -63,6 +63,9 @@ pub struct PrepareParams {
     pub compress_tol: f64,
     /// …and both wall pressures are within this relative distance of P (1e-3).
     pub compress_pressure_tol: f64,
+    /// …and the grains are at rest: kinetic energy below this fraction of
+    /// the overlap energy V_n (1e-5).
+    pub compress_kinetic_ratio: f64,
     /// Cap on the compression steps (5e6).
     pub compress_max_steps: u64,
 }
@@ -83,6 +86,7 @@ impl Default for PrepareParams {
             compress_window: 2000,
             compress_tol: 1e-4,
             compress_pressure_tol: 1e-3,
+            compress_kinetic_ratio: 1e-5,
             compress_max_steps: 5_000_000,
         }
     }
@@ -91,7 +95,7 @@ impl Default for PrepareParams {
 impl PrepareParams {
     /// Checks every field against its allowed range.
     pub fn validate(&self) -> Result<(), ParamError> {
-        if self.grains == 0 || self.grains % 4 != 0 || self.grains > 4_000_000 {
+        if self.grains == 0 || !self.grains.is_multiple_of(4) || self.grains > 4_000_000 {
             return Err(ParamError::new(
                 "grains",
                 format!(
@@ -123,6 +127,7 @@ impl PrepareParams {
         }
         positive("compress_tol", self.compress_tol)?;
         positive("compress_pressure_tol", self.compress_pressure_tol)?;
+        positive("compress_kinetic_ratio", self.compress_kinetic_ratio)?;
         Ok(())
     }
 
@@ -278,6 +283,16 @@ pub fn random_placement(
     prep.validate()?;
     let l0 = prep.box_length();
     let dw = sim.walls.disk_diameter;
+    let reach = 2.0 * (DIAMETERS[0].max(dw) + sim.numerics.skin);
+    if l0 < reach {
+        let per_grain = prep.box_length().powi(2) / prep.grains as f64;
+        let min = ((reach * reach / per_grain / 4.0).ceil() as usize) * 4;
+        return Err(ParamError::new(
+            "grains",
+            format!("at least {min} grains are needed for a box wider than 2 × (largest diameter + skin) (got {})", prep.grains),
+        )
+        .into());
+    }
     let mut finals: Vec<f64> = (0..prep.grains).map(|k| DIAMETERS[k % 4]).collect();
     rng.shuffle(&mut finals);
     let shrink = prep.initial_shrink;
@@ -462,7 +477,8 @@ pub fn prepare(
         let pressure_ok = wall_pressure
             .iter()
             .all(|p| (p - prep.pressure).abs() <= prep.compress_pressure_tol * prep.pressure);
-        let converged = relative_change < prep.compress_tol && pressure_ok;
+        let at_rest = observe::kinetic_energy(&world) < prep.compress_kinetic_ratio * vn;
+        let converged = relative_change < prep.compress_tol && pressure_ok && at_rest;
         if converged || steps >= prep.compress_max_steps {
             break CompressionReport {
                 steps,

@@ -126,6 +126,8 @@ struct PassInputs<'a> {
     diameter: &'a [f64],
     deferred: &'a [bool],
     pair_start: &'a [u32],
+    /// Overlaps beyond this fraction of d_ij flag a blow-up.
+    max_overlap_fraction: f64,
     bounds: &'a [usize],
 }
 
@@ -175,22 +177,28 @@ impl<'a> PassChunk<'a> {
 }
 
 /// Runs the pass on chunks `c0..c1` (recursive halving with `rayon::join`).
-fn pass_chunks<const FRICTION: bool>(inp: &PassInputs, c0: usize, c1: usize, chunk: PassChunk) {
+/// Returns true if some contact overlaps beyond the blow-up limit.
+fn pass_chunks<const FRICTION: bool>(
+    inp: &PassInputs,
+    c0: usize,
+    c1: usize,
+    chunk: PassChunk,
+) -> bool {
     if c1 - c0 == 1 {
-        pass_one::<FRICTION>(inp, chunk);
-        return;
+        return pass_one::<FRICTION>(inp, chunk);
     }
     let cm = (c0 + c1) / 2;
     let (a, b) = chunk.split(inp.bounds[cm], inp.pair_start);
-    rayon::join(
+    let (x, y) = rayon::join(
         || pass_chunks::<FRICTION>(inp, c0, cm, a),
         || pass_chunks::<FRICTION>(inp, cm, c1, b),
     );
+    x | y
 }
 
 /// One chunk's pass: a single loop over its pairs.
 #[inline(never)]
-fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) {
+fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> bool {
     let PassChunk {
         first,
         force,
@@ -206,6 +214,8 @@ fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) {
     let mut current = usize::MAX;
     let mut acc_f = DVec2::ZERO;
     let mut acc_t = 0.0;
+    let mut too_deep = false;
+    let half_limit = 0.5 * inp.max_overlap_fraction;
     for (p, o) in pairs.iter_mut().zip(out.iter_mut()) {
         let (i, j) = (p.i as usize, p.j as usize);
         if i != current {
@@ -226,6 +236,7 @@ fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) {
         let s = pair_state(p, inp.pos, inp.vel, inp.omega, inp.diameter);
         match evaluate::<FRICTION>(inp.law, &s, p.history) {
             Some(r) => {
+                too_deep |= r.overlap > half_limit * (s.di + s.dj);
                 acc_f += r.force;
                 if FRICTION {
                     p.history = r.history;
@@ -263,6 +274,7 @@ fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) {
             torque[k] += acc_t;
         }
     }
+    too_deep
 }
 
 /// Deferred disk k's total: the j-side sum in pair order, plus the i-side sum
@@ -423,9 +435,18 @@ fn move_one<const FRICTION: bool>(inp: &MoveInputs, c: MoveChunk) -> bool {
     moved
 }
 
+/// What one step of the kernels found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StepFlags {
+    /// Some disk moved more than half the skin (or is not finite).
+    pub moved: bool,
+    /// Some contact overlapped beyond `max_overlap_fraction` of d_ij.
+    pub too_deep: bool,
+}
+
 /// Contact forces and grain integration for one step with `chunks` chunks
 /// (1 = serial). Fills `force` and `torque` of every disk, wall disks
-/// included, and returns true when the neighbour list must be rebuilt.
+/// included.
 #[allow(clippy::too_many_arguments)]
 pub fn forces_and_integrate<const FRICTION: bool>(
     law: &ContactLaw,
@@ -435,7 +456,8 @@ pub fn forces_and_integrate<const FRICTION: bool>(
     chunks: usize,
     dt: f64,
     half_skin2: f64,
-) -> bool {
+    max_overlap_fraction: f64,
+) -> StepFlags {
     let ng = g.n_grains;
     let n = g.len();
     let chunks = chunks.clamp(1, ng.max(1));
@@ -448,7 +470,7 @@ pub fn forces_and_integrate<const FRICTION: bool>(
     scratch.i_torque.resize(n, 0.0);
 
     // Pass. Wall disks own no pairs (k, ·): they have the highest indices.
-    {
+    let too_deep = {
         let inp = PassInputs {
             law,
             pos: &g.pos,
@@ -457,6 +479,7 @@ pub fn forces_and_integrate<const FRICTION: bool>(
             diameter: &g.diameter,
             deferred: &scratch.partition.deferred,
             pair_start: &nl.pair_start,
+            max_overlap_fraction,
             bounds: &scratch.partition.bounds,
         };
         let chunk = PassChunk {
@@ -468,10 +491,8 @@ pub fn forces_and_integrate<const FRICTION: bool>(
             pairs: &mut nl.pairs,
             out: &mut scratch.pair_force,
         };
-        if ng > 0 {
-            pass_chunks::<FRICTION>(&inp, 0, chunks, chunk);
-        }
-    }
+        ng > 0 && pass_chunks::<FRICTION>(&inp, 0, chunks, chunk)
+    };
 
     // Gather and integrate.
     let inp = MoveInputs {
@@ -498,5 +519,5 @@ pub fn forces_and_integrate<const FRICTION: bool>(
         g.force[k] = f;
         g.torque[k] = t;
     }
-    moved
+    StepFlags { moved, too_deep }
 }

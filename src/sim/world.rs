@@ -145,17 +145,17 @@ impl World {
                 format!("must be >= {reach:.3} (2 × (largest diameter + skin)); got {lx}"),
             ));
         }
-        if let Some(ly) = ly_period {
-            if !(ly.is_finite() && ly >= reach) {
-                return Err(ParamError::new(
-                    "box.ly",
-                    format!("must be >= {reach:.3} (2 × (largest diameter + skin)); got {ly}"),
-                ));
-            }
+        if let Some(ly) = ly_period
+            && !(ly.is_finite() && ly >= reach)
+        {
+            return Err(ParamError::new(
+                "box.ly",
+                format!("must be >= {reach:.3} (2 × (largest diameter + skin)); got {ly}"),
+            ));
         }
         if let Some(w) = &walls {
             for (k, s) in specs.iter().enumerate() {
-                if !s.fixed && !(s.pos.y > w.y[0] && s.pos.y < w.y[1]) {
+                if !(s.fixed || s.pos.y > w.y[0] && s.pos.y < w.y[1]) {
                     return Err(ParamError::new(
                         format!("grain[{k}].y"),
                         format!(
@@ -476,7 +476,7 @@ impl World {
         let half_skin2 = half_skin * half_skin;
 
         // Contact forces, then grain integration.
-        let moved = forces_and_integrate::<FRICTION>(
+        let flags = forces_and_integrate::<FRICTION>(
             &law,
             &mut self.grains,
             &mut self.neighbors,
@@ -484,6 +484,7 @@ impl World {
             chunks,
             dt,
             half_skin2,
+            self.params.numerics.max_overlap_fraction,
         );
 
         // Wall forces and pressure control.
@@ -499,10 +500,16 @@ impl World {
             .walls
             .as_ref()
             .is_some_and(|w| !(self.neighbors.wall_displacement2(w) <= half_skin2));
-        if moved || walls_moved || self.neighbors.needs_rebuild {
+        if flags.moved || walls_moved || self.neighbors.needs_rebuild {
             self.rebuild_neighbors()?;
         }
-        if self.step % self.params.numerics.health_interval == 0 {
+        // A too-deep contact is caught in the step it happens; the full check
+        // names the pair.
+        if flags.too_deep
+            || self
+                .step
+                .is_multiple_of(self.params.numerics.health_interval)
+        {
             self.check_health()?;
         }
         Ok(())

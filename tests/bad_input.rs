@@ -1,0 +1,214 @@
+//! Bad input of every kind: a one-line error naming the field and its
+//! range, a non-zero exit, never a panic; blow-ups are detected and named.
+
+mod common;
+
+use glam::DVec2;
+use granrheo::sim::{BoxSpec, GrainSpec, SimError, SimParams, World};
+use std::process::Command;
+
+fn granrheo(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .args(args)
+        .output()
+        .expect("binary runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn assert_refused(args: &[&str], needle: &str) {
+    let (code, _, err) = granrheo(args);
+    assert_ne!(code, 0, "{args:?} was accepted");
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    let first = err.lines().next().unwrap_or("");
+    assert!(first.starts_with("error"), "{args:?}: {err}");
+    assert!(
+        first.contains(needle),
+        "{args:?}: expected '{needle}' in: {first}"
+    );
+}
+
+fn scene(text: &str) -> (tempfile::TempDir, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("scene.toml");
+    std::fs::write(&path, text).unwrap();
+    let p = path.display().to_string();
+    (dir, p)
+}
+
+#[test]
+fn prepare_flags_out_of_range_are_refused_by_name() {
+    let out = std::env::temp_dir().join("granrheo-never-written.ckpt");
+    let out = out.to_str().unwrap();
+    assert_refused(&["prepare", "--grains", "10", "--out", out], "grains");
+    assert_refused(&["prepare", "--grains", "0", "--out", out], "multiple of 4");
+    assert_refused(
+        &["prepare", "--friction", "-0.5", "--out", out],
+        "friction_coeff",
+    );
+    assert_refused(&["prepare", "--pressure", "0", "--out", out], "pressure");
+    assert_refused(
+        &["prepare", "--pressure", "-1e-3", "--out", out],
+        "pressure",
+    );
+    assert_refused(
+        &["prepare", "--dt", "0.6", "--grains", "40", "--out", out],
+        "numerics.dt",
+    );
+    assert_refused(
+        &["prepare", "--grains", "4", "--out", out],
+        "at least 12 grains",
+    );
+    assert_refused(&["prepare", "--dt", "NaN", "--out", out], "numerics.dt");
+    assert_refused(&["prepare", "--dt", "-0.05", "--out", out], "numerics.dt");
+    assert_refused(
+        &["prepare", "--grains", "abc", "--out", out],
+        "invalid value",
+    );
+    assert_refused(
+        &[
+            "prepare",
+            "--threads",
+            "5000",
+            "--grains",
+            "8",
+            "--out",
+            out,
+        ],
+        "threads",
+    );
+    assert!(!std::path::Path::new(out).exists());
+}
+
+#[test]
+fn the_dt_bound_message_gives_the_allowed_range() {
+    let (_, _, err) = granrheo(&[
+        "prepare",
+        "--dt",
+        "0.6",
+        "--grains",
+        "40",
+        "--out",
+        "/tmp/x.ckpt",
+    ]);
+    assert!(err.contains("must be in (0, "), "{err}");
+    assert!(err.contains("stability bound"), "{err}");
+}
+
+#[test]
+fn scene_errors_name_the_offending_entry() {
+    let base = "[box]\nkind = \"periodic\"\nlx = 10.0\nly = 10.0\n";
+    let (_d, p) = scene(&format!(
+        "{base}[[grain]]\nx = 1.0\ny = 1.0\n[[grain]]\nx = 1.5\ny = 1.0\n"
+    ));
+    assert_refused(&["run", "--scene", &p], "grain[1]");
+    let walls = "[box]\nkind = \"walls\"\nlx = 10.0\nly = 6.0\n";
+    let (_d, p) = scene(&format!("{walls}[[grain]]\nx = 1.0\ny = 4.0\n"));
+    assert_refused(&["run", "--scene", &p], "grain[0].y");
+    let (_d, p) = scene(&format!(
+        "{base}[material]\nfriction_coeff = -1\n[[grain]]\nx = 1.0\ny = 1.0\n"
+    ));
+    assert_refused(&["run", "--scene", &p], "material.friction_coeff");
+    let (_d, p) = scene(&format!(
+        "{base}[material]\nfrictoin = 0.3\n[[grain]]\nx = 1.0\ny = 1.0\n"
+    ));
+    assert_refused(&["run", "--scene", &p], "frictoin");
+    let (_d, p) =
+        scene("[box]\nkind = \"periodic\"\nlx = 2.0\nly = 10.0\n[[grain]]\nx = 1.0\ny = 1.0\n");
+    assert_refused(&["run", "--scene", &p], "box.lx");
+    let (_d, p) = scene(&format!(
+        "{base}[[grain]]\nx = 1.0\ny = 1.0\ndiameter = -1\n"
+    ));
+    assert_refused(&["run", "--scene", &p], "grain[0].diameter");
+    let (_d, p) = scene(&format!(
+        "{base}[numerics]\ndt = 0\n[[grain]]\nx = 1.0\ny = 1.0\n"
+    ));
+    assert_refused(&["run", "--scene", &p], "numerics.dt");
+    let (_d, p) = scene("this is = not [valid toml");
+    assert_refused(&["run", "--scene", &p], "scene");
+    let (_d, p) = scene(base);
+    assert_refused(&["run", "--scene", &p], "no grains");
+    assert_refused(
+        &["run", "--scene", "/nonexistent/scene.toml"],
+        "No such file",
+    );
+}
+
+#[test]
+fn bad_checkpoints_and_bench_flags_are_refused() {
+    let (_d, p) = scene("not a checkpoint at all");
+    assert_refused(
+        &[
+            "bench",
+            "throughput",
+            "--grains",
+            "8",
+            "--packing",
+            &p,
+            "--steps",
+            "10",
+        ],
+        "not a granrheo checkpoint",
+    );
+    assert_refused(&["bench", "throughput", "--steps", "0"], "steps");
+}
+
+#[test]
+fn a_blow_up_stops_with_the_step_and_the_pair_and_the_dump_is_still_written() {
+    // Two grains at enormous speed: the spring cannot stop them in time.
+    let text = "[box]\nkind = \"periodic\"\nlx = 10.0\nly = 10.0\n[material]\nfriction_coeff = 0.0\n\
+                [run]\nsteps = 100\n[[grain]]\nx = 4.0\ny = 5.0\nvx = 4.0\n[[grain]]\nx = 6.0\ny = 5.0\nvx = -4.0\n";
+    let (dir, p) = scene(text);
+    let dump = dir.path().join("out.json");
+    let (code, _, err) = granrheo(&["run", "--scene", &p, "--dump", dump.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(err.contains("blow-up at step"), "{err}");
+    assert!(err.contains("grains 0 and 1"), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    let d: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dump).unwrap()).unwrap();
+    assert_eq!(d["grains"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn a_non_finite_state_is_caught_in_the_step_it_appears() {
+    let mut w = common::periodic_world(SimParams::default(), 40, 12.0, 0.1, 0.0, 1);
+    w.run(10).unwrap();
+    w.grains.vel[7].x = f64::NAN;
+    let e = w.step().unwrap_err();
+    assert!(matches!(e, SimError::NonFinite { grain: 7, .. }), "{e}");
+    assert!(e.to_string().contains("step 11"), "{e}");
+}
+
+#[test]
+fn a_grain_pushed_through_a_wall_is_reported() {
+    let specs = [GrainSpec {
+        pos: DVec2::new(2.0, 0.0),
+        vel: DVec2::new(0.0, -30.0),
+        omega: 0.0,
+        diameter: 1.0,
+        fixed: false,
+    }];
+    let mut w = World::new(
+        SimParams::default(),
+        BoxSpec::Walls {
+            lx: 6.0,
+            y_bottom: -3.0,
+            y_top: 3.0,
+        },
+        &specs,
+    )
+    .unwrap();
+    let e = w.run(200).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        matches!(
+            e,
+            SimError::Escaped { grain: 0, .. } | SimError::Overlap { i: 0, .. }
+        ),
+        "{msg}"
+    );
+}
