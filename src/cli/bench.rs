@@ -51,6 +51,9 @@ pub struct ThroughputArgs {
     /// Strain amplitude γ0 of the shear.
     #[arg(long, allow_hyphen_values = true, default_value_t = 0.01)]
     pub amplitude: f64,
+    /// Verlet skin (default: the packing's, 0.3).
+    #[arg(long, allow_hyphen_values = true)]
+    pub skin: Option<f64>,
     /// Drive frequency f = Ω/2π.
     #[arg(long, allow_hyphen_values = true, default_value_t = 1e-4)]
     pub frequency: f64,
@@ -96,6 +99,13 @@ pub fn bench_packing(grains: usize, path: Option<&std::path::Path>) -> anyhow::R
 fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps > 0, "invalid --steps: must be >= 1");
     let mut world = super::with_threads(0, || bench_packing(a.grains, a.packing.as_deref()))??;
+    if let Some(skin) = a.skin {
+        let mut numerics = world.params.numerics;
+        numerics.skin = skin;
+        numerics.validate()?;
+        world.params.numerics = numerics;
+        world.rebuild_neighbors()?;
+    }
     start_shear(&mut world, a.amplitude, a.frequency)?;
     let threads = if a.threads == 0 {
         std::thread::available_parallelism().map_or(1, |n| n.get())

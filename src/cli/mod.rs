@@ -2,7 +2,7 @@
 //! work is done by `protocol` and `sim`.
 
 mod bench;
-mod prepare;
+pub(crate) mod prepare;
 mod run;
 
 use clap::{Parser, Subcommand};
@@ -11,9 +11,9 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "granrheo", version, about)]
 pub struct Cli {
-    /// What to do.
+    /// What to do (default: `run` on the built-in default scene).
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 /// Subcommands.
@@ -30,9 +30,10 @@ pub enum Command {
 /// Runs a parsed command line inside a rayon pool of the requested size.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Prepare(a) => prepare::run(a),
-        Command::Run(a) => run::run(a),
-        Command::Bench(a) => bench::run(a),
+        Some(Command::Prepare(a)) => prepare::run(a),
+        Some(Command::Run(a)) => run::run(a),
+        Some(Command::Bench(a)) => bench::run(a),
+        None => run::run(run::RunArgs::default()),
     }
 }
 

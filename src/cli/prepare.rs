@@ -9,7 +9,9 @@ use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::protocol::checkpoint;
-use crate::protocol::prepare::{GrowthFriction, PrepareEvent, PrepareParams, prepare};
+use crate::protocol::prepare::{
+    GrowthFriction, PrepareEvent, PrepareParams, PrepareReport, prepare,
+};
 use crate::sim::params::SimParams;
 
 /// Friction during growth, as a flag value.
@@ -134,10 +136,17 @@ pub fn run(a: PrepareArgs) -> anyhow::Result<()> {
     let metadata = serde_json::to_string(&serde_json::json!({ "prepare": r, "sim": sim }))?;
     checkpoint::save(&a.out, &prepared.world, Some(&prepared.rng), &metadata)
         .with_context(|| format!("writing {}", a.out.display()))?;
+    print_report(r, secs);
+    println!("checkpoint: {}", a.out.display());
+    Ok(())
+}
+
+/// Prints what a preparation did and reached.
+pub fn print_report(r: &PrepareReport, secs: f64) {
     let c = &r.compression;
     println!(
         "prepared {} grains, P̂ = {:e}, μ = {} in {:.1} s ({} steps)",
-        prep.grains, prep.pressure, r.friction_coeff, secs, r.total_steps
+        r.params.grains, r.params.pressure, r.friction_coeff, secs, r.total_steps
     );
     println!("growth: {}", r.growth_path);
     println!(
@@ -149,10 +158,10 @@ pub fn run(a: PrepareArgs) -> anyhow::Result<()> {
         },
         c.steps,
         c.relative_change,
-        prep.compress_window,
-        prep.compress_tol,
-        prep.compress_pressure_tol,
-        prep.compress_kinetic_ratio
+        r.params.compress_window,
+        r.params.compress_tol,
+        r.params.compress_pressure_tol,
+        r.params.compress_kinetic_ratio
     );
     println!("phi = {:.5}", r.packing_fraction);
     println!("z = {:.4}", r.coordination);
@@ -161,6 +170,4 @@ pub fn run(a: PrepareArgs) -> anyhow::Result<()> {
         "wall pressure = {:.6e} (bottom), {:.6e} (top)",
         c.wall_pressure[0], c.wall_pressure[1]
     );
-    println!("checkpoint: {}", a.out.display());
-    Ok(())
 }

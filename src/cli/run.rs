@@ -12,7 +12,7 @@ use crate::protocol::scene::Scene;
 use crate::sim::observe;
 
 /// Flags of `run`.
-#[derive(Debug, Args)]
+#[derive(Debug, Default, Args)]
 pub struct RunArgs {
     /// Scene file (TOML); default `assets/scenes/default.toml`.
     #[arg(long)]
@@ -55,7 +55,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let result = super::with_threads(threads, || -> anyhow::Result<_> {
         bar.set_message("building the scene");
-        let (mut world, _) = scene.build(&mut |_| bar.tick())?;
+        let t_prep = Instant::now();
+        let (mut world, prepared) = scene.build(&mut |_| bar.tick())?;
+        if let Some(p) = &prepared {
+            bar.suspend(|| super::prepare::print_report(&p.report, t_prep.elapsed().as_secs_f64()));
+        }
         bar.set_message("");
         let chunk = (steps / 200).max(1);
         let mut done = 0;

@@ -20,6 +20,8 @@ pub struct ContactLaw {
     pub xi_t: f64,
     /// μ.
     pub mu: f64,
+    /// 1/k_t (0 when k_t = 0, which only the frictionless kernel allows).
+    pub inv_kt: f64,
     /// Clamp the normal force at zero.
     pub clamp: bool,
     /// Δt, for advancing the tangential history.
@@ -35,6 +37,11 @@ impl ContactLaw {
             xi_n: material.normal_damping,
             xi_t: material.tangential_damping,
             mu: material.friction_coeff,
+            inv_kt: if material.tangential_stiffness > 0.0 {
+                1.0 / material.tangential_stiffness
+            } else {
+                0.0
+            },
             clamp: material.clamp_tensile_normal,
             dt,
         }
@@ -101,10 +108,12 @@ pub fn evaluate<const FRICTION: bool>(
     let n = s.rij * (1.0 / r);
     let overlap = dij - r;
     let un = s.dv.dot(n);
-    let mut normal = law.kn * overlap - law.xi_n * un;
-    if law.clamp && normal < 0.0 {
-        normal = 0.0;
-    }
+    let raw_normal = law.kn * overlap - law.xi_n * un;
+    let normal = if law.clamp {
+        raw_normal.max(0.0)
+    } else {
+        raw_normal
+    };
     let mut out = ContactForce {
         force: n * normal,
         normal,
@@ -117,17 +126,14 @@ pub fn evaluate<const FRICTION: bool>(
         let spring = history + ut * law.dt;
         let trial = -(law.kt * spring + law.xi_t * ut);
         let limit = law.mu * normal.abs();
-        if trial.abs() <= limit {
-            out.tangential = trial;
-            out.history = spring;
-        } else {
-            // Slip: rescale the history so that force and history agree
-            // exactly, −(k_t s + ξ_t u_t) = μ|f_n| sign(F).
-            let slip = limit.copysign(trial);
-            out.tangential = slip;
-            out.history = -(slip + law.xi_t * ut) / law.kt;
-            out.sliding = true;
-        }
+        // Slip: the force is μ|f_n| sign(F) and the history is rescaled so
+        // that force and history agree, −(k_t s + ξ_t u_t) = μ|f_n| sign(F).
+        let sliding = trial.abs() > limit;
+        let slip = limit.copysign(trial);
+        let rescaled = -(slip + law.xi_t * ut) * law.inv_kt;
+        out.tangential = if sliding { slip } else { trial };
+        out.history = if sliding { rescaled } else { spring };
+        out.sliding = sliding;
         out.force += t * out.tangential;
     }
     Some(out)
@@ -211,7 +217,7 @@ mod tests {
         assert!((c.tangential.abs() - 0.5 * c.normal.abs()).abs() < 1e-15);
         // The rescaled history reproduces the force exactly.
         let ut = s.dv.dot(DVec2::new(-1.0, 0.0));
-        assert!((-(l.kt * c.history + l.xi_t * ut) - c.tangential).abs() < 1e-15);
+        assert!((-(l.kt * c.history + l.xi_t * ut) - c.tangential).abs() < 1e-16);
     }
 
     #[test]
