@@ -1,22 +1,26 @@
-//! The step's two hot phases: contact forces over the pair list and the
+//! The step's hot phase: contact forces over the pair list and the
 //! symplectic-Euler update of the grains, for any number of threads with
 //! bitwise identical results.
 //!
 //! Every disk k receives (Σ over pairs (·, k)) + (Σ over pairs (k, ·)), each
 //! sum formed in pair order starting from zero, the second added only if k
-//! owns pairs. The grains are split into C contiguous chunks (C = threads;
-//! pairs are sorted by i, so a chunk owns one contiguous run of pairs).
-//! - Pass (parallel over chunks): each chunk walks its pairs once. i's share
-//!   is summed in registers over its run and added once; j's share is
-//!   scattered straight into j when every pair (·, j) lies in the same
-//!   chunk, else the pair's force is stored and j is *deferred*.
-//! - Gather and integrate (parallel over chunks): a deferred grain forms its
-//!   j-side sum from the stored pair forces in pair order, then adds its
-//!   i-side sum; then the chunk's grains are integrated. Wall disks are
-//!   always deferred and gathered last.
+//! owns pairs. The grains are split into C contiguous chunks (C = threads);
+//! pairs are sorted by i, so a chunk owns one contiguous run of pairs. A
+//! grain k is *deferred* when some pair (i, k) has i in another chunk; wall
+//! disks always are.
+//!
+//! - Pass (one parallel task per chunk): the chunk walks its pairs once.
+//!   i's share is summed in registers over its run of pairs; j's share is
+//!   scattered straight into j, or stored per pair when j is deferred. The
+//!   non-deferred grains of the chunk are then complete, and the same task
+//!   integrates them. Grains of other chunks are only ever seen when
+//!   deferred, and are read from a copy taken before the pass, so no task
+//!   reads what another writes.
+//! - Deferred grains (serial, few): the j-side sum from the stored pair forces
+//!   in pair order plus the i-side sum, then integration; wall disks last.
 //!
 //! The sums and their order do not depend on C, so neither do the bits; with
-//! C = 1 nothing is deferred but the walls and no thread is involved.
+//! C = 1 only the wall disks are deferred and no thread is involved.
 //! Everything is monomorphised on `FRICTION`, so μ = 0 runs carry no history,
 //! tangential force or torque code at all.
 
@@ -93,6 +97,12 @@ pub struct Scratch {
     pub i_force: Vec<DVec2>,
     /// Per grain, the torque sum over its pairs (k, ·), for deferred grains.
     pub i_torque: Vec<f64>,
+    /// Pre-step copy of the deferred disks' positions (other entries unused).
+    pub shadow_pos: Vec<DVec2>,
+    /// Pre-step copy of the deferred disks' velocities.
+    pub shadow_vel: Vec<DVec2>,
+    /// Pre-step copy of the deferred disks' angular velocities.
+    pub shadow_omega: Vec<f64>,
     /// The current chunking.
     pub partition: Partition,
 }
@@ -117,23 +127,60 @@ pub fn pair_state(
     }
 }
 
+/// Symplectic Euler for one grain; returns true when it has moved more than
+/// half the skin since the last rebuild, or its displacement is not finite.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn advance_one<const FRICTION: bool>(
+    dt: f64,
+    half_skin2: f64,
+    pos: &mut DVec2,
+    vel: &mut DVec2,
+    angle: &mut f64,
+    omega: &mut f64,
+    force: DVec2,
+    torque: f64,
+    inv_mass: f64,
+    inv_inertia: f64,
+    ref_pos: DVec2,
+) -> bool {
+    *vel += force * (dt * inv_mass);
+    if FRICTION {
+        *omega += dt * torque * inv_inertia;
+    }
+    *pos += *vel * dt;
+    *angle += *omega * dt;
+    let d2 = (*pos - ref_pos).length_squared();
+    // NaN compares false: a non-finite grain forces a rebuild, which reports it.
+    !(d2 <= half_skin2)
+}
+
 /// Shared read-only inputs of the pass.
 struct PassInputs<'a> {
     law: &'a ContactLaw,
-    pos: &'a [DVec2],
-    vel: &'a [DVec2],
-    omega: &'a [f64],
     diameter: &'a [f64],
+    inv_mass: &'a [f64],
+    inv_inertia: &'a [f64],
+    ref_pos: &'a [DVec2],
     deferred: &'a [bool],
+    shadow_pos: &'a [DVec2],
+    shadow_vel: &'a [DVec2],
+    shadow_omega: &'a [f64],
     pair_start: &'a [u32],
+    bounds: &'a [usize],
+    dt: f64,
+    half_skin2: f64,
     /// Overlaps beyond this fraction of d_ij flag a blow-up.
     max_overlap_fraction: f64,
-    bounds: &'a [usize],
 }
 
 /// The per-chunk mutable slices of the pass.
 struct PassChunk<'a> {
     first: usize,
+    pos: &'a mut [DVec2],
+    vel: &'a mut [DVec2],
+    angle: &'a mut [f64],
+    omega: &'a mut [f64],
     force: &'a mut [DVec2],
     torque: &'a mut [f64],
     i_force: &'a mut [DVec2],
@@ -142,48 +189,77 @@ struct PassChunk<'a> {
     out: &'a mut [PairForce],
 }
 
-impl<'a> PassChunk<'a> {
+impl PassChunk<'_> {
     /// Splits off the grains from `at` (absolute index) and their pairs.
     fn split(self, at: usize, pair_start: &[u32]) -> (Self, Self) {
         let g = at - self.first;
         let p = (pair_start[at] - pair_start[self.first]) as usize;
+        let (pa, pb) = self.pos.split_at_mut(g);
+        let (va, vb) = self.vel.split_at_mut(g);
+        let (aa, ab) = self.angle.split_at_mut(g);
+        let (wa, wb) = self.omega.split_at_mut(g);
         let (fa, fb) = self.force.split_at_mut(g);
         let (ta, tb) = self.torque.split_at_mut(g);
         let (ia, ib) = self.i_force.split_at_mut(g);
         let (ja, jb) = self.i_torque.split_at_mut(g);
-        let (pa, pb) = self.pairs.split_at_mut(p);
+        let (qa, qb) = self.pairs.split_at_mut(p);
         let (oa, ob) = self.out.split_at_mut(p);
-        (
-            Self {
-                first: self.first,
-                force: fa,
-                torque: ta,
-                i_force: ia,
-                i_torque: ja,
-                pairs: pa,
-                out: oa,
-            },
-            Self {
-                first: at,
-                force: fb,
-                torque: tb,
-                i_force: ib,
-                i_torque: jb,
-                pairs: pb,
-                out: ob,
-            },
-        )
+        let a = Self {
+            first: self.first,
+            pos: pa,
+            vel: va,
+            angle: aa,
+            omega: wa,
+            force: fa,
+            torque: ta,
+            i_force: ia,
+            i_torque: ja,
+            pairs: qa,
+            out: oa,
+        };
+        let b = Self {
+            first: at,
+            pos: pb,
+            vel: vb,
+            angle: ab,
+            omega: wb,
+            force: fb,
+            torque: tb,
+            i_force: ib,
+            i_torque: jb,
+            pairs: qb,
+            out: ob,
+        };
+        (a, b)
+    }
+}
+
+/// What one step of the kernels found.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StepFlags {
+    /// Some disk moved more than half the skin (or is not finite).
+    pub moved: bool,
+    /// Some contact overlapped beyond `max_overlap_fraction` of d_ij.
+    pub too_deep: bool,
+}
+
+impl std::ops::BitOr for StepFlags {
+    type Output = Self;
+    fn bitor(self, o: Self) -> Self {
+        Self {
+            moved: self.moved | o.moved,
+            too_deep: self.too_deep | o.too_deep,
+        }
     }
 }
 
 /// Runs the pass on chunks `c0..c1` (recursive halving with `rayon::join`).
-/// Returns true if some contact overlaps beyond the blow-up limit.
 fn pass_chunks<const FRICTION: bool>(
     inp: &PassInputs,
     c0: usize,
     c1: usize,
     chunk: PassChunk,
-) -> bool {
+) -> StepFlags {
     if c1 - c0 == 1 {
         return pass_one::<FRICTION>(inp, chunk);
     }
@@ -196,11 +272,16 @@ fn pass_chunks<const FRICTION: bool>(
     x | y
 }
 
-/// One chunk's pass: a single loop over its pairs.
+/// One chunk: a single loop over its pairs, then the integration of its
+/// non-deferred grains.
 #[inline(never)]
-fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> bool {
+fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
     let PassChunk {
         first,
+        pos,
+        vel,
+        angle,
+        omega,
         force,
         torque,
         i_force,
@@ -208,14 +289,15 @@ fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> bool {
         pairs,
         out,
     } = c;
+    let end = first + pos.len();
     force.fill(DVec2::ZERO);
     torque.fill(0.0);
     let deferred = inp.deferred;
+    let half_limit = 0.5 * inp.max_overlap_fraction;
+    let mut too_deep = false;
     let mut current = usize::MAX;
     let mut acc_f = DVec2::ZERO;
     let mut acc_t = 0.0;
-    let mut too_deep = false;
-    let half_limit = 0.5 * inp.max_overlap_fraction;
     for (p, o) in pairs.iter_mut().zip(out.iter_mut()) {
         let (i, j) = (p.i as usize, p.j as usize);
         if i != current {
@@ -233,7 +315,21 @@ fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> bool {
             acc_f = DVec2::ZERO;
             acc_t = 0.0;
         }
-        let s = pair_state(p, inp.pos, inp.vel, inp.omega, inp.diameter);
+        let li = i - first;
+        let (pj, vj, wj) = if j < end {
+            let lj = j - first;
+            (pos[lj], vel[lj], omega[lj])
+        } else {
+            (inp.shadow_pos[j], inp.shadow_vel[j], inp.shadow_omega[j])
+        };
+        let s = PairState {
+            rij: pos[li] - pj + p.image,
+            di: inp.diameter[i],
+            dj: inp.diameter[j],
+            dv: vel[li] - vj,
+            wi: omega[li],
+            wj,
+        };
         match evaluate::<FRICTION>(inp.law, &s, p.history) {
             Some(r) => {
                 too_deep |= r.overlap > half_limit * (s.di + s.dj);
@@ -274,7 +370,29 @@ fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> bool {
             torque[k] += acc_t;
         }
     }
-    too_deep
+
+    // Every non-deferred grain of the chunk is complete now.
+    let mut moved = false;
+    for k in 0..pos.len() {
+        let g = first + k;
+        if deferred[g] {
+            continue;
+        }
+        moved |= advance_one::<FRICTION>(
+            inp.dt,
+            inp.half_skin2,
+            &mut pos[k],
+            &mut vel[k],
+            &mut angle[k],
+            &mut omega[k],
+            force[k],
+            torque[k],
+            inp.inv_mass[g],
+            inp.inv_inertia[g],
+            inp.ref_pos[g],
+        );
+    }
+    StepFlags { moved, too_deep }
 }
 
 /// Deferred disk k's total: the j-side sum in pair order, plus the i-side sum
@@ -302,148 +420,6 @@ fn gather_deferred<const FRICTION: bool>(
     (f, t)
 }
 
-/// Symplectic Euler for one grain; returns true when it has moved more than
-/// half the skin since the last rebuild, or its displacement is not finite.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn advance_one<const FRICTION: bool>(
-    dt: f64,
-    half_skin2: f64,
-    pos: &mut DVec2,
-    vel: &mut DVec2,
-    angle: &mut f64,
-    omega: &mut f64,
-    force: DVec2,
-    torque: f64,
-    inv_mass: f64,
-    inv_inertia: f64,
-    ref_pos: DVec2,
-) -> bool {
-    *vel += force * (dt * inv_mass);
-    if FRICTION {
-        *omega += dt * torque * inv_inertia;
-    }
-    *pos += *vel * dt;
-    *angle += *omega * dt;
-    let d2 = (*pos - ref_pos).length_squared();
-    // NaN compares false: a non-finite grain forces a rebuild, which reports it.
-    !(d2 <= half_skin2)
-}
-
-/// The per-chunk mutable slices of gather-and-integrate.
-struct MoveChunk<'a> {
-    first: usize,
-    pos: &'a mut [DVec2],
-    vel: &'a mut [DVec2],
-    angle: &'a mut [f64],
-    omega: &'a mut [f64],
-    force: &'a mut [DVec2],
-    torque: &'a mut [f64],
-}
-
-impl<'a> MoveChunk<'a> {
-    fn split(self, at: usize) -> (Self, Self) {
-        let g = at - self.first;
-        let (pa, pb) = self.pos.split_at_mut(g);
-        let (va, vb) = self.vel.split_at_mut(g);
-        let (aa, ab) = self.angle.split_at_mut(g);
-        let (wa, wb) = self.omega.split_at_mut(g);
-        let (fa, fb) = self.force.split_at_mut(g);
-        let (ta, tb) = self.torque.split_at_mut(g);
-        (
-            Self {
-                first: self.first,
-                pos: pa,
-                vel: va,
-                angle: aa,
-                omega: wa,
-                force: fa,
-                torque: ta,
-            },
-            Self {
-                first: at,
-                pos: pb,
-                vel: vb,
-                angle: ab,
-                omega: wb,
-                force: fb,
-                torque: tb,
-            },
-        )
-    }
-}
-
-/// Shared read-only inputs of gather-and-integrate.
-struct MoveInputs<'a> {
-    nl: &'a NeighborList,
-    scratch: &'a Scratch,
-    diameter: &'a [f64],
-    inv_mass: &'a [f64],
-    inv_inertia: &'a [f64],
-    dt: f64,
-    half_skin2: f64,
-}
-
-fn move_chunks<const FRICTION: bool>(
-    inp: &MoveInputs,
-    c0: usize,
-    c1: usize,
-    chunk: MoveChunk,
-) -> bool {
-    if c1 - c0 == 1 {
-        return move_one::<FRICTION>(inp, chunk);
-    }
-    let cm = (c0 + c1) / 2;
-    let (a, b) = chunk.split(inp.scratch.partition.bounds[cm]);
-    let (x, y) = rayon::join(
-        || move_chunks::<FRICTION>(inp, c0, cm, a),
-        || move_chunks::<FRICTION>(inp, cm, c1, b),
-    );
-    x | y
-}
-
-#[inline(never)]
-fn move_one<const FRICTION: bool>(inp: &MoveInputs, c: MoveChunk) -> bool {
-    let first = c.first;
-    let end = first + c.pos.len();
-    let deferred = &inp.scratch.partition.deferred_grains;
-    let lo = deferred.partition_point(|&k| (k as usize) < first);
-    let hi = deferred.partition_point(|&k| (k as usize) < end);
-    for &k in &deferred[lo..hi] {
-        let k = k as usize;
-        let (f, t) = gather_deferred::<FRICTION>(inp.nl, inp.scratch, k, inp.diameter[k]);
-        c.force[k - first] = f;
-        c.torque[k - first] = t;
-    }
-    let mut moved = false;
-    for k in 0..c.pos.len() {
-        let i = first + k;
-        moved |= advance_one::<FRICTION>(
-            inp.dt,
-            inp.half_skin2,
-            &mut c.pos[k],
-            &mut c.vel[k],
-            &mut c.angle[k],
-            &mut c.omega[k],
-            c.force[k],
-            c.torque[k],
-            inp.inv_mass[i],
-            inp.inv_inertia[i],
-            inp.nl.ref_pos[i],
-        );
-    }
-    moved
-}
-
-/// What one step of the kernels found.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct StepFlags {
-    /// Some disk moved more than half the skin (or is not finite).
-    pub moved: bool,
-    /// Some contact overlapped beyond `max_overlap_fraction` of d_ij.
-    pub too_deep: bool,
-}
-
 /// Contact forces and grain integration for one step with `chunks` chunks
 /// (1 = serial). Fills `force` and `torque` of every disk, wall disks
 /// included.
@@ -468,22 +444,46 @@ pub fn forces_and_integrate<const FRICTION: bool>(
     scratch.pair_force.resize(np, PairForce::default());
     scratch.i_force.resize(n, DVec2::ZERO);
     scratch.i_torque.resize(n, 0.0);
+    scratch.shadow_pos.resize(n, DVec2::ZERO);
+    scratch.shadow_vel.resize(n, DVec2::ZERO);
+    scratch.shadow_omega.resize(n, 0.0);
+    // The pass sees deferred disks of other chunks (and the walls) only
+    // through this pre-step copy.
+    let deferred = scratch
+        .partition
+        .deferred_grains
+        .iter()
+        .map(|&k| k as usize);
+    for k in deferred.chain(ng..n) {
+        scratch.shadow_pos[k] = g.pos[k];
+        scratch.shadow_vel[k] = g.vel[k];
+        scratch.shadow_omega[k] = g.omega[k];
+    }
 
-    // Pass. Wall disks own no pairs (k, ·): they have the highest indices.
-    let too_deep = {
+    let mut flags = StepFlags::default();
+    if ng > 0 {
         let inp = PassInputs {
             law,
-            pos: &g.pos,
-            vel: &g.vel,
-            omega: &g.omega,
             diameter: &g.diameter,
+            inv_mass: &g.inv_mass,
+            inv_inertia: &g.inv_inertia,
+            ref_pos: &nl.ref_pos,
             deferred: &scratch.partition.deferred,
+            shadow_pos: &scratch.shadow_pos,
+            shadow_vel: &scratch.shadow_vel,
+            shadow_omega: &scratch.shadow_omega,
             pair_start: &nl.pair_start,
-            max_overlap_fraction,
             bounds: &scratch.partition.bounds,
+            dt,
+            half_skin2,
+            max_overlap_fraction,
         };
         let chunk = PassChunk {
             first: 0,
+            pos: &mut g.pos[..ng],
+            vel: &mut g.vel[..ng],
+            angle: &mut g.angle[..ng],
+            omega: &mut g.omega[..ng],
             force: &mut g.force[..ng],
             torque: &mut g.torque[..ng],
             i_force: &mut scratch.i_force[..ng],
@@ -491,33 +491,33 @@ pub fn forces_and_integrate<const FRICTION: bool>(
             pairs: &mut nl.pairs,
             out: &mut scratch.pair_force,
         };
-        ng > 0 && pass_chunks::<FRICTION>(&inp, 0, chunks, chunk)
-    };
+        flags = pass_chunks::<FRICTION>(&inp, 0, chunks, chunk);
+    }
 
-    // Gather and integrate.
-    let inp = MoveInputs {
-        nl,
-        scratch,
-        diameter: &g.diameter,
-        inv_mass: &g.inv_mass,
-        inv_inertia: &g.inv_inertia,
-        dt,
-        half_skin2,
-    };
-    let chunk = MoveChunk {
-        first: 0,
-        pos: &mut g.pos[..ng],
-        vel: &mut g.vel[..ng],
-        angle: &mut g.angle[..ng],
-        omega: &mut g.omega[..ng],
-        force: &mut g.force[..ng],
-        torque: &mut g.torque[..ng],
-    };
-    let moved = ng > 0 && move_chunks::<FRICTION>(&inp, 0, chunks, chunk);
+    // Deferred grains, then the wall disks (moved by the walls, not here).
+    for idx in 0..scratch.partition.deferred_grains.len() {
+        let k = scratch.partition.deferred_grains[idx] as usize;
+        let (f, t) = gather_deferred::<FRICTION>(nl, scratch, k, g.diameter[k]);
+        g.force[k] = f;
+        g.torque[k] = t;
+        flags.moved |= advance_one::<FRICTION>(
+            dt,
+            half_skin2,
+            &mut g.pos[k],
+            &mut g.vel[k],
+            &mut g.angle[k],
+            &mut g.omega[k],
+            f,
+            t,
+            g.inv_mass[k],
+            g.inv_inertia[k],
+            nl.ref_pos[k],
+        );
+    }
     for k in ng..n {
         let (f, t) = gather_deferred::<FRICTION>(nl, scratch, k, g.diameter[k]);
         g.force[k] = f;
         g.torque[k] = t;
     }
-    StepFlags { moved, too_deep }
+    flags
 }
