@@ -2,6 +2,7 @@
 //! work is done by `protocol` and `sim`.
 
 mod bench;
+mod output;
 pub(crate) mod prepare;
 mod run;
 

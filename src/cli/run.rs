@@ -1,32 +1,79 @@
-//! `granrheo run --scene FILE [--dump OUT.json]`: integrate a scene.
+//! `granrheo run`: measure a state point (oscillatory shear at constant
+//! pressure: moduli, loops, fabric, energy books) or, for a scene of explicit
+//! grains without `[rheometer]`, integrate it and dump the final state.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::protocol::checkpoint;
 use crate::protocol::dump::dump;
-use crate::protocol::scene::Scene;
+use crate::protocol::prepare::PrepareReport;
+use crate::protocol::rheometer::{MeasureError, RheometerEvent, RheometerParams, measure};
+use crate::protocol::scene::{PackingSection, Scene};
 use crate::sim::observe;
+use crate::sim::walls::WallControl;
+use crate::sim::world::World;
 
-/// Flags of `run`.
+use super::output;
+
+/// Flags of `run`. Flags override the scene.
 #[derive(Debug, Default, Args)]
 pub struct RunArgs {
-    /// Scene file (TOML); default `assets/scenes/default.toml`.
+    /// Scene file (TOML); default: the built-in `assets/scenes/default.toml`.
     #[arg(long)]
     pub scene: Option<PathBuf>,
-    /// Write the final state as JSON.
+    /// Wall pressure P̂ (and the preparation's).
+    #[arg(long, allow_hyphen_values = true)]
+    pub pressure: Option<f64>,
+    /// Strain amplitude γ0 = 2A/L_0.
+    #[arg(long, allow_hyphen_values = true)]
+    pub amplitude: Option<f64>,
+    /// Friction coefficient μ.
+    #[arg(long, allow_hyphen_values = true)]
+    pub friction: Option<f64>,
+    /// Drive frequency f = Ω̂/2π.
+    #[arg(long, allow_hyphen_values = true)]
+    pub frequency: Option<f64>,
+    /// Number of grains of a generated packing.
     #[arg(long)]
-    pub dump: Option<PathBuf>,
-    /// Override `[run] steps`.
+    pub grains: Option<usize>,
+    /// Seed of a generated packing.
     #[arg(long)]
-    pub steps: Option<u64>,
-    /// Override `[run] threads` (0 = all cores).
+    pub seed: Option<u64>,
+    /// Cycles discarded before measuring (N_ini).
+    #[arg(long)]
+    pub warmup_cycles: Option<u32>,
+    /// Cycles measured (N_T).
+    #[arg(long)]
+    pub cycles: Option<u32>,
+    /// Samples per cycle in timeseries.csv and for the moduli (multiple of 4).
+    #[arg(long)]
+    pub samples_per_cycle: Option<u32>,
+    /// Time step Δt.
+    #[arg(long, allow_hyphen_values = true)]
+    pub dt: Option<f64>,
+    /// Worker threads (0 = all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// No progress bar.
+    /// Reuse a prepared packing (a checkpoint of `granrheo prepare`).
+    #[arg(long)]
+    pub packing: Option<PathBuf>,
+    /// Output folder of a measurement.
+    #[arg(long, default_value = "granrheo-out")]
+    pub out: PathBuf,
+    /// Integration mode: steps to run (overrides `[run] steps`).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Integration mode: write the final state as JSON.
+    #[arg(long)]
+    pub dump: Option<PathBuf>,
+    /// No progress bar or per-cycle lines.
     #[arg(long)]
     pub quiet: bool,
 }
@@ -34,37 +81,270 @@ pub struct RunArgs {
 /// The built-in default scene, used when no file is given.
 pub const DEFAULT_SCENE: &str = include_str!("../../assets/scenes/default.toml");
 
-pub fn run(a: RunArgs) -> anyhow::Result<()> {
-    let scene = match &a.scene {
-        Some(p) => Scene::load(p)?,
-        None => Scene::parse(DEFAULT_SCENE, "assets/scenes/default.toml (built in)")?,
-    };
-    let steps = a.steps.unwrap_or(scene.run.steps);
-    let threads = a.threads.unwrap_or(scene.run.threads);
-    let bar = if a.quiet {
+fn bar(quiet: bool, len: u64, template: &str) -> ProgressBar {
+    let b = if quiet {
         ProgressBar::hidden()
     } else {
-        ProgressBar::new(steps)
+        ProgressBar::new(len)
     };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} steps  {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    b.set_style(
+        ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    b
+}
+
+pub fn run(a: RunArgs) -> anyhow::Result<()> {
+    let (mut scene, origin) = match &a.scene {
+        Some(p) => (Scene::load(p)?, p.display().to_string()),
+        None => (
+            Scene::parse(DEFAULT_SCENE, "default scene")?,
+            "built-in default scene".to_owned(),
+        ),
+    };
+    apply_overrides(&mut scene, &a);
+    let threads = a.threads.unwrap_or(scene.run.threads);
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // A second Ctrl-C still stops at once: the handler only sets the flag.
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).ok();
+    }
+    if scene.rheometer.is_none() && a.packing.is_none() {
+        return integrate(&scene, &a, threads, &stop);
+    }
+    let params = scene.rheometer.clone().unwrap_or_default();
+    super::with_threads(threads, || {
+        rheometer(&scene, &origin, params, &a, threads, &stop)
+    })?
+}
+
+/// Flags override the scene's values.
+fn apply_overrides(scene: &mut Scene, a: &RunArgs) {
+    if let Some(mu) = a.friction {
+        scene.material.friction_coeff = mu;
+    }
+    if let Some(dt) = a.dt {
+        scene.numerics.dt = dt;
+    }
+    let wants_packing = a.grains.is_some() || a.seed.is_some() || a.pressure.is_some();
+    if wants_packing && scene.grains.is_empty() {
+        let p = scene.packing.get_or_insert_with(PackingSection::default);
+        if let Some(n) = a.grains {
+            p.grains = n;
+        }
+        if let Some(s) = a.seed {
+            p.seed = s;
+        }
+        if let Some(pr) = a.pressure {
+            p.pressure = pr;
+        }
+    }
+    if let Some(pr) = a.pressure {
+        scene.walls.pressure = Some(pr);
+    }
+    let measuring = a.amplitude.is_some()
+        || a.frequency.is_some()
+        || a.cycles.is_some()
+        || a.warmup_cycles.is_some()
+        || a.samples_per_cycle.is_some();
+    if measuring || (scene.rheometer.is_none() && a.packing.is_some()) {
+        scene.rheometer.get_or_insert_with(RheometerParams::default);
+    }
+    if let Some(r) = &mut scene.rheometer {
+        if let Some(g) = a.amplitude {
+            r.strain_amplitude = g;
+        }
+        if let Some(f) = a.frequency {
+            r.frequency = f;
+        }
+        if let Some(k) = a.warmup_cycles {
+            r.warmup_cycles = k;
+        }
+        if let Some(m) = a.cycles {
+            r.cycles = m;
+        }
+        if let Some(s) = a.samples_per_cycle {
+            r.samples_per_cycle = s;
+        }
+    }
+}
+
+/// The world of a measurement: the checkpoint, or the scene's packing.
+fn measurement_world(
+    scene: &Scene,
+    a: &RunArgs,
+) -> anyhow::Result<(World, Option<PrepareReport>, String)> {
+    if let Some(path) = &a.packing {
+        let c = checkpoint::load(path)
+            .with_context(|| format!("reading the packing {}", path.display()))?;
+        let mut world = c.world;
+        anyhow::ensure!(
+            world.walls.is_some(),
+            "the packing {} has no walls: prepare it with `granrheo prepare`",
+            path.display()
+        );
+        if let Some(mu) = a.friction {
+            world.set_friction_coeff(mu)?;
+        }
+        if let Some(dt) = a.dt {
+            let mut n = world.params.numerics;
+            n.dt = dt;
+            n.validate()?;
+            world.params.numerics = n;
+        }
+        if let Some(p) = a.pressure {
+            world.set_wall_control(WallControl::Pressure(p))?;
+        }
+        let report = serde_json::from_str::<serde_json::Value>(&c.metadata)
+            .ok()
+            .and_then(|v| v.get("prepare").cloned())
+            .and_then(|v| serde_json::from_value(v).ok());
+        return Ok((world, report, format!("checkpoint {}", path.display())));
+    }
+    anyhow::ensure!(
+        scene.packing.is_some(),
+        "a measurement needs a packing: give --packing FILE or a [packing] section"
+    );
+    let bar = bar(a.quiet, 0, "{spinner} [{elapsed_precise}] preparing: {msg}");
+    let (world, prepared) = scene.build(&mut |e| {
+        if let crate::protocol::prepare::PrepareEvent::Relax {
+            stage,
+            stages,
+            packing_fraction,
+            ..
+        } = e
+        {
+            bar.set_message(format!(
+                "growth {stage}/{stages}, φ = {packing_fraction:.4}"
+            ));
+        } else if let crate::protocol::prepare::PrepareEvent::Compress {
+            steps,
+            wall_pressure,
+            ..
+        } = e
+        {
+            bar.set_message(format!(
+                "compression, {steps} steps, P_w = {:.4e}",
+                wall_pressure[1]
+            ));
+        }
+        bar.tick();
+    })?;
+    bar.finish_and_clear();
+    let report = prepared.map(|p| p.report);
+    Ok((world, report, "generated packing".to_owned()))
+}
+
+fn rheometer(
+    scene: &Scene,
+    origin: &str,
+    params: RheometerParams,
+    a: &RunArgs,
+    threads: usize,
+    stop: &AtomicBool,
+) -> anyhow::Result<()> {
+    let t_prep = Instant::now();
+    let (mut world, prep_report, source) = measurement_world(scene, a)?;
+    params.validate(world.params.numerics.dt)?;
+    if let Some(r) = &prep_report
+        && !a.quiet
+    {
+        super::prepare::print_report(r, t_prep.elapsed().as_secs_f64());
+    }
+    let n = world.n_grains();
+    let total_cycles = params.total_cycles();
+    let bar = bar(
+        a.quiet,
+        1,
+        "{spinner} [{elapsed_precise}] {bar:30} {percent:>3}% cycle {msg} ETA {eta}",
     );
     let t0 = Instant::now();
-    let result = super::with_threads(threads, || -> anyhow::Result<_> {
-        bar.set_message("building the scene");
-        let t_prep = Instant::now();
-        let (mut world, prepared) = scene.build(&mut |_| bar.tick())?;
-        if let Some(p) = &prepared {
-            bar.suspend(|| super::prepare::print_report(&p.report, t_prep.elapsed().as_secs_f64()));
+    let result = measure(&mut world, &params, stop, &mut |e| match e {
+        RheometerEvent::Progress {
+            steps,
+            total,
+            cycle,
+        } => {
+            bar.set_length(total);
+            bar.set_position(steps);
+            let rate = n as f64 * steps as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+            bar.set_message(format!(
+                "{}/{total_cycles}, {:.2e} grain-steps/s",
+                (cycle + 1).min(total_cycles),
+                rate
+            ));
         }
-        bar.set_message("");
+        RheometerEvent::Cycle(c) => {
+            let kind = if c.measured { "measured" } else { "warm-up" };
+            bar.println(format!(
+                "cycle {:>3}/{total_cycles} ({kind}): G' = {:.5e}  G'' = {:.5e}  G'_1 = {:.5e}  G''_1 = {:.5e}  phi = {:.5}  z = {:.3}",
+                c.cycle + 1,
+                c.moduli.storage,
+                c.moduli.loss,
+                c.moduli.storage_fourier,
+                c.moduli.loss_fourier,
+                c.packing_fraction,
+                c.coordination
+            ));
+        }
+        RheometerEvent::Sample(_) => {}
+    });
+    bar.finish_and_clear();
+    let wall_seconds = t0.elapsed().as_secs_f64();
+    let (report, failure) = match result {
+        Ok(r) => (r, None),
+        Err(MeasureError::Param(e)) => return Err(e.into()),
+        Err(MeasureError::Sim { report, error }) => (*report, Some(error)),
+    };
+    // Whatever stopped the run, what was measured is written first.
+    let info = output::RunInfo {
+        scene: origin.to_owned(),
+        source,
+        threads,
+        wall_seconds,
+        grains: n,
+        failure: failure.as_ref().map(ToString::to_string),
+    };
+    output::write_all(&a.out, &world, &report, prep_report.as_ref(), &info)?;
+    if let Some(e) = failure {
+        return Err(anyhow::Error::new(e)
+            .context(format!("partial results written to {}", a.out.display())));
+    }
+    if !a.quiet {
+        let (g1, s1) = report.stat(|c| c.moduli.storage);
+        let (g2, s2) = report.stat(|c| c.moduli.loss);
+        println!(
+            "G' = {g1:.5e} ± {s1:.1e}, G'' = {g2:.5e} ± {s2:.1e} over {} measured cycles ({:.1} s, {} steps); results in {}",
+            report.measured().count(),
+            wall_seconds,
+            report.steps,
+            a.out.display()
+        );
+    }
+    anyhow::ensure!(
+        report.complete,
+        "interrupted after {} of {total_cycles} cycles: partial results (\"complete\": false) written to {}",
+        report.cycles.len(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// Integration mode for scenes of explicit grains.
+fn integrate(scene: &Scene, a: &RunArgs, threads: usize, stop: &AtomicBool) -> anyhow::Result<()> {
+    let steps = a.steps.unwrap_or(scene.run.steps);
+    let bar = bar(
+        a.quiet,
+        steps,
+        "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} steps",
+    );
+    let t0 = Instant::now();
+    let (world, outcome) = super::with_threads(threads, || -> anyhow::Result<_> {
+        let (mut world, _) = scene.build(&mut |_| bar.tick())?;
         let chunk = (steps / 200).max(1);
         let mut done = 0;
         let mut outcome = Ok(());
-        while done < steps {
+        while done < steps && !stop.load(Ordering::Relaxed) {
             let k = chunk.min(steps - done);
             if let Err(e) = world.run(k) {
                 outcome = Err(e);
@@ -76,19 +356,15 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         Ok((world, outcome))
     })??;
     bar.finish_and_clear();
-    let (world, outcome) = result;
-    // Whatever happened, what was computed is written before reporting.
     if let Some(path) = &a.dump {
-        let text = serde_json::to_string_pretty(&dump(&world))?;
-        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+        write_dump(path, &world)?;
     }
     outcome?;
-    let secs = t0.elapsed().as_secs_f64();
     println!(
         "ran {} steps of {} grains in {:.2} s: t = {:.3}, E_kin = {:.4e}, E_el = {:.4e}, z = {:.3}, phi = {:.4}",
-        steps,
+        world.step,
         world.n_grains(),
-        secs,
+        t0.elapsed().as_secs_f64(),
         world.time(),
         observe::kinetic_energy(&world),
         observe::elastic_energy(&world),
@@ -99,4 +375,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         println!("state written to {}", p.display());
     }
     Ok(())
+}
+
+fn write_dump(path: &Path, world: &World) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(&dump(world))?;
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
 }

@@ -15,7 +15,7 @@ use crate::sim::grains::Grains;
 use crate::sim::neighbors::{NeighborList, Pair};
 use crate::sim::params::{Material, Numerics, SimParams, WallParams};
 use crate::sim::walls::{ShearDrive, WallControl, Walls};
-use crate::sim::world::{Fnv, World};
+use crate::sim::world::{EnergyBudget, Fnv, World};
 
 const MAGIC: &[u8; 8] = b"GRANRHEO";
 const KIND: &[u8; 4] = b"CKPT";
@@ -292,6 +292,17 @@ pub fn encode(world: &World, rng: Option<&Rng>, metadata: &str) -> Vec<u8> {
     w.vec2(nl.ref_walls[1]);
     w.bool(nl.needs_rebuild);
     w.u64(nl.rebuilds);
+    let b = &world.budget;
+    w.bool(b.enabled);
+    for v in [
+        b.wall_work,
+        b.normal_damping,
+        b.tangential_damping,
+        b.sliding,
+        b.opened_contacts,
+    ] {
+        w.f64(v);
+    }
 
     let payload = w.0;
     let mut out = Vec::with_capacity(payload.len() + 32);
@@ -444,6 +455,14 @@ pub fn decode(bytes: &[u8]) -> Result<Checkpoint, CheckpointError> {
     let ref_walls = [r.vec2()?, r.vec2()?];
     let needs_rebuild = r.bool()?;
     let rebuilds = r.u64()?;
+    let budget = EnergyBudget {
+        enabled: r.bool()?,
+        wall_work: r.f64()?,
+        normal_damping: r.f64()?,
+        tangential_damping: r.f64()?,
+        sliding: r.f64()?,
+        opened_contacts: r.f64()?,
+    };
     if r.at != payload.len() {
         return Err(corrupt("trailing bytes after the last section"));
     }
@@ -454,8 +473,9 @@ pub fn decode(bytes: &[u8]) -> Result<Checkpoint, CheckpointError> {
     neighbors.needs_rebuild = needs_rebuild;
     neighbors.rebuilds = rebuilds;
     let ly_period = has_ly.then_some(ly);
-    let world = World::restore(params, grains, lx, ly_period, walls, neighbors, step)
+    let mut world = World::restore(params, grains, lx, ly_period, walls, neighbors, step)
         .map_err(|e| corrupt(e.to_string()))?;
+    world.budget = budget;
     Ok(Checkpoint {
         world,
         rng,

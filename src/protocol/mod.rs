@@ -1,9 +1,13 @@
-//! Experiments built from `sim::World`: preparation of a packing,
+//! Experiments built from `sim::World`: preparation of a packing, the
+//! oscillatory-shear measurement (moduli, fabric, energy books),
 //! checkpoints and scene files.
 
 pub mod checkpoint;
 pub mod dump;
+pub mod fabric;
+pub mod moduli;
 pub mod prepare;
+pub mod rheometer;
 pub mod rng;
 pub mod scene;
 pub mod shear;

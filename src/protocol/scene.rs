@@ -152,6 +152,9 @@ pub struct Scene {
     /// Explicit grains.
     #[serde(default, rename = "grain")]
     pub grains: Vec<GrainEntry>,
+    /// The oscillatory-shear measurement (`granrheo run` measures when this
+    /// section is present, else it integrates `[run] steps`).
+    pub rheometer: Option<super::rheometer::RheometerParams>,
 }
 
 /// Why a scene could not be used.

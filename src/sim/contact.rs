@@ -80,6 +80,10 @@ pub struct ContactForce {
     pub sliding: bool,
     /// The updated tangential history s.
     pub history: f64,
+    /// Normal relative velocity u_n = c·n.
+    pub normal_speed: f64,
+    /// Tangential relative velocity u_t = c·t (0 in the frictionless kernel).
+    pub tangential_speed: f64,
 }
 
 impl ContactForce {
@@ -118,6 +122,7 @@ pub fn evaluate<const FRICTION: bool>(
         force: n * normal,
         normal,
         overlap,
+        normal_speed: un,
         ..ContactForce::default()
     };
     if FRICTION {
@@ -134,6 +139,7 @@ pub fn evaluate<const FRICTION: bool>(
         out.tangential = if sliding { slip } else { trial };
         out.history = if sliding { rescaled } else { spring };
         out.sliding = sliding;
+        out.tangential_speed = ut;
         out.force += t * out.tangential;
     }
     Some(out)

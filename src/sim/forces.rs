@@ -97,6 +97,10 @@ pub struct Scratch {
     pub i_force: Vec<DVec2>,
     /// Per grain, the torque sum over its pairs (k, ·), for deferred grains.
     pub i_torque: Vec<f64>,
+    /// Per grain, the energy its pairs (k, ·) dissipated this step:
+    /// [normal dashpot, tangential (sticking), Coulomb sliding, spring
+    /// energy forgotten when a contact opens] (budget runs only).
+    pub dissipation: Vec<[f64; 4]>,
     /// Pre-step copy of the deferred disks' positions (other entries unused).
     pub shadow_pos: Vec<DVec2>,
     /// Pre-step copy of the deferred disks' velocities.
@@ -185,6 +189,7 @@ struct PassChunk<'a> {
     torque: &'a mut [f64],
     i_force: &'a mut [DVec2],
     i_torque: &'a mut [f64],
+    dissipation: &'a mut [[f64; 4]],
     pairs: &'a mut [Pair],
     out: &'a mut [PairForce],
 }
@@ -202,6 +207,12 @@ impl PassChunk<'_> {
         let (ta, tb) = self.torque.split_at_mut(g);
         let (ia, ib) = self.i_force.split_at_mut(g);
         let (ja, jb) = self.i_torque.split_at_mut(g);
+        // Empty when the energy budget is off.
+        let (da, db) = if self.dissipation.is_empty() {
+            (Default::default(), Default::default())
+        } else {
+            self.dissipation.split_at_mut(g)
+        };
         let (qa, qb) = self.pairs.split_at_mut(p);
         let (oa, ob) = self.out.split_at_mut(p);
         let a = Self {
@@ -214,6 +225,7 @@ impl PassChunk<'_> {
             torque: ta,
             i_force: ia,
             i_torque: ja,
+            dissipation: da,
             pairs: qa,
             out: oa,
         };
@@ -227,6 +239,7 @@ impl PassChunk<'_> {
             torque: tb,
             i_force: ib,
             i_torque: jb,
+            dissipation: db,
             pairs: qb,
             out: ob,
         };
@@ -254,20 +267,20 @@ impl std::ops::BitOr for StepFlags {
 }
 
 /// Runs the pass on chunks `c0..c1` (recursive halving with `rayon::join`).
-fn pass_chunks<const FRICTION: bool>(
+fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
     inp: &PassInputs,
     c0: usize,
     c1: usize,
     chunk: PassChunk,
 ) -> StepFlags {
     if c1 - c0 == 1 {
-        return pass_one::<FRICTION>(inp, chunk);
+        return pass_one::<FRICTION, BUDGET>(inp, chunk);
     }
     let cm = (c0 + c1) / 2;
     let (a, b) = chunk.split(inp.bounds[cm], inp.pair_start);
     let (x, y) = rayon::join(
-        || pass_chunks::<FRICTION>(inp, c0, cm, a),
-        || pass_chunks::<FRICTION>(inp, cm, c1, b),
+        || pass_chunks::<FRICTION, BUDGET>(inp, c0, cm, a),
+        || pass_chunks::<FRICTION, BUDGET>(inp, cm, c1, b),
     );
     x | y
 }
@@ -275,7 +288,7 @@ fn pass_chunks<const FRICTION: bool>(
 /// One chunk: a single loop over its pairs, then the integration of its
 /// non-deferred grains.
 #[inline(never)]
-fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
+fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
     let PassChunk {
         first,
         pos,
@@ -286,6 +299,7 @@ fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
         torque,
         i_force,
         i_torque,
+        dissipation,
         pairs,
         out,
     } = c;
@@ -298,6 +312,8 @@ fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
     let mut current = usize::MAX;
     let mut acc_f = DVec2::ZERO;
     let mut acc_t = 0.0;
+    let mut acc_e = [0.0; 4];
+    let law = inp.law;
     for (p, o) in pairs.iter_mut().zip(out.iter_mut()) {
         let (i, j) = (p.i as usize, p.j as usize);
         if i != current {
@@ -310,10 +326,14 @@ fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
                     force[k] += acc_f;
                     torque[k] += acc_t;
                 }
+                if BUDGET {
+                    dissipation[k] = acc_e;
+                }
             }
             current = i;
             acc_f = DVec2::ZERO;
             acc_t = 0.0;
+            acc_e = [0.0; 4];
         }
         let li = i - first;
         let (pj, vj, wj) = if j < end {
@@ -333,6 +353,21 @@ fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
         match evaluate::<FRICTION>(inp.law, &s, p.history) {
             Some(r) => {
                 too_deep |= r.overlap > half_limit * (s.di + s.dj);
+                if BUDGET {
+                    // Normal dashpot: ξ_n u_n² Δt. Tangential: the work of the
+                    // tangential force on the relative motion minus the change
+                    // of the spring energy, −f_t u_t Δt − Δ(k_t s²/2), booked as
+                    // damping while the contact sticks and as Coulomb sliding
+                    // while it slides (where the dashpot alone would
+                    // overstate the loss).
+                    acc_e[0] += law.xi_n * r.normal_speed * r.normal_speed * law.dt;
+                    if FRICTION {
+                        let spring_change =
+                            0.5 * law.kt * (r.history * r.history - p.history * p.history);
+                        let loss = -r.tangential * r.tangential_speed * law.dt - spring_change;
+                        acc_e[if r.sliding { 2 } else { 1 }] += loss;
+                    }
+                }
                 acc_f += r.force;
                 if FRICTION {
                     p.history = r.history;
@@ -352,6 +387,10 @@ fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
             }
             None => {
                 if FRICTION {
+                    if BUDGET {
+                        // The spring is forgotten with its energy.
+                        acc_e[3] += 0.5 * law.kt * p.history * p.history;
+                    }
                     p.history = 0.0;
                 }
                 if deferred[j] {
@@ -368,6 +407,9 @@ fn pass_one<const FRICTION: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
         } else {
             force[k] += acc_f;
             torque[k] += acc_t;
+        }
+        if BUDGET {
+            dissipation[k] = acc_e;
         }
     }
 
@@ -424,7 +466,7 @@ fn gather_deferred<const FRICTION: bool>(
 /// (1 = serial). Fills `force` and `torque` of every disk, wall disks
 /// included.
 #[allow(clippy::too_many_arguments)]
-pub fn forces_and_integrate<const FRICTION: bool>(
+pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     law: &ContactLaw,
     g: &mut Grains,
     nl: &mut NeighborList,
@@ -444,6 +486,11 @@ pub fn forces_and_integrate<const FRICTION: bool>(
     scratch.pair_force.resize(np, PairForce::default());
     scratch.i_force.resize(n, DVec2::ZERO);
     scratch.i_torque.resize(n, 0.0);
+    if BUDGET {
+        // Grains without pairs (k, ·) dissipate nothing through them.
+        scratch.dissipation.clear();
+        scratch.dissipation.resize(n, [0.0; 4]);
+    }
     scratch.shadow_pos.resize(n, DVec2::ZERO);
     scratch.shadow_vel.resize(n, DVec2::ZERO);
     scratch.shadow_omega.resize(n, 0.0);
@@ -488,10 +535,15 @@ pub fn forces_and_integrate<const FRICTION: bool>(
             torque: &mut g.torque[..ng],
             i_force: &mut scratch.i_force[..ng],
             i_torque: &mut scratch.i_torque[..ng],
+            dissipation: if BUDGET {
+                &mut scratch.dissipation[..ng]
+            } else {
+                &mut []
+            },
             pairs: &mut nl.pairs,
             out: &mut scratch.pair_force,
         };
-        flags = pass_chunks::<FRICTION>(&inp, 0, chunks, chunk);
+        flags = pass_chunks::<FRICTION, BUDGET>(&inp, 0, chunks, chunk);
     }
 
     // Deferred grains, then the wall disks (moved by the walls, not here).

@@ -16,4 +16,4 @@ pub use error::{ParamError, SimError};
 pub use grains::{GrainSpec, Grains};
 pub use params::{Material, Numerics, SimParams, WallParams};
 pub use walls::{ShearDrive, WallControl, Walls};
-pub use world::{BoxSpec, World};
+pub use world::{BoxSpec, EnergyBudget, World};

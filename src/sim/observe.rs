@@ -169,3 +169,152 @@ pub fn contact_totals(world: &World) -> (Vec<DVec2>, Vec<f64>) {
     }
     (force, torque)
 }
+
+/// Which contacts the stress sums over.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StressContacts {
+    /// Grain–grain contacts only (the spec's choice).
+    #[default]
+    GrainGrain,
+    /// Grain–grain and grain–wall contacts.
+    WithWalls,
+}
+
+/// The contact stress tensor and the coupled (antisymmetric) stress.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Stress {
+    /// σ_xx.
+    pub xx: f64,
+    /// σ_yy.
+    pub yy: f64,
+    /// σ_xy = σ_yx (the shear stress).
+    pub xy: f64,
+    /// R = (1/A) Σ (x_ij f_y − y_ij f_x).
+    pub coupled: f64,
+}
+
+impl Stress {
+    /// P_int = −(σ_xx + σ_yy)/2 (compression positive).
+    pub fn pressure(&self) -> f64 {
+        -0.5 * (self.xx + self.yy)
+    }
+}
+
+/// σ_αβ = −(1/(2 L_x L_y)) Σ (x_α f_β + x_β f_α) over the chosen contacts,
+/// with x = r_i − r_j and f the force on i (compression negative), and the
+/// coupled stress R, at the current state.
+pub fn stress(world: &World, which: StressContacts) -> Stress {
+    let ng = world.n_grains();
+    let area = world.lx * world.height();
+    let mut s = Stress::default();
+    for c in contacts(world) {
+        if c.j >= ng && which == StressContacts::GrainGrain {
+            continue;
+        }
+        let (x, f) = (c.rij, c.force.force);
+        s.xx += x.x * f.x;
+        s.yy += x.y * f.y;
+        s.xy += 0.5 * (x.x * f.y + x.y * f.x);
+        s.coupled += x.x * f.y - x.y * f.x;
+    }
+    Stress {
+        xx: -s.xx / area,
+        yy: -s.yy / area,
+        xy: -s.xy / area,
+        coupled: s.coupled / area,
+    }
+}
+
+/// Counts of the contact network at the current state.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Network {
+    /// Touching pairs (grain–grain and grain–wall).
+    pub contacts: usize,
+    /// Of which sliding (|f_t| = μ|f_n|).
+    pub sliding: usize,
+    /// Mean contacts per grain (see [`mean_coordination`]).
+    pub coordination: f64,
+    /// Grains left after removing rattlers: repeatedly drop grains with
+    /// fewer than 2 contacts (3 when frictionless) among the remaining grains
+    /// and the walls.
+    pub non_rattlers: usize,
+    /// Mean contacts per non-rattler grain.
+    pub coordination_non_rattlers: f64,
+}
+
+/// The contact network's counts, rattlers removed as in [`Network`].
+pub fn network(world: &World) -> Network {
+    let ng = world.n_grains();
+    let mut count = vec![0u32; ng];
+    let mut links: Vec<(usize, usize)> = Vec::new();
+    let mut sliding = 0;
+    let mut contacts_n = 0;
+    for c in contacts(world) {
+        contacts_n += 1;
+        sliding += usize::from(c.force.sliding);
+        if c.i < ng {
+            count[c.i] += 1;
+        }
+        if c.j < ng {
+            count[c.j] += 1;
+            links.push((c.i, c.j));
+        }
+    }
+    let ends: u32 = count.iter().sum();
+    let min = if world.params.material.is_frictionless() {
+        3
+    } else {
+        2
+    };
+    // Adjacency of grain–grain links, then peel grains below `min`.
+    let mut start = vec![0usize; ng + 1];
+    for &(a, b) in &links {
+        start[a + 1] += 1;
+        start[b + 1] += 1;
+    }
+    for k in 0..ng {
+        start[k + 1] += start[k];
+    }
+    let mut fill = start.clone();
+    let mut adjacent = vec![0usize; start[ng]];
+    for &(a, b) in &links {
+        adjacent[fill[a]] = b;
+        fill[a] += 1;
+        adjacent[fill[b]] = a;
+        fill[b] += 1;
+    }
+    let mut alive: Vec<bool> = (0..ng).map(|i| world.grains.is_mobile(i)).collect();
+    let mut queue: Vec<usize> = (0..ng).filter(|&i| alive[i] && count[i] < min).collect();
+    while let Some(i) = queue.pop() {
+        if !alive[i] {
+            continue;
+        }
+        alive[i] = false;
+        for &k in &adjacent[start[i]..start[i + 1]] {
+            if alive[k] {
+                count[k] -= 1;
+                if count[k] < min {
+                    queue.push(k);
+                }
+            }
+        }
+    }
+    let non_rattlers = alive.iter().filter(|&&a| a).count();
+    let nr_ends: u32 = (0..ng).filter(|&i| alive[i]).map(|i| count[i]).sum();
+    Network {
+        contacts: contacts_n,
+        sliding,
+        coordination: if ng > 0 {
+            f64::from(ends) / ng as f64
+        } else {
+            0.0
+        },
+        non_rattlers,
+        coordination_non_rattlers: if non_rattlers > 0 {
+            f64::from(nr_ends) / non_rattlers as f64
+        } else {
+            0.0
+        },
+    }
+}

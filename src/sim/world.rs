@@ -43,6 +43,32 @@ pub enum BoxSpec {
     },
 }
 
+/// Running energy books of the grains (kinetic + elastic energy E): what
+/// the walls put in and what the contacts dissipated, summed step by step
+/// (only while `enabled`, which costs a few per cent per step).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EnergyBudget {
+    /// Accumulate from the next step on.
+    pub enabled: bool,
+    /// Σ −F_wall·v_wall Δt over the wall disks: work done on the grains.
+    pub wall_work: f64,
+    /// Σ ξ_n u_n² Δt.
+    pub normal_damping: f64,
+    /// Tangential loss of sticking contacts, Σ (−f_t u_t Δt − Δ(k_t s²/2)).
+    pub tangential_damping: f64,
+    /// The same for sliding contacts: energy lost to Coulomb sliding.
+    pub sliding: f64,
+    /// Tangential spring energy forgotten when contacts open.
+    pub opened_contacts: f64,
+}
+
+impl EnergyBudget {
+    /// Total dissipated energy.
+    pub fn dissipated(&self) -> f64 {
+        self.normal_damping + self.tangential_damping + self.sliding + self.opened_contacts
+    }
+}
+
 /// The simulated system.
 #[derive(Clone, Debug)]
 pub struct World {
@@ -64,6 +90,8 @@ pub struct World {
     /// knob only: the results are the same bits either way). Default
     /// [`PARALLEL_MIN_PAIRS`].
     pub parallel_min_pairs: usize,
+    /// Energy books (see [`EnergyBudget`]).
+    pub budget: EnergyBudget,
     scratch: Scratch,
 }
 
@@ -76,6 +104,7 @@ impl PartialEq for World {
             && self.walls == o.walls
             && self.neighbors == o.neighbors
             && self.step == o.step
+            && self.budget == o.budget
     }
 }
 
@@ -185,6 +214,7 @@ impl World {
             neighbors: NeighborList::default(),
             step: 0,
             parallel_min_pairs: PARALLEL_MIN_PAIRS,
+            budget: EnergyBudget::default(),
             scratch: Scratch::default(),
         };
         world.apply_drive();
@@ -285,6 +315,7 @@ impl World {
             neighbors,
             step,
             parallel_min_pairs: PARALLEL_MIN_PAIRS,
+            budget: EnergyBudget::default(),
             scratch: Scratch {
                 pair_force: Vec::with_capacity(np + np / 4 + 16),
                 ..Scratch::default()
@@ -454,10 +485,11 @@ impl World {
         } else {
             1
         };
-        if self.params.material.is_frictionless() {
-            self.advance::<false>(chunks)
-        } else {
-            self.advance::<true>(chunks)
+        match (self.params.material.is_frictionless(), self.budget.enabled) {
+            (true, false) => self.advance::<false, false>(chunks),
+            (false, false) => self.advance::<true, false>(chunks),
+            (true, true) => self.advance::<false, true>(chunks),
+            (false, true) => self.advance::<true, true>(chunks),
         }
     }
 
@@ -469,14 +501,17 @@ impl World {
         Ok(())
     }
 
-    fn advance<const FRICTION: bool>(&mut self, chunks: usize) -> Result<(), SimError> {
+    fn advance<const FRICTION: bool, const BUDGET: bool>(
+        &mut self,
+        chunks: usize,
+    ) -> Result<(), SimError> {
         let law = self.law();
         let dt = self.params.numerics.dt;
         let half_skin = 0.5 * self.params.numerics.skin;
         let half_skin2 = half_skin * half_skin;
 
         // Contact forces, then grain integration.
-        let flags = forces_and_integrate::<FRICTION>(
+        let flags = forces_and_integrate::<FRICTION, BUDGET>(
             &law,
             &mut self.grains,
             &mut self.neighbors,
@@ -487,8 +522,23 @@ impl World {
             self.params.numerics.max_overlap_fraction,
         );
 
-        // Wall forces and pressure control.
         let ng = self.grains.n_grains;
+        if BUDGET {
+            let b = &mut self.budget;
+            // Grain order, whatever the chunking: the same bits for any thread count.
+            for d in &self.scratch.dissipation[..ng] {
+                b.normal_damping += d[0];
+                b.tangential_damping += d[1];
+                b.sliding += d[2];
+                b.opened_contacts += d[3];
+            }
+            let g = &self.grains;
+            for k in ng..g.len() {
+                b.wall_work -= g.force[k].dot(g.vel[k]) * dt;
+            }
+        }
+
+        // Wall forces and pressure control.
         if let Some(w) = &mut self.walls {
             w.integrate(&self.grains.force[ng..], self.lx, dt);
         }

@@ -1,0 +1,495 @@
+//! The oscillatory-shear measurement: drive γ(t) = γ0 sin(Ωt) from phase 0,
+//! discard `warmup_cycles`, measure `cycles`. The state is sampled at the
+//! phases Ωt = 2πk/M exactly: when a sample falls between two steps, both
+//! are observed and every observable is interpolated linearly, so the result
+//! does not depend on how Δt divides the period. Observables are computed
+//! only at those steps; the fabric only at its phases of measured cycles; the
+//! energy books (which need every step) only over the measured cycles.
+
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use super::fabric::{Fabric, FabricHistogram};
+use super::moduli::{CycleModuli, cycle_moduli, mean_and_spread};
+use super::shear::start_shear;
+use crate::sim::error::{ParamError, SimError};
+use crate::sim::observe::{self, StressContacts};
+use crate::sim::params::{in_range, positive};
+use crate::sim::world::{EnergyBudget, World};
+
+/// Settings of a measurement; defaults follow the spec.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RheometerParams {
+    /// γ0 = 2A/L_0.
+    pub strain_amplitude: f64,
+    /// f = Ω/2π (Ω̂/2π, default 1e-4).
+    pub frequency: f64,
+    /// N_ini, cycles discarded (10).
+    pub warmup_cycles: u32,
+    /// N_T, cycles measured (10).
+    pub cycles: u32,
+    /// M, samples per cycle, a multiple of 4 (200).
+    pub samples_per_cycle: u32,
+    /// Fabric phases as fractions of a cycle; each must fall on a sample
+    /// (default 0, 1/4, 1/2, 3/4).
+    pub fabric_phases: Vec<f64>,
+    /// θ bins over [0, 2π) (36).
+    pub fabric_bins: usize,
+    /// Contacts of the stress and fabric (grain–grain by default).
+    pub stress_contacts: StressContacts,
+    /// Keep the energy books over the measured cycles (true).
+    pub energy_budget: bool,
+}
+
+impl Default for RheometerParams {
+    fn default() -> Self {
+        Self {
+            strain_amplitude: 1e-3,
+            frequency: 1e-4,
+            warmup_cycles: 10,
+            cycles: 10,
+            samples_per_cycle: 200,
+            fabric_phases: vec![0.0, 0.25, 0.5, 0.75],
+            fabric_bins: 36,
+            stress_contacts: StressContacts::GrainGrain,
+            energy_budget: true,
+        }
+    }
+}
+
+impl RheometerParams {
+    /// Checks every field against its allowed range.
+    pub fn validate(&self, dt: f64) -> Result<(), ParamError> {
+        in_range("amplitude", self.strain_amplitude, 1e-9, 100.0)?;
+        in_range("frequency", self.frequency, 1e-9, 1.0)?;
+        positive("frequency", self.frequency)?;
+        if self.cycles == 0 {
+            return Err(ParamError::new("cycles", "must be >= 1"));
+        }
+        if self.warmup_cycles > 100_000 || self.cycles > 100_000 {
+            return Err(ParamError::new(
+                "cycles",
+                "warm-up and measured cycles must each be <= 100000",
+            ));
+        }
+        let m = self.samples_per_cycle;
+        if m < 4 || !m.is_multiple_of(4) || m > 100_000 {
+            return Err(ParamError::new(
+                "samples_per_cycle",
+                format!("must be a multiple of 4 in [4, 100000] (got {m})"),
+            ));
+        }
+        let steps_per_cycle = 1.0 / (self.frequency * dt);
+        if steps_per_cycle < f64::from(m) {
+            return Err(ParamError::new(
+                "samples_per_cycle",
+                format!(
+                    "must not exceed the steps per cycle, 1/(f Δt) = {steps_per_cycle:.1} (got {m})"
+                ),
+            ));
+        }
+        for &p in &self.fabric_phases {
+            let k = p * f64::from(m);
+            if !(0.0..1.0).contains(&p) || (k - k.round()).abs() > 1e-9 {
+                return Err(ParamError::new(
+                    "fabric_phases",
+                    format!("each phase must be in [0, 1) and a multiple of 1/{m} (got {p})"),
+                ));
+            }
+        }
+        if !(4..=3600).contains(&self.fabric_bins) {
+            return Err(ParamError::new(
+                "fabric_bins",
+                format!("must be in [4, 3600] (got {})", self.fabric_bins),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Total cycles driven.
+    pub fn total_cycles(&self) -> u32 {
+        self.warmup_cycles + self.cycles
+    }
+}
+
+/// One sample of the time series (linearly interpolated to its phase).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Sample {
+    /// t since the start of the shear.
+    pub time: f64,
+    /// Ωt.
+    pub phase: f64,
+    /// Cycle index (0-based, warm-up included).
+    pub cycle: u32,
+    /// γ = γ0 sin(Ωt).
+    pub strain: f64,
+    /// σ_xy.
+    pub stress_xy: f64,
+    /// σ_xx.
+    pub stress_xx: f64,
+    /// σ_yy.
+    pub stress_yy: f64,
+    /// Coupled stress R.
+    pub coupled_stress: f64,
+    /// Wall separation L_y.
+    pub height: f64,
+    /// φ.
+    pub packing_fraction: f64,
+    /// Mean contacts per grain.
+    pub coordination: f64,
+    /// Non-rattler grains.
+    pub non_rattlers: f64,
+    /// Fraction of sliding contacts.
+    pub sliding_fraction: f64,
+    /// Kinetic energy.
+    pub kinetic_energy: f64,
+    /// Elastic energy.
+    pub elastic_energy: f64,
+    /// Pressure on the bottom wall.
+    pub wall_pressure_bottom: f64,
+    /// Pressure on the top wall.
+    pub wall_pressure_top: f64,
+}
+
+impl Sample {
+    fn observe(world: &World, which: StressContacts) -> Self {
+        let s = observe::stress(world, which);
+        let net = observe::network(world);
+        let [pb, pt] = observe::wall_pressures(world);
+        Self {
+            stress_xy: s.xy,
+            stress_xx: s.xx,
+            stress_yy: s.yy,
+            coupled_stress: s.coupled,
+            height: world.height(),
+            packing_fraction: observe::packing_fraction(world),
+            coordination: net.coordination,
+            non_rattlers: net.non_rattlers as f64,
+            sliding_fraction: if net.contacts > 0 {
+                net.sliding as f64 / net.contacts as f64
+            } else {
+                0.0
+            },
+            kinetic_energy: observe::kinetic_energy(world),
+            elastic_energy: observe::elastic_energy(world),
+            wall_pressure_bottom: pb,
+            wall_pressure_top: pt,
+            ..Self::default()
+        }
+    }
+
+    fn lerp(a: &Self, b: &Self, w: f64) -> Self {
+        let l = |x: f64, y: f64| x + w * (y - x);
+        Self {
+            time: l(a.time, b.time),
+            phase: l(a.phase, b.phase),
+            cycle: a.cycle,
+            strain: l(a.strain, b.strain),
+            stress_xy: l(a.stress_xy, b.stress_xy),
+            stress_xx: l(a.stress_xx, b.stress_xx),
+            stress_yy: l(a.stress_yy, b.stress_yy),
+            coupled_stress: l(a.coupled_stress, b.coupled_stress),
+            height: l(a.height, b.height),
+            packing_fraction: l(a.packing_fraction, b.packing_fraction),
+            coordination: l(a.coordination, b.coordination),
+            non_rattlers: l(a.non_rattlers, b.non_rattlers),
+            sliding_fraction: l(a.sliding_fraction, b.sliding_fraction),
+            kinetic_energy: l(a.kinetic_energy, b.kinetic_energy),
+            elastic_energy: l(a.elastic_energy, b.elastic_energy),
+            wall_pressure_bottom: l(a.wall_pressure_bottom, b.wall_pressure_bottom),
+            wall_pressure_top: l(a.wall_pressure_top, b.wall_pressure_top),
+        }
+    }
+}
+
+/// One completed cycle.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct CycleReport {
+    /// Cycle index (0-based, warm-up included).
+    pub cycle: u32,
+    /// A measured (not warm-up) cycle.
+    pub measured: bool,
+    /// Its moduli.
+    pub moduli: CycleModuli,
+    /// Mean φ over the cycle.
+    pub packing_fraction: f64,
+    /// Mean contacts per grain over the cycle.
+    pub coordination: f64,
+    /// Mean fraction of sliding contacts.
+    pub sliding_fraction: f64,
+    /// max |R| / P_int over the cycle.
+    pub coupled_stress_max_normalised: f64,
+}
+
+/// Energy books over the measured cycles.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct EnergyReport {
+    /// E = kinetic + elastic at the start of the measurement.
+    pub energy_start: f64,
+    /// E at the end.
+    pub energy_end: f64,
+    /// Work of the walls on the grains.
+    pub wall_work: f64,
+    /// Normal dashpot dissipation.
+    pub normal_damping: f64,
+    /// Tangential dashpot dissipation.
+    pub tangential_damping: f64,
+    /// Coulomb sliding dissipation.
+    pub sliding: f64,
+    /// Tangential spring energy forgotten when contacts opened.
+    pub opened_contacts: f64,
+    /// (ΔE − (W − D)) / max(|W|, D): how well the books close.
+    pub relative_imbalance: f64,
+}
+
+/// Everything the measurement produced (complete or interrupted).
+#[derive(Clone, Debug, Serialize)]
+pub struct RheometerReport {
+    /// The settings.
+    pub params: RheometerParams,
+    /// All samples, warm-up included.
+    pub samples: Vec<Sample>,
+    /// Every completed cycle.
+    pub cycles: Vec<CycleReport>,
+    /// Fabric per requested phase (fraction of a cycle), averaged over the
+    /// measured cycles reached.
+    pub fabric: Vec<(f64, Fabric)>,
+    /// Energy books, when kept and the measurement started.
+    pub energy: Option<EnergyReport>,
+    /// Steps driven.
+    pub steps: u64,
+    /// All requested cycles were completed.
+    pub complete: bool,
+}
+
+impl RheometerReport {
+    /// Measured cycles' moduli.
+    pub fn measured(&self) -> impl Iterator<Item = &CycleReport> {
+        self.cycles.iter().filter(|c| c.measured)
+    }
+
+    /// Mean and spread over the measured cycles of `f`.
+    pub fn stat(&self, f: impl Fn(&CycleReport) -> f64) -> (f64, f64) {
+        let v: Vec<f64> = self.measured().map(f).collect();
+        mean_and_spread(&v)
+    }
+}
+
+/// What the measurement tells its caller as it goes.
+#[derive(Clone, Copy, Debug)]
+pub enum RheometerEvent<'a> {
+    /// Progress: steps done of the total.
+    Progress {
+        /// Steps done.
+        steps: u64,
+        /// Steps in total.
+        total: u64,
+        /// Current cycle.
+        cycle: u32,
+    },
+    /// A sample was taken.
+    Sample(&'a Sample),
+    /// A cycle completed.
+    Cycle(&'a CycleReport),
+}
+
+/// Why a measurement ended early.
+#[derive(Debug, thiserror::Error)]
+pub enum MeasureError {
+    /// Bad settings, or a world without walls; nothing was run.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// The integration blew up; `report` holds what was measured before.
+    #[error("{error}")]
+    Sim {
+        /// What was measured before the failure.
+        report: Box<RheometerReport>,
+        /// The failure.
+        error: SimError,
+    },
+}
+
+/// Drives and measures `world` (a prepared packing between walls). Returns
+/// the report, complete, or interrupted by `stop` (then `complete` is
+/// false).
+pub fn measure(
+    world: &mut World,
+    params: &RheometerParams,
+    stop: &AtomicBool,
+    events: &mut dyn FnMut(RheometerEvent),
+) -> Result<RheometerReport, MeasureError> {
+    let dt = world.params.numerics.dt;
+    let mut report = RheometerReport {
+        params: params.clone(),
+        samples: Vec::new(),
+        cycles: Vec::new(),
+        fabric: Vec::new(),
+        energy: None,
+        steps: 0,
+        complete: false,
+    };
+    params.validate(dt)?;
+    start_shear(world, params.strain_amplitude, params.frequency)?;
+    let fail = |report: RheometerReport, error: SimError| MeasureError::Sim {
+        report: Box::new(report),
+        error,
+    };
+    let which = params.stress_contacts;
+    let m = params.samples_per_cycle as u64;
+    let total_samples = u64::from(params.total_cycles()) * m;
+    let steps_per_sample = 1.0 / (params.frequency * dt * m as f64);
+    let origin = world.step;
+    let total_steps = (total_samples as f64 * steps_per_sample).ceil() as u64;
+    let fabric_samples: Vec<(f64, u64)> = params
+        .fabric_phases
+        .iter()
+        .map(|&p| (p, (p * m as f64).round() as u64))
+        .collect();
+    let mut histograms: Vec<FabricHistogram> = fabric_samples
+        .iter()
+        .map(|_| FabricHistogram::new(params.fabric_bins))
+        .collect();
+    let warmup_samples = u64::from(params.warmup_cycles) * m;
+    let mut cached: Option<(u64, Sample)> = None;
+    let gamma0 = params.strain_amplitude;
+    let omega = std::f64::consts::TAU * params.frequency;
+
+    // Observe the world at relative step `n` (advancing to it).
+    let observe_at = |world: &mut World,
+                      n: u64,
+                      cached: &mut Option<(u64, Sample)>,
+                      report: &mut RheometerReport| {
+        if let Some((k, s)) = cached
+            && *k == n
+        {
+            return Ok(*s);
+        }
+        while world.step - origin < n {
+            world.step()?;
+        }
+        report.steps = world.step - origin;
+        let mut s = Sample::observe(world, which);
+        s.time = n as f64 * dt;
+        s.phase = omega * s.time;
+        s.strain = gamma0 * s.phase.sin();
+        *cached = Some((n, s));
+        Ok(s)
+    };
+
+    for g in 0..=total_samples {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        if g == warmup_samples && params.energy_budget {
+            // Books over the measured cycles only: start them at phase 0.
+            let start = (g as f64 * steps_per_sample).floor() as u64;
+            if let Err(e) = observe_at(world, start, &mut cached, &mut report) {
+                return Err(fail(report, e));
+            }
+            world.budget = EnergyBudget {
+                enabled: true,
+                ..EnergyBudget::default()
+            };
+            report.energy = Some(EnergyReport {
+                energy_start: observe::kinetic_energy(world) + observe::elastic_energy(world),
+                ..EnergyReport::default()
+            });
+            // The books start at this step; samples of this step stay valid.
+        }
+        let target = g as f64 * steps_per_sample;
+        let n = target.floor() as u64;
+        let w = target - n as f64;
+        let a = match observe_at(world, n, &mut cached, &mut report) {
+            Ok(s) => s,
+            Err(e) => return Err(fail(report, e)),
+        };
+        let mut sample = if w > 0.0 {
+            let b = match observe_at(world, n + 1, &mut cached, &mut report) {
+                Ok(s) => s,
+                Err(e) => return Err(fail(report, e)),
+            };
+            Sample::lerp(&a, &b, w)
+        } else {
+            a
+        };
+        // Exact phase and strain of the sample, not the interpolated ones.
+        let phase = std::f64::consts::TAU * g as f64 / m as f64;
+        sample.phase = phase;
+        sample.time = phase / omega;
+        sample.strain = gamma0 * phase.sin();
+        sample.cycle = (g / m) as u32;
+        if g < total_samples {
+            // Fabric at its phases of measured cycles (state at the nearest step).
+            let k = g % m;
+            if g >= warmup_samples {
+                for (h, &(_, ks)) in histograms.iter_mut().zip(&fabric_samples) {
+                    // The state within one step of the phase.
+                    if ks == k {
+                        h.add_world(world, which);
+                    }
+                }
+            }
+            report.samples.push(sample);
+            events(RheometerEvent::Sample(&sample));
+        }
+        // A cycle completes with its last sample.
+        if g > 0 && g % m == 0 {
+            let c = (g / m - 1) as u32;
+            let start = (c as usize) * m as usize;
+            let slice = &report.samples[start..start + m as usize];
+            let stress: Vec<f64> = slice.iter().map(|s| s.stress_xy).collect();
+            let mean = |f: &dyn Fn(&Sample) -> f64| slice.iter().map(f).sum::<f64>() / m as f64;
+            let cycle = CycleReport {
+                cycle: c,
+                measured: c >= params.warmup_cycles,
+                moduli: cycle_moduli(&stress, gamma0),
+                packing_fraction: mean(&|s| s.packing_fraction),
+                coordination: mean(&|s| s.coordination),
+                sliding_fraction: mean(&|s| s.sliding_fraction),
+                coupled_stress_max_normalised: slice
+                    .iter()
+                    .map(|s| {
+                        let p = -0.5 * (s.stress_xx + s.stress_yy);
+                        if p > 0.0 {
+                            s.coupled_stress.abs() / p
+                        } else {
+                            0.0
+                        }
+                    })
+                    .fold(0.0, f64::max),
+            };
+            report.cycles.push(cycle);
+            events(RheometerEvent::Cycle(&cycle));
+        }
+        events(RheometerEvent::Progress {
+            steps: world.step - origin,
+            total: total_steps,
+            cycle: (g / m) as u32,
+        });
+    }
+    report.complete = report.cycles.len() == params.total_cycles() as usize;
+    report.fabric = fabric_samples
+        .iter()
+        .zip(&histograms)
+        .filter(|(_, h)| h.snapshots > 0)
+        .map(|(&(p, _), h)| (p, h.fabric()))
+        .collect();
+    if let Some(e) = &mut report.energy {
+        let b = world.budget;
+        e.energy_end = observe::kinetic_energy(world) + observe::elastic_energy(world);
+        e.wall_work = b.wall_work;
+        e.normal_damping = b.normal_damping;
+        e.tangential_damping = b.tangential_damping;
+        e.sliding = b.sliding;
+        e.opened_contacts = b.opened_contacts;
+        let scale = b.wall_work.abs().max(b.dissipated());
+        e.relative_imbalance = if scale > 0.0 {
+            ((e.energy_end - e.energy_start) - (b.wall_work - b.dissipated())) / scale
+        } else {
+            0.0
+        };
+        world.budget.enabled = false;
+    }
+    Ok(report)
+}
