@@ -243,6 +243,9 @@ fn rheometer(
     threads: usize,
     stop: &AtomicBool,
 ) -> anyhow::Result<()> {
+    // Refuse bad settings before any preparation (again below with the
+    // packing's own Δt).
+    params.validate(scene.numerics.dt)?;
     let t_prep = Instant::now();
     let (mut world, prep_report, source) = measurement_world(scene, a)?;
     params.validate(world.params.numerics.dt)?;

@@ -1,0 +1,170 @@
+//! The rheometer's contracts: the stress of a hand-built configuration, the
+//! fabric normalisations, the linear elastic regime, saturation at large
+//! amplitude, phase-exact sampling, and the energy books.
+
+mod common;
+
+use glam::DVec2;
+use granrheo::protocol::fabric::FabricHistogram;
+use granrheo::protocol::rheometer::{RheometerParams, RheometerReport, measure};
+use granrheo::sim::observe::{self, StressContacts};
+use granrheo::sim::{BoxSpec, GrainSpec, Material, SimParams, World};
+use std::sync::atomic::AtomicBool;
+
+fn run(gamma0: f64, frequency: f64, dt: f64, warmup: u32, cycles: u32) -> RheometerReport {
+    let mut w = common::small_packing().world.clone();
+    w.params.numerics.dt = dt;
+    let params = RheometerParams {
+        strain_amplitude: gamma0,
+        frequency,
+        warmup_cycles: warmup,
+        cycles,
+        samples_per_cycle: 200,
+        ..RheometerParams::default()
+    };
+    measure(&mut w, &params, &AtomicBool::new(false), &mut |_| {}).expect("measurement")
+}
+
+#[test]
+fn stress_of_a_hand_built_pair_matches_the_hand_calculation() {
+    // Two unit disks along a 30° line, overlap 0.02, at rest, frictionless.
+    let mut params = SimParams::default();
+    params.material = Material {
+        friction_coeff: 0.0,
+        ..Material::default()
+    };
+    let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+    let r = 0.98;
+    let specs = [
+        GrainSpec::at_rest(DVec2::new(5.0, 5.0), 1.0),
+        GrainSpec::at_rest(DVec2::new(5.0 + r * c, 5.0 + r * s), 1.0),
+    ];
+    let w = World::new(params, BoxSpec::Periodic { lx: 10.0, ly: 8.0 }, &specs).unwrap();
+    let st = observe::stress(&w, StressContacts::GrainGrain);
+    // x = r_i − r_j = −r n̂ (i = 0), f on i = −k δ n̂: x_α f_β = r k δ n̂_α n̂_β.
+    let k_delta = 0.02;
+    let area = 80.0;
+    let expect = |a: f64, b: f64| -(r * k_delta * a * b) / area;
+    assert!(
+        (st.xx - expect(c, c)).abs() < 1e-15,
+        "σ_xx {} vs {}",
+        st.xx,
+        expect(c, c)
+    );
+    assert!((st.yy - expect(s, s)).abs() < 1e-15);
+    assert!((st.xy - expect(c, s)).abs() < 1e-15);
+    assert!(st.coupled.abs() < 1e-18, "central force: no coupled stress");
+    assert!((st.pressure() - r * k_delta / (2.0 * area)).abs() < 1e-15);
+}
+
+#[test]
+fn fabric_distributions_are_normalised() {
+    let w = &common::small_packing().world;
+    let mut h = FabricHistogram::new(36);
+    h.add_world(w, StressContacts::GrainGrain);
+    let f = h.fabric();
+    assert!(
+        (f.integral_density - 1.0).abs() < 1e-12,
+        "∫ρ = {}",
+        f.integral_density
+    );
+    assert!(
+        (f.integral_zeta_n - 1.0).abs() < 1e-12,
+        "∫ζ_N = {}",
+        f.integral_zeta_n
+    );
+    // Torque balance of the packing at rest: ∫ζ_T = ⟨F_T⟩/⟨F_N⟩ ≈ 0.
+    assert!(
+        f.integral_zeta_t.abs() < 1e-3,
+        "∫ζ_T = {}",
+        f.integral_zeta_t
+    );
+    assert!((f.a - 1.0 / std::f64::consts::TAU).abs() < 1e-12);
+    // π-periodic: bins θ and θ + π agree.
+    for k in 0..18 {
+        assert_eq!(h.count[k], h.count[k + 18]);
+    }
+}
+
+#[test]
+fn small_amplitudes_are_linear_elastic() {
+    // P̂ = 1e-3; γ0/P̂ = 0.05 and 0.1.
+    let a = run(5e-5, 1e-3, 0.05, 1, 2);
+    let b = run(1e-4, 1e-3, 0.05, 1, 2);
+    let (ga, sa) = a.stat(|c| c.moduli.storage);
+    let (gb, sb) = b.stat(|c| c.moduli.storage);
+    let (la, _) = a.stat(|c| c.moduli.loss);
+    let (fa, _) = a.stat(|c| c.moduli.storage_fourier);
+    assert!(ga > 0.0);
+    assert!(
+        (ga - gb).abs() < 0.03 * ga + 3.0 * (sa + sb),
+        "G′ {ga} vs {gb} (spreads {sa}, {sb})"
+    );
+    assert!(la.abs() < 0.1 * ga, "G″ = {la} should be ≪ G′ = {ga}");
+    assert!(
+        (fa - ga).abs() < 0.05 * ga,
+        "an ellipse: both definitions agree ({fa} vs {ga})"
+    );
+    let (i3, _) = a.stat(|c| c.moduli.i3_over_i1);
+    assert!(i3 < 0.05, "I3/I1 = {i3}");
+    assert!(a.complete && a.cycles.len() == 3 && a.measured().count() == 2);
+}
+
+#[test]
+fn large_amplitudes_saturate_the_stress_ratio() {
+    let ratio = |r: &RheometerReport| {
+        r.samples
+            .iter()
+            .filter(|s| s.cycle >= r.params.warmup_cycles)
+            .map(|s| s.stress_xy.abs() / (-0.5 * (s.stress_xx + s.stress_yy)))
+            .fold(0.0, f64::max)
+    };
+    let a = ratio(&run(0.05, 1e-3, 0.05, 1, 1));
+    let b = ratio(&run(0.1, 1e-3, 0.05, 1, 1));
+    assert!((0.1..1.0).contains(&a), "σ/P = {a}");
+    assert!(
+        (a - b).abs() < 0.2 * a,
+        "σ/P saturates: {a} at γ0 = 0.05, {b} at 0.1"
+    );
+    // And the loop is far from an ellipse.
+    let r = run(0.1, 1e-3, 0.05, 1, 1);
+    let (i3, _) = r.stat(|c| c.moduli.i3_over_i1);
+    assert!(i3 > 0.05, "I3/I1 = {i3}");
+}
+
+#[test]
+fn results_do_not_depend_on_how_dt_divides_the_period() {
+    // 20 000 steps per cycle against 20 040.08: samples land between steps.
+    let a = run(1e-4, 1e-3, 0.05, 1, 2);
+    let b = run(1e-4, 1e-3, 0.0499, 1, 2);
+    let (ga, sa) = a.stat(|c| c.moduli.storage);
+    let (gb, sb) = b.stat(|c| c.moduli.storage);
+    assert!(
+        (ga - gb).abs() < 0.02 * ga + 2.0 * (sa + sb),
+        "G′ {ga} vs {gb}"
+    );
+    // Every sample sits on its phase.
+    for (k, s) in b.samples.iter().enumerate() {
+        let phase = std::f64::consts::TAU * k as f64 / 200.0;
+        assert!((s.phase - phase).abs() < 1e-12 * phase.max(1.0));
+        assert!((s.strain - 1e-4 * phase.sin()).abs() < 1e-18);
+    }
+}
+
+#[test]
+fn the_energy_books_close_and_the_error_shrinks_with_dt() {
+    let imbalance = |dt: f64| {
+        run(0.02, 1e-3, dt, 1, 1)
+            .energy
+            .expect("books")
+            .relative_imbalance
+            .abs()
+    };
+    let coarse = imbalance(0.05);
+    let fine = imbalance(0.025);
+    assert!(coarse < 0.02, "imbalance {coarse} at Δt = 0.05");
+    assert!(
+        fine < 0.75 * coarse,
+        "imbalance {coarse} at Δt = 0.05, {fine} at 0.025"
+    );
+}
