@@ -24,6 +24,9 @@
 //! Everything is monomorphised on `FRICTION`, so μ = 0 runs carry no history,
 //! tangential force or torque code at all.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
 use glam::DVec2;
 
 use super::contact::{ContactLaw, PairState, evaluate};
@@ -50,16 +53,26 @@ pub struct Partition {
     pub deferred_grains: Vec<u32>,
     /// (rebuild count, chunks) this partition was made for.
     pub key: (u64, usize),
+    /// Share of the pairs each chunk gets (sums to 1); tuned from measured
+    /// chunk times so that the chunks finish together. Only the speed
+    /// depends on it: the results are the same bits for any partition.
+    pub weights: Vec<f64>,
 }
 
 impl Partition {
     /// Splits the grains into `chunks` runs of about equal pair counts.
     pub fn build(&mut self, nl: &NeighborList, n_grains: usize, n: usize, chunks: usize) {
         let np = nl.pairs.len();
+        if self.weights.len() != chunks {
+            self.weights.clear();
+            self.weights.resize(chunks, 1.0 / chunks as f64);
+        }
         self.bounds.clear();
         self.bounds.push(0);
+        let mut cumulative = 0.0;
         for c in 1..chunks {
-            let target = (np * c / chunks) as u32;
+            cumulative += self.weights[c - 1];
+            let target = (np as f64 * cumulative) as u32;
             let b = nl.pair_start[..=n_grains]
                 .partition_point(|&s| s < target)
                 .min(n_grains);
@@ -89,7 +102,7 @@ impl Partition {
 
 /// Buffers of the kernels, kept between steps so that the step loop does not
 /// allocate.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 pub struct Scratch {
     /// Per pair whose j is deferred.
     pub pair_force: Vec<PairForce>,
@@ -109,6 +122,64 @@ pub struct Scratch {
     pub shadow_omega: Vec<f64>,
     /// The current chunking.
     pub partition: Partition,
+    /// Per chunk, Σ over recent steps of the time from the start of the pass
+    /// to the chunk's end (nanoseconds), for load balancing.
+    pub chunk_end_nanos: Vec<AtomicU64>,
+    /// Steps since the last rebalance.
+    pub steps_since_balance: u32,
+}
+
+impl Clone for Scratch {
+    /// A clone starts its own timing afresh.
+    fn clone(&self) -> Self {
+        Self {
+            pair_force: self.pair_force.clone(),
+            i_force: self.i_force.clone(),
+            i_torque: self.i_torque.clone(),
+            dissipation: self.dissipation.clone(),
+            shadow_pos: self.shadow_pos.clone(),
+            shadow_vel: self.shadow_vel.clone(),
+            shadow_omega: self.shadow_omega.clone(),
+            partition: self.partition.clone(),
+            chunk_end_nanos: Vec::new(),
+            steps_since_balance: 0,
+        }
+    }
+}
+
+/// Steps between two load-balance adjustments of a parallel partition.
+const BALANCE_INTERVAL: u32 = 128;
+
+impl Scratch {
+    /// Moves pairs from chunks that finish late to chunks that finish early
+    /// (including the time a stolen task waits to start), then re-partitions.
+    fn rebalance(&mut self, nl: &NeighborList, n_grains: usize, n: usize) {
+        let chunks = self.partition.weights.len();
+        self.steps_since_balance = 0;
+        let ends = &self.chunk_end_nanos;
+        let valid = chunks >= 2
+            && ends.len() == chunks
+            && ends.iter().all(|t| t.load(Ordering::Relaxed) > 0);
+        if !valid {
+            ends.iter().for_each(|t| t.store(0, Ordering::Relaxed));
+            return;
+        }
+        let mean = ends
+            .iter()
+            .map(|t| t.load(Ordering::Relaxed) as f64)
+            .sum::<f64>()
+            / chunks as f64;
+        // Damped: half the correction each time, shares kept within [0.2, 5] / C.
+        let w = &mut self.partition.weights;
+        for (wc, t) in w.iter_mut().zip(ends) {
+            let e = t.swap(0, Ordering::Relaxed) as f64;
+            *wc *= (mean / e).sqrt();
+            *wc = wc.clamp(0.2 / chunks as f64, 5.0 / chunks as f64);
+        }
+        let total: f64 = w.iter().sum();
+        w.iter_mut().for_each(|x| *x /= total);
+        self.partition.build(nl, n_grains, n, chunks);
+    }
 }
 
 /// Reads the kinematics of pair `p` from the arrays.
@@ -176,6 +247,9 @@ struct PassInputs<'a> {
     half_skin2: f64,
     /// Overlaps beyond this fraction of d_ij flag a blow-up.
     max_overlap_fraction: f64,
+    /// Start of the pass and where each chunk books its end time.
+    started: Instant,
+    chunk_end_nanos: &'a [AtomicU64],
 }
 
 /// The per-chunk mutable slices of the pass.
@@ -274,7 +348,11 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
     chunk: PassChunk,
 ) -> StepFlags {
     if c1 - c0 == 1 {
-        return pass_one::<FRICTION, BUDGET>(inp, chunk);
+        let flags = pass_one::<FRICTION, BUDGET>(inp, chunk);
+        if let Some(t) = inp.chunk_end_nanos.get(c0) {
+            t.fetch_add(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        }
+        return flags;
     }
     let cm = (c0 + c1) / 2;
     let (a, b) = chunk.split(inp.bounds[cm], inp.pair_start);
@@ -481,7 +559,14 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     let chunks = chunks.clamp(1, ng.max(1));
     if scratch.partition.key != (nl.rebuilds, chunks) || scratch.partition.deferred.len() != n {
         scratch.partition.build(nl, ng, n, chunks);
+    } else if chunks > 1 && scratch.steps_since_balance >= BALANCE_INTERVAL {
+        scratch.rebalance(nl, ng, n);
     }
+    if scratch.chunk_end_nanos.len() != chunks {
+        scratch.chunk_end_nanos = (0..chunks).map(|_| AtomicU64::new(0)).collect();
+        scratch.steps_since_balance = 0;
+    }
+    scratch.steps_since_balance += 1;
     let np = nl.pairs.len();
     scratch.pair_force.resize(np, PairForce::default());
     scratch.i_force.resize(n, DVec2::ZERO);
@@ -521,6 +606,12 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             shadow_omega: &scratch.shadow_omega,
             pair_start: &nl.pair_start,
             bounds: &scratch.partition.bounds,
+            started: Instant::now(),
+            chunk_end_nanos: if chunks > 1 {
+                &scratch.chunk_end_nanos
+            } else {
+                &[]
+            },
             dt,
             half_skin2,
             max_overlap_fraction,
