@@ -1,10 +1,11 @@
-//! The command line: `prepare`, `run`, `bench`. Parsing and output only; the
+//! The command line: `prepare`, `run`, `sweep`, `bench`. Parsing and output only; the
 //! work is done by `protocol` and `sim`.
 
 mod bench;
 mod output;
 pub(crate) mod prepare;
 mod run;
+mod sweep;
 
 use clap::{Parser, Subcommand};
 
@@ -26,6 +27,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Performance benchmarks.
     Bench(bench::BenchArgs),
+    /// Run every point of a sweep plan (resumable), or merge sweep folders.
+    Sweep(sweep::SweepArgs),
 }
 
 /// Runs a parsed command line inside a rayon pool of the requested size.
@@ -34,6 +37,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Prepare(a)) => prepare::run(a),
         Some(Command::Run(a)) => run::run(a),
         Some(Command::Bench(a)) => bench::run(a),
+        Some(Command::Sweep(a)) => sweep::run(a),
         None => run::run(run::RunArgs::default()),
     }
 }

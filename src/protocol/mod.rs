@@ -11,3 +11,4 @@ pub mod rheometer;
 pub mod rng;
 pub mod scene;
 pub mod shear;
+pub mod sweep;

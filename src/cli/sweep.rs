@@ -1,0 +1,555 @@
+//! `granrheo sweep`: run every point of a plan, resumable and loss-free.
+//!
+//! Layout of a sweep folder:
+//! `plan.toml` (the plan as given), `fingerprint` (of the run settings),
+//! `packings/<P,μ,N,seed>.ckpt` (one prepared packing per combination, reused
+//! by every amplitude and frequency), `points/<key>/` (one folder per finished
+//! point: `point.json` plus the files of `granrheo run`; a point folder
+//! appears by an atomic rename only when complete), `results.csv` (one row per
+//! finished point, appended as points finish and rewritten in point order at
+//! the start and the end).
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+
+use crate::protocol::checkpoint;
+use crate::protocol::prepare::{PrepareParams, prepare};
+use crate::protocol::rheometer::{MeasureError, measure};
+use crate::protocol::sweep::{Plan, Point};
+use crate::sim::params::SimParams;
+use crate::sim::walls::WallControl;
+
+use super::output;
+
+/// Flags of `sweep`.
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct SweepArgs {
+    /// `merge` instead of running a plan.
+    #[command(subcommand)]
+    pub command: Option<SweepCommand>,
+    /// The plan (TOML).
+    #[arg(long)]
+    pub plan: Option<PathBuf>,
+    /// The sweep folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the points with their indices and exit.
+    #[arg(long)]
+    pub list: bool,
+    /// Run only point K (for job arrays of a cluster scheduler).
+    #[arg(long)]
+    pub point: Option<usize>,
+    /// Worker threads in all (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Subcommands of `sweep`.
+#[derive(Debug, Subcommand)]
+pub enum SweepCommand {
+    /// Merge the finished points of several sweep folders into one.
+    Merge {
+        /// The merged folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Sweep folders to merge (same run settings).
+        #[arg(required = true)]
+        sources: Vec<PathBuf>,
+    },
+}
+
+/// The columns of `results.csv` after the point's parameters: every scalar
+/// of `summary.json`.
+const RESULT_COLUMNS: [&str; 17] = [
+    "storage_modulus",
+    "storage_modulus_spread",
+    "loss_modulus",
+    "loss_modulus_spread",
+    "storage_modulus_fourier",
+    "storage_modulus_fourier_spread",
+    "loss_modulus_fourier",
+    "loss_modulus_fourier_spread",
+    "i3_over_i1",
+    "packing_fraction_mean",
+    "coordination_mean",
+    "sliding_fraction_mean",
+    "coupled_stress_max_normalised",
+    "energy_imbalance",
+    "steps",
+    "wall_seconds",
+    "grain_steps_per_second",
+];
+
+pub fn run(a: SweepArgs) -> anyhow::Result<()> {
+    if let Some(SweepCommand::Merge { out, sources }) = a.command {
+        return merge(&out, &sources);
+    }
+    let plan_path = a
+        .plan
+        .clone()
+        .context("invalid --plan: a plan file is required")?;
+    let text = std::fs::read_to_string(&plan_path)
+        .with_context(|| format!("reading {}", plan_path.display()))?;
+    let plan = Plan::parse(&text).with_context(|| format!("plan {}", plan_path.display()))?;
+    let points = plan.points();
+    if a.list {
+        println!("index\tkey\tpressure\tamplitude\tfriction\tfrequency\tgrains\tseed");
+        for (k, p) in points.iter().enumerate() {
+            println!(
+                "{k}\t{}\t{:e}\t{:e}\t{}\t{:e}\t{}\t{}",
+                p.key(),
+                p.pressure,
+                p.amplitude,
+                p.friction,
+                p.frequency,
+                p.grains,
+                p.seed
+            );
+        }
+        return Ok(());
+    }
+    let out = a
+        .out
+        .clone()
+        .context("invalid --out: a sweep folder is required")?;
+    let selected: Vec<usize> = match a.point {
+        Some(k) if k >= points.len() => {
+            anyhow::bail!(
+                "invalid --point: must be in [0, {}] (got {k})",
+                points.len() - 1
+            )
+        }
+        Some(k) => vec![k],
+        None => (0..points.len()).collect(),
+    };
+    prepare_folder(&out, &plan, &text)?;
+    rewrite_results(&out)?;
+    let todo: Vec<usize> = selected
+        .into_iter()
+        .filter(|&k| !is_finished(&out, &points[k]))
+        .collect();
+    let threads = if a.threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        a.threads
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).ok();
+    }
+    let bar = if a.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(todo.len() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} points  {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    if todo.is_empty() {
+        bar.finish_and_clear();
+        if !a.quiet {
+            println!(
+                "all {} selected points are finished in {}",
+                points.len(),
+                out.display()
+            );
+        }
+        return Ok(());
+    }
+
+    // One packing per (P, μ, N, seed), prepared once, in parallel.
+    let mut packings: Vec<Point> = Vec::new();
+    for &k in &todo {
+        if !packings
+            .iter()
+            .any(|p| p.packing_key() == points[k].packing_key())
+        {
+            packings.push(points[k]);
+        }
+    }
+    bar.set_message(format!("preparing {} packing(s)", packings.len()));
+    let dt = plan.run.dt;
+    super::with_threads(threads, || {
+        packings
+            .par_iter()
+            .try_for_each(|p| ensure_packing(&out, p, dt, &stop))
+            .map(|_| ())
+    })??;
+
+    // Points in parallel across cores when there are enough, else inside.
+    let workers = threads.min(todo.len()).max(1);
+    let inner = (threads / workers).max(1);
+    let done = AtomicUsize::new(0);
+    let results_lock = Mutex::new(());
+    let failures = Mutex::new(Vec::new());
+    let outer = rayon::ThreadPoolBuilder::new()
+        .num_threads(workers)
+        .thread_name(|k| format!("granrheo-sweep-{k}"))
+        .build()?;
+    outer.install(|| {
+        todo.par_iter().for_each(|&k| {
+            if stop.load(Ordering::Relaxed) {
+                return;
+            }
+            let p = points[k];
+            let t0 = Instant::now();
+            let pool = match rayon::ThreadPoolBuilder::new().num_threads(inner).build() {
+                Ok(pool) => pool,
+                Err(e) => {
+                    failures
+                        .lock()
+                        .map(|mut f| f.push(format!("point {k}: {e}")))
+                        .ok();
+                    return;
+                }
+            };
+            match pool.install(|| run_point(&out, k, &p, &plan, inner, &stop)) {
+                Ok(Some(summary)) => {
+                    if let Ok(_guard) = results_lock.lock() {
+                        append_result(&out, k, &p, &summary).ok();
+                    }
+                    let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+                    bar.set_position(n as u64);
+                    bar.println(format!(
+                        "point {k} {}: G' = {:.4e}  G'' = {:.4e}  ({:.1} s)",
+                        p.key(),
+                        summary["storage_modulus"].as_f64().unwrap_or(f64::NAN),
+                        summary["loss_modulus"].as_f64().unwrap_or(f64::NAN),
+                        t0.elapsed().as_secs_f64()
+                    ));
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    failures
+                        .lock()
+                        .map(|mut f| f.push(format!("point {k} {}: {e:#}", p.key())))
+                        .ok();
+                }
+            }
+        });
+    });
+    bar.finish_and_clear();
+    rewrite_results(&out)?;
+    let failures = failures.into_inner().unwrap_or_default();
+    let finished = done.load(Ordering::Relaxed);
+    if !a.quiet {
+        println!(
+            "{finished} point(s) finished now; results in {}",
+            out.join("results.csv").display()
+        );
+    }
+    if let Some(first) = failures.first() {
+        anyhow::bail!(
+            "{} point(s) failed (the others are kept); first: {first}",
+            failures.len()
+        );
+    }
+    anyhow::ensure!(
+        !stop.load(Ordering::Relaxed),
+        "interrupted: finished points are kept; rerun the same command to resume"
+    );
+    Ok(())
+}
+
+/// Creates the folder or checks that it belongs to a compatible plan.
+fn prepare_folder(out: &Path, plan: &Plan, text: &str) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out.join("points"))
+        .with_context(|| format!("creating {}", out.display()))?;
+    std::fs::create_dir_all(out.join("packings"))?;
+    let fp_path = out.join("fingerprint");
+    let fingerprint = plan.fingerprint();
+    match std::fs::read_to_string(&fp_path) {
+        Ok(old) if old.trim() != fingerprint => anyhow::bail!(
+            "invalid --out: {} holds results of other run settings (fingerprint {} here, {} in the plan): \
+             use another folder, or the plan's original [run] section",
+            out.display(),
+            old.trim(),
+            fingerprint
+        ),
+        Ok(_) => {}
+        Err(_) => std::fs::write(&fp_path, format!("{fingerprint}\n"))?,
+    }
+    std::fs::write(out.join("plan.toml"), text)?;
+    Ok(())
+}
+
+fn point_dir(out: &Path, p: &Point) -> PathBuf {
+    out.join("points").join(p.key())
+}
+
+fn is_finished(out: &Path, p: &Point) -> bool {
+    read_summary(&point_dir(out, p)).is_some_and(|s| s["complete"] == true)
+}
+
+fn read_summary(dir: &Path) -> Option<serde_json::Value> {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()
+}
+
+/// Prepares the point's packing unless the folder already has it.
+fn ensure_packing(out: &Path, p: &Point, dt: f64, stop: &AtomicBool) -> anyhow::Result<()> {
+    let path = out
+        .join("packings")
+        .join(format!("{}.ckpt", p.packing_key()));
+    if checkpoint::load(&path).is_ok() || stop.load(Ordering::Relaxed) {
+        return Ok(());
+    }
+    let prep = PrepareParams {
+        grains: p.grains,
+        seed: p.seed,
+        pressure: p.pressure,
+        ..PrepareParams::default()
+    };
+    let mut sim = SimParams::default();
+    sim.material.friction_coeff = p.friction;
+    sim.numerics.dt = dt;
+    let prepared = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()?
+        .install(|| prepare(&prep, &sim, &mut |_| {}))
+        .with_context(|| format!("preparing {}", p.packing_key()))?;
+    let meta =
+        serde_json::to_string(&serde_json::json!({ "prepare": prepared.report, "sim": sim }))?;
+    // A job array may prepare the same packing twice: each writes its own
+    // temporary file, the rename is atomic and both results are identical.
+    let tmp = path.with_extension(format!("ckpt.{}.partial", std::process::id()));
+    std::fs::write(
+        &tmp,
+        checkpoint::encode(&prepared.world, Some(&prepared.rng), &meta),
+    )?;
+    std::fs::rename(&tmp, &path)?;
+    Ok(())
+}
+
+/// Runs one point; `None` when interrupted (nothing is kept of it).
+fn run_point(
+    out: &Path,
+    index: usize,
+    p: &Point,
+    plan: &Plan,
+    threads: usize,
+    stop: &AtomicBool,
+) -> anyhow::Result<Option<serde_json::Value>> {
+    let pack = out
+        .join("packings")
+        .join(format!("{}.ckpt", p.packing_key()));
+    let c = checkpoint::load(&pack).with_context(|| format!("reading {}", pack.display()))?;
+    let mut world = c.world;
+    world.set_friction_coeff(p.friction)?;
+    world.set_wall_control(WallControl::Pressure(p.pressure))?;
+    let prep_report = serde_json::from_str::<serde_json::Value>(&c.metadata)
+        .ok()
+        .and_then(|v| v.get("prepare").cloned())
+        .and_then(|v| serde_json::from_value(v).ok());
+    let params = p.rheometer(&plan.run);
+    let t0 = Instant::now();
+    let report = match measure(&mut world, &params, stop, &mut |_| {}) {
+        Ok(r) => r,
+        Err(MeasureError::Param(e)) => return Err(e.into()),
+        Err(MeasureError::Sim { error, .. }) => return Err(error.into()),
+    };
+    if !report.complete {
+        return Ok(None);
+    }
+    let info = output::RunInfo {
+        scene: format!("sweep point {index}"),
+        source: format!("packing {}", pack.display()),
+        threads,
+        wall_seconds: t0.elapsed().as_secs_f64(),
+        grains: world.n_grains(),
+        failure: None,
+    };
+    let final_dir = point_dir(out, p);
+    let tmp = out
+        .join("points")
+        .join(format!(".{}.{}.partial", p.key(), std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp)?;
+    }
+    output::write_all(&tmp, &world, &report, prep_report.as_ref(), &info)?;
+    std::fs::write(
+        tmp.join("point.json"),
+        serde_json::to_string_pretty(
+            &serde_json::json!({ "index": index, "key": p.key(), "point": p }),
+        )?,
+    )?;
+    if final_dir.exists() {
+        std::fs::remove_dir_all(&final_dir)?;
+    }
+    std::fs::rename(&tmp, &final_dir)
+        .with_context(|| format!("finishing {}", final_dir.display()))?;
+    read_summary(&final_dir)
+        .map(Some)
+        .context("reading back the point's summary")
+}
+
+fn header() -> String {
+    let mut h = String::from("index,key,pressure,amplitude,friction,frequency,grains,seed");
+    for c in RESULT_COLUMNS {
+        h.push(',');
+        h.push_str(c);
+    }
+    h.push('\n');
+    h
+}
+
+fn row(index: usize, p: &Point, summary: &serde_json::Value) -> String {
+    let mut r = format!(
+        "{index},{},{:e},{:e},{},{:e},{},{}",
+        p.key(),
+        p.pressure,
+        p.amplitude,
+        p.friction,
+        p.frequency,
+        p.grains,
+        p.seed
+    );
+    for c in RESULT_COLUMNS {
+        r.push(',');
+        if let Some(v) = summary[c].as_f64() {
+            r.push_str(&v.to_string());
+        }
+    }
+    r.push('\n');
+    r
+}
+
+fn append_result(
+    out: &Path,
+    index: usize,
+    p: &Point,
+    summary: &serde_json::Value,
+) -> anyhow::Result<()> {
+    use std::io::Write;
+    let path = out.join("results.csv");
+    let fresh = !path.exists();
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)?;
+    if fresh {
+        f.write_all(header().as_bytes())?;
+    }
+    f.write_all(row(index, p, summary).as_bytes())?;
+    f.sync_data()?;
+    Ok(())
+}
+
+/// Every finished point of `out`, ordered by (index, key).
+fn finished_points(out: &Path) -> anyhow::Result<Vec<(usize, Point, serde_json::Value)>> {
+    let mut rows = Vec::new();
+    let Ok(entries) = std::fs::read_dir(out.join("points")) else {
+        return Ok(rows);
+    };
+    for e in entries.flatten() {
+        let dir = e.path();
+        if e.file_name().to_string_lossy().starts_with('.') {
+            continue;
+        }
+        let (Some(summary), Ok(meta)) = (
+            read_summary(&dir),
+            std::fs::read_to_string(dir.join("point.json")),
+        ) else {
+            continue;
+        };
+        let meta: serde_json::Value = serde_json::from_str(&meta)?;
+        let (Some(index), Ok(point)) = (
+            meta["index"].as_u64(),
+            serde_json::from_value::<Point>(meta["point"].clone()),
+        ) else {
+            continue;
+        };
+        if summary["complete"] == true {
+            rows.push((index as usize, point, summary));
+        }
+    }
+    rows.sort_by_key(|r| (r.0, r.1.key()));
+    Ok(rows)
+}
+
+/// Rewrites `results.csv` from the finished point folders (the source of
+/// truth): no duplicate and no lost row whatever happened before.
+fn rewrite_results(out: &Path) -> anyhow::Result<()> {
+    let mut text = header();
+    for (index, p, summary) in finished_points(out)? {
+        text.push_str(&row(index, &p, &summary));
+    }
+    let tmp = out.join(".results.csv.partial");
+    std::fs::write(&tmp, text)?;
+    std::fs::rename(&tmp, out.join("results.csv"))?;
+    Ok(())
+}
+
+/// `sweep merge`: copies the finished points of `sources` into `out`.
+fn merge(out: &Path, sources: &[PathBuf]) -> anyhow::Result<()> {
+    let mut fingerprint: Option<String> = None;
+    for s in sources {
+        let fp = std::fs::read_to_string(s.join("fingerprint"))
+            .with_context(|| format!("{} is not a sweep folder (no fingerprint)", s.display()))?;
+        let fp = fp.trim().to_owned();
+        if let Some(f) = &fingerprint {
+            anyhow::ensure!(
+                *f == fp,
+                "cannot merge {}: other run settings (fingerprint {fp}, expected {f})",
+                s.display()
+            );
+        }
+        fingerprint = Some(fp);
+    }
+    let fp = fingerprint.context("invalid sources: give at least one sweep folder")?;
+    std::fs::create_dir_all(out.join("points"))?;
+    match std::fs::read_to_string(out.join("fingerprint")) {
+        Ok(old) => anyhow::ensure!(
+            old.trim() == fp,
+            "cannot merge into {}: other run settings",
+            out.display()
+        ),
+        Err(_) => std::fs::write(out.join("fingerprint"), format!("{fp}\n"))?,
+    }
+    let mut copied = 0;
+    for s in sources {
+        for (_, p, _) in finished_points(s)? {
+            let dest = point_dir(out, &p);
+            if dest.exists() {
+                continue;
+            }
+            let tmp = out
+                .join("points")
+                .join(format!(".{}.merge.partial", p.key()));
+            copy_dir(&point_dir(s, &p), &tmp)?;
+            std::fs::rename(&tmp, &dest)?;
+            copied += 1;
+        }
+        if let Ok(text) = std::fs::read_to_string(s.join("plan.toml"))
+            && !out.join("plan.toml").exists()
+        {
+            std::fs::write(out.join("plan.toml"), text)?;
+        }
+    }
+    rewrite_results(out)?;
+    println!("merged {copied} point(s) into {}", out.display());
+    Ok(())
+}
+
+fn copy_dir(from: &Path, to: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(to)?;
+    for e in std::fs::read_dir(from)? {
+        let e = e?;
+        std::fs::copy(e.path(), to.join(e.file_name()))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,296 @@
+//! Sweep plans: grids (products) and explicit lists of state points
+//! (P̂, γ0, μ, f, N, seed) with the run settings they share, enumerated in a
+//! fixed order so that an index names the same point on every machine.
+
+use serde::{Deserialize, Serialize};
+
+use super::rheometer::RheometerParams;
+use crate::sim::error::ParamError;
+use crate::sim::world::Fnv;
+
+/// A product of parameter lists.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Grid {
+    /// P̂ values.
+    pub pressure: Vec<f64>,
+    /// γ0 values.
+    pub amplitude: Vec<f64>,
+    /// μ values.
+    pub friction: Vec<f64>,
+    /// f values.
+    pub frequency: Vec<f64>,
+    /// N values.
+    pub grains: Vec<usize>,
+    /// Seeds.
+    pub seed: Vec<u64>,
+}
+
+/// One state point.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Point {
+    /// P̂.
+    pub pressure: f64,
+    /// γ0.
+    pub amplitude: f64,
+    /// μ.
+    pub friction: f64,
+    /// f.
+    pub frequency: f64,
+    /// N.
+    pub grains: usize,
+    /// Seed of the packing.
+    pub seed: u64,
+}
+
+/// Settings shared by every point.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunSettings {
+    /// N_ini.
+    pub warmup_cycles: u32,
+    /// N_T.
+    pub cycles: u32,
+    /// M.
+    pub samples_per_cycle: u32,
+    /// Δt.
+    pub dt: f64,
+}
+
+impl Default for RunSettings {
+    fn default() -> Self {
+        let r = RheometerParams::default();
+        Self {
+            warmup_cycles: r.warmup_cycles,
+            cycles: r.cycles,
+            samples_per_cycle: r.samples_per_cycle,
+            dt: 0.05,
+        }
+    }
+}
+
+/// A plan file.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    /// The product of lists, if any.
+    pub grid: Option<Grid>,
+    /// Explicit points, after the grid's.
+    #[serde(default, rename = "point")]
+    pub points: Vec<Point>,
+    /// Shared settings.
+    #[serde(default)]
+    pub run: RunSettings,
+}
+
+impl Point {
+    /// The packing this point shears: one per (P̂, μ, N, seed).
+    pub fn packing_key(&self) -> String {
+        format!(
+            "P{:e}_mu{}_N{}_seed{}",
+            self.pressure, self.friction, self.grains, self.seed
+        )
+    }
+
+    /// A folder name unique to the point.
+    pub fn key(&self) -> String {
+        format!(
+            "{}_f{:e}_g{:e}",
+            self.packing_key(),
+            self.frequency,
+            self.amplitude
+        )
+    }
+
+    /// The measurement settings of this point.
+    pub fn rheometer(&self, run: &RunSettings) -> RheometerParams {
+        RheometerParams {
+            strain_amplitude: self.amplitude,
+            frequency: self.frequency,
+            warmup_cycles: run.warmup_cycles,
+            cycles: run.cycles,
+            samples_per_cycle: run.samples_per_cycle,
+            ..RheometerParams::default()
+        }
+    }
+}
+
+impl Plan {
+    /// Parses a plan from TOML text and validates it.
+    pub fn parse(text: &str) -> Result<Self, ParamError> {
+        let plan: Plan = toml::from_str(text).map_err(|e| {
+            ParamError::new(
+                "plan",
+                e.to_string()
+                    .lines()
+                    .filter(|l| !l.trim().is_empty())
+                    .collect::<Vec<_>>()
+                    .join(" "),
+            )
+        })?;
+        plan.validate()?;
+        Ok(plan)
+    }
+
+    /// Every point, grid first (pressure, friction, grains, seed, frequency,
+    /// amplitude, outermost first: points that share a packing are
+    /// neighbours), then the explicit ones, duplicates removed.
+    pub fn points(&self) -> Vec<Point> {
+        let mut out = Vec::new();
+        if let Some(g) = &self.grid {
+            for &pressure in &g.pressure {
+                for &friction in &g.friction {
+                    for &grains in &g.grains {
+                        for &seed in &g.seed {
+                            for &frequency in &g.frequency {
+                                for &amplitude in &g.amplitude {
+                                    out.push(Point {
+                                        pressure,
+                                        amplitude,
+                                        friction,
+                                        frequency,
+                                        grains,
+                                        seed,
+                                    });
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out.extend(self.points.iter().copied());
+        let mut seen = std::collections::BTreeSet::new();
+        out.retain(|p| seen.insert(p.key()));
+        out
+    }
+
+    /// Checks ranges; an empty plan is an error.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if let Some(g) = &self.grid {
+            for (name, empty) in [
+                ("grid.pressure", g.pressure.is_empty()),
+                ("grid.amplitude", g.amplitude.is_empty()),
+                ("grid.friction", g.friction.is_empty()),
+                ("grid.frequency", g.frequency.is_empty()),
+                ("grid.grains", g.grains.is_empty()),
+                ("grid.seed", g.seed.is_empty()),
+            ] {
+                if empty {
+                    return Err(ParamError::new(name, "must list at least one value"));
+                }
+            }
+        }
+        let points = self.points();
+        if points.is_empty() {
+            return Err(ParamError::new(
+                "plan",
+                "has no points: add a [grid] or [[point]] entries",
+            ));
+        }
+        if points.len() > 1_000_000 {
+            return Err(ParamError::new(
+                "plan",
+                format!("has {} points; at most 1000000", points.len()),
+            ));
+        }
+        for p in &points {
+            let prep = super::prepare::PrepareParams {
+                grains: p.grains,
+                seed: p.seed,
+                pressure: p.pressure,
+                ..Default::default()
+            };
+            prep.validate()?;
+            crate::sim::params::in_range("friction", p.friction, 0.0, 100.0)?;
+            p.rheometer(&self.run).validate(self.run.dt)?;
+        }
+        Ok(())
+    }
+
+    /// A fingerprint of what makes results comparable (the run settings and
+    /// the granrheo version): a sweep folder refuses a plan with another one.
+    pub fn fingerprint(&self) -> String {
+        let mut h = Fnv::default();
+        h.bytes(crate::VERSION.as_bytes());
+        let r = &self.run;
+        h.bytes(&r.warmup_cycles.to_le_bytes());
+        h.bytes(&r.cycles.to_le_bytes());
+        h.bytes(&r.samples_per_cycle.to_le_bytes());
+        h.bytes(&r.dt.to_bits().to_le_bytes());
+        format!("{:016x}", h.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PLAN: &str = r#"
+[grid]
+pressure = [1e-3, 2e-4]
+amplitude = [1e-4, 1e-3, 1e-2]
+friction = [1.0]
+frequency = [1e-3]
+grains = [40]
+seed = [1, 2]
+
+[[point]]
+pressure = 1e-3
+amplitude = 0.1
+friction = 0.1
+frequency = 1e-3
+grains = 40
+seed = 1
+
+[run]
+warmup_cycles = 1
+cycles = 2
+samples_per_cycle = 40
+"#;
+
+    #[test]
+    fn grid_and_list_enumerate_in_a_fixed_order() {
+        let plan = Plan::parse(PLAN).unwrap();
+        let pts = plan.points();
+        assert_eq!(pts.len(), 2 * 3 * 2 + 1);
+        // Amplitude is the innermost loop: a packing's points are neighbours.
+        assert_eq!(pts[0].amplitude, 1e-4);
+        assert_eq!(pts[1].amplitude, 1e-3);
+        assert_eq!(pts[0].packing_key(), pts[2].packing_key());
+        assert_ne!(pts[2].packing_key(), pts[3].packing_key());
+        assert_eq!(pts[12].friction, 0.1);
+        let keys: std::collections::BTreeSet<_> = pts.iter().map(Point::key).collect();
+        assert_eq!(keys.len(), pts.len());
+        assert_eq!(
+            Plan::parse(PLAN).unwrap().points(),
+            pts,
+            "enumeration is deterministic"
+        );
+    }
+
+    #[test]
+    fn bad_plans_are_refused_by_field() {
+        let e = Plan::parse("[grid]\npressure = []\namplitude=[1e-3]\nfriction=[1.0]\nfrequency=[1e-3]\ngrains=[40]\nseed=[1]").unwrap_err();
+        assert!(e.to_string().contains("grid.pressure"), "{e}");
+        let e = Plan::parse(&PLAN.replace("grains = [40]", "grains = [42]")).unwrap_err();
+        assert!(e.to_string().contains("grains"), "{e}");
+        let e = Plan::parse(&PLAN.replace("samples_per_cycle = 40", "samples_per_cycle = 41"))
+            .unwrap_err();
+        assert!(e.to_string().contains("samples_per_cycle"), "{e}");
+        let e = Plan::parse("[run]\ncycles = 2").unwrap_err();
+        assert!(e.to_string().contains("no points"), "{e}");
+        let e = Plan::parse("[grid]\npresure = [1]").unwrap_err();
+        assert!(e.to_string().contains("presure"), "{e}");
+    }
+
+    #[test]
+    fn the_fingerprint_follows_the_run_settings_only() {
+        let a = Plan::parse(PLAN).unwrap();
+        let more = Plan::parse(&PLAN.replace("seed = [1, 2]", "seed = [1, 2, 3]")).unwrap();
+        assert_eq!(a.fingerprint(), more.fingerprint());
+        let other = Plan::parse(&PLAN.replace("cycles = 2", "cycles = 3")).unwrap();
+        assert_ne!(a.fingerprint(), other.fingerprint());
+    }
+}

@@ -1,0 +1,195 @@
+//! `granrheo sweep`: job-array points, resume without duplicates or losses,
+//! refusal of incompatible plans, merge.
+
+use std::path::Path;
+use std::process::Command;
+
+const PLAN: &str = r#"
+[grid]
+pressure = [1e-3]
+amplitude = [1e-4, 1e-2]
+friction = [1.0]
+frequency = [2e-3]
+grains = [120]
+seed = [1, 2]
+
+[run]
+warmup_cycles = 1
+cycles = 2
+samples_per_cycle = 40
+"#;
+
+fn sweep(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .arg("sweep")
+        .args(args)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+fn rows(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("results.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(str::to_owned)
+        .collect()
+}
+
+fn setup() -> (tempfile::TempDir, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = dir.path().join("plan.toml");
+    std::fs::write(&plan, PLAN).unwrap();
+    let p = plan.display().to_string();
+    (dir, p)
+}
+
+#[test]
+fn job_array_points_then_a_full_run_resume_without_duplicates() {
+    let (dir, plan) = setup();
+    let out = dir.path().join("sweep");
+    let o = out.to_str().unwrap();
+    let (ok, listing, _) = sweep(&["--plan", &plan, "--list"]);
+    assert!(ok);
+    assert_eq!(listing.lines().count(), 1 + 4);
+    for k in ["0", "3"] {
+        let (ok, _, err) = sweep(&["--plan", &plan, "--out", o, "--point", k]);
+        assert!(ok, "{err}");
+    }
+    let first = rows(&out);
+    assert_eq!(first.len(), 2);
+    assert!(
+        first[0].starts_with("0,") && first[1].starts_with("3,"),
+        "{first:?}"
+    );
+    let summary0 = std::fs::read(
+        out.join("points")
+            .join(first[0].split(',').nth(1).unwrap())
+            .join("summary.json"),
+    )
+    .unwrap();
+
+    // A crash left a half-written point and a duplicated row behind.
+    std::fs::create_dir_all(out.join("points").join(".half.partial")).unwrap();
+    let mut csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    csv.push_str(&first[0]);
+    csv.push('\n');
+    std::fs::write(out.join("results.csv"), csv).unwrap();
+
+    let (ok, _, err) = sweep(&["--plan", &plan, "--out", o]);
+    assert!(ok, "{err}");
+    let all = rows(&out);
+    assert_eq!(all.len(), 4, "{all:?}");
+    for (k, r) in all.iter().enumerate() {
+        assert!(r.starts_with(&format!("{k},")), "{all:?}");
+    }
+    // Finished points were not run again.
+    let again = std::fs::read(
+        out.join("points")
+            .join(first[0].split(',').nth(1).unwrap())
+            .join("summary.json"),
+    )
+    .unwrap();
+    assert_eq!(summary0, again);
+    let (ok, stdout, _) = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .args(["sweep", "--plan", &plan, "--out", o])
+        .output()
+        .map(|x| {
+            (
+                x.status.success(),
+                String::from_utf8_lossy(&x.stdout).into_owned(),
+                (),
+            )
+        })
+        .unwrap();
+    assert!(
+        ok && stdout.contains("all 4 selected points are finished"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn a_plan_with_other_run_settings_is_refused() {
+    let (dir, plan) = setup();
+    let out = dir.path().join("sweep");
+    let o = out.to_str().unwrap();
+    assert!(sweep(&["--plan", &plan, "--out", o, "--point", "1"]).0);
+    let other = dir.path().join("other.toml");
+    std::fs::write(&other, PLAN.replace("cycles = 2", "cycles = 3")).unwrap();
+    let (ok, _, err) = sweep(&["--plan", other.to_str().unwrap(), "--out", o]);
+    assert!(!ok);
+    assert!(err.contains("other run settings"), "{err}");
+    let (ok, _, err) = sweep(&["--plan", &plan, "--out", o, "--point", "9"]);
+    assert!(!ok && err.contains("--point"), "{err}");
+}
+
+#[test]
+fn two_partial_folders_merge_into_one() {
+    let (dir, plan) = setup();
+    let a = dir.path().join("a");
+    let b = dir.path().join("b");
+    let m = dir.path().join("merged");
+    assert!(
+        sweep(&[
+            "--plan",
+            &plan,
+            "--out",
+            a.to_str().unwrap(),
+            "--point",
+            "0"
+        ])
+        .0
+    );
+    assert!(
+        sweep(&[
+            "--plan",
+            &plan,
+            "--out",
+            b.to_str().unwrap(),
+            "--point",
+            "2"
+        ])
+        .0
+    );
+    assert!(
+        sweep(&[
+            "--plan",
+            &plan,
+            "--out",
+            b.to_str().unwrap(),
+            "--point",
+            "3"
+        ])
+        .0
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .args([
+            "sweep",
+            "merge",
+            "--out",
+            m.to_str().unwrap(),
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let merged = rows(&m);
+    assert_eq!(merged.len(), 3);
+    assert!(
+        merged[0].starts_with("0,") && merged[1].starts_with("2,") && merged[2].starts_with("3,")
+    );
+    // The merged folder resumes like any other.
+    assert!(sweep(&["--plan", &plan, "--out", m.to_str().unwrap()]).0);
+    assert_eq!(rows(&m).len(), 4);
+}
