@@ -1,8 +1,9 @@
-//! The command line: `prepare`, `run`, `sweep`, `bench`. Parsing and output only; the
+//! The command line: `prepare`, `run`, `sweep`, `plot`, `bench`. Parsing and output only; the
 //! work is done by `protocol` and `sim`.
 
 mod bench;
 mod output;
+mod plot;
 pub(crate) mod prepare;
 mod run;
 mod sweep;
@@ -29,6 +30,8 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Run every point of a sweep plan (resumable), or merge sweep folders.
     Sweep(sweep::SweepArgs),
+    /// Figures and fits (scaling collapse, G'_res, loops, fabric) of a sweep.
+    Plot(plot::PlotArgs),
 }
 
 /// Runs a parsed command line inside a rayon pool of the requested size.
@@ -38,6 +41,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Run(a)) => run::run(a),
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Sweep(a)) => sweep::run(a),
+        Some(Command::Plot(a)) => plot::run(a),
         None => run::run(run::RunArgs::default()),
     }
 }

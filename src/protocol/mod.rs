@@ -5,6 +5,7 @@
 pub mod checkpoint;
 pub mod dump;
 pub mod fabric;
+pub mod fits;
 pub mod moduli;
 pub mod prepare;
 pub mod rheometer;

@@ -1,0 +1,714 @@
+//! `granrheo plot DIR --out FIGDIR`: the seed paper's figure types from a
+//! sweep folder (PNG and SVG, plotters), and the fitted numbers in
+//! `DIR/fits.json`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use serde_json::json;
+
+use crate::protocol::fits::{
+    Curve, collapse_with_bootstrap, crossing, peak, plateau, residual_modulus_fit,
+};
+
+/// Flags of `plot`.
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// A sweep folder (with results.csv and points/).
+    pub dir: PathBuf,
+    /// Where to write the figures (default DIR/figures).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// γ0/P below which a point counts in the plateau G′_res.
+    #[arg(long, allow_hyphen_values = true, default_value_t = 0.2)]
+    pub plateau_ratio: f64,
+    /// Bootstrap resamples for the exponents' errors.
+    #[arg(long, default_value_t = 200)]
+    pub bootstrap: usize,
+}
+
+/// One row of results.csv.
+#[derive(Clone, Debug)]
+struct Row {
+    key: String,
+    pressure: f64,
+    amplitude: f64,
+    friction: f64,
+    frequency: f64,
+    storage: f64,
+    loss: f64,
+}
+
+fn read_rows(dir: &Path) -> anyhow::Result<Vec<Row>> {
+    let path = dir.join("results.csv");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines
+        .next()
+        .context("results.csv is empty")?
+        .split(',')
+        .collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .with_context(|| format!("results.csv has no column {name}"))
+    };
+    let (ik, ip, ia, im, ifr, is, il) = (
+        col("key")?,
+        col("pressure")?,
+        col("amplitude")?,
+        col("friction")?,
+        col("frequency")?,
+        col("storage_modulus")?,
+        col("loss_modulus")?,
+    );
+    let mut rows = Vec::new();
+    for (n, line) in lines.enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        let num = |i: usize| -> anyhow::Result<f64> {
+            f.get(i).and_then(|s| s.parse().ok()).with_context(|| {
+                format!(
+                    "results.csv line {}: bad number in column {}",
+                    n + 2,
+                    header[i]
+                )
+            })
+        };
+        rows.push(Row {
+            key: f.get(ik).map(|s| (*s).to_owned()).unwrap_or_default(),
+            pressure: num(ip)?,
+            amplitude: num(ia)?,
+            friction: num(im)?,
+            frequency: num(ifr)?,
+            storage: num(is)?,
+            loss: num(il)?,
+        });
+    }
+    anyhow::ensure!(
+        !rows.is_empty(),
+        "{} has no finished points",
+        path.display()
+    );
+    Ok(rows)
+}
+
+/// Mean over seeds (and N) of the rows at each (μ, f, P, γ0).
+fn curves(rows: &[Row], friction: f64, frequency: f64, loss: bool) -> Vec<Curve> {
+    let mut by_p: BTreeMap<u64, BTreeMap<u64, Vec<f64>>> = BTreeMap::new();
+    for r in rows
+        .iter()
+        .filter(|r| r.friction == friction && r.frequency == frequency)
+    {
+        let v = if loss { r.loss } else { r.storage };
+        by_p.entry(r.pressure.to_bits())
+            .or_default()
+            .entry(r.amplitude.to_bits())
+            .or_default()
+            .push(v);
+    }
+    by_p.into_iter()
+        .map(|(p, m)| Curve {
+            pressure: f64::from_bits(p),
+            points: m
+                .into_iter()
+                .map(|(g, v)| (f64::from_bits(g), v.iter().sum::<f64>() / v.len() as f64))
+                .collect(),
+        })
+        .collect()
+}
+
+const COLORS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
+    RGBColor(127, 127, 127),
+];
+
+/// One plotted series.
+struct Series {
+    name: String,
+    points: Vec<(f64, f64)>,
+    line: bool,
+    marks: bool,
+}
+
+/// A figure: axes in log10 when asked (ticks printed as powers of ten).
+struct Figure<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    y_label: &'a str,
+    log_x: bool,
+    log_y: bool,
+    square: bool,
+}
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    fig: &Figure,
+    series: &[Series],
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let tx = |v: f64| if fig.log_x { v.log10() } else { v };
+    let ty = |v: f64| if fig.log_y { v.log10() } else { v };
+    let all: Vec<(f64, f64)> = series
+        .iter()
+        .flat_map(|s| s.points.iter().copied())
+        .filter(|&(x, y)| {
+            (!fig.log_x || x > 0.0) && (!fig.log_y || y > 0.0) && x.is_finite() && y.is_finite()
+        })
+        .map(|(x, y)| (tx(x), ty(y)))
+        .collect();
+    anyhow::ensure!(!all.is_empty(), "figure '{}' has no data", fig.title);
+    let (mut x0, mut x1, mut y0, mut y1) = all.iter().fold(
+        (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
+        |(a, b, c, d), &(x, y)| (a.min(x), b.max(x), c.min(y), d.max(y)),
+    );
+    if fig.square {
+        let r = x0.abs().max(x1.abs()).max(y0.abs()).max(y1.abs());
+        (x0, x1, y0, y1) = (-r, r, -r, r);
+    }
+    let pad = |a: f64, b: f64| {
+        let d = if b > a {
+            0.05 * (b - a)
+        } else {
+            0.5 * a.abs().max(1e-12)
+        };
+        (a - d, b + d)
+    };
+    let ((x0, x1), (y0, y1)) = (pad(x0, x1), pad(y0, y1));
+    let mut chart = ChartBuilder::on(&root)
+        .caption(fig.title, ("sans-serif", 28))
+        .margin(20)
+        .x_label_area_size(60)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let fmt = |log: bool, v: f64| {
+        if log {
+            format!("{:.1e}", 10f64.powf(v))
+        } else {
+            format!("{v:.3}")
+        }
+    };
+    let fmt_x = |v: &f64| fmt(fig.log_x, *v);
+    let fmt_y = |v: &f64| fmt(fig.log_y, *v);
+    chart
+        .configure_mesh()
+        .x_desc(fig.x_label)
+        .y_desc(fig.y_label)
+        .axis_desc_style(("sans-serif", 22))
+        .label_style(("sans-serif", 16))
+        .x_label_formatter(&fmt_x)
+        .y_label_formatter(&fmt_y)
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    for (k, s) in series.iter().enumerate() {
+        let color = COLORS[k % COLORS.len()];
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter(|&&(x, y)| (!fig.log_x || x > 0.0) && (!fig.log_y || y > 0.0))
+            .map(|&(x, y)| (tx(x), ty(y)))
+            .collect();
+        if s.line {
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                .map_err(|e| anyhow::anyhow!("{e}"))?
+                .label(s.name.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+        }
+        if s.marks {
+            let a = chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            if !s.line {
+                a.label(s.name.as_str())
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+            }
+        }
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 18))
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+/// Writes `name.png` and `name.svg`.
+fn figure(out: &Path, name: &str, fig: &Figure, series: &[Series]) -> anyhow::Result<()> {
+    let size = if fig.square { (900, 900) } else { (1200, 850) };
+    let png = out.join(format!("{name}.png"));
+    draw(
+        BitMapBackend::new(&png, size).into_drawing_area(),
+        fig,
+        series,
+    )
+    .with_context(|| format!("drawing {}", png.display()))?;
+    let svg = out.join(format!("{name}.svg"));
+    draw(SVGBackend::new(&svg, size).into_drawing_area(), fig, series)
+        .with_context(|| format!("drawing {}", svg.display()))?;
+    Ok(())
+}
+
+fn read_csv(path: &Path) -> anyhow::Result<(Vec<String>, Vec<Vec<f64>>)> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    Ok((header, rows))
+}
+
+fn column(header: &[String], name: &str) -> anyhow::Result<usize> {
+    header
+        .iter()
+        .position(|h| h == name)
+        .with_context(|| format!("no column {name}"))
+}
+
+pub fn run(a: PlotArgs) -> anyhow::Result<()> {
+    static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+        .map_err(|_| anyhow::anyhow!("the bundled font is unreadable"))?;
+    let rows = read_rows(&a.dir)?;
+    let out = a.out.clone().unwrap_or_else(|| a.dir.join("figures"));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    // The most common friction and frequency carry the scaling figures.
+    let mode = |f: &dyn Fn(&Row) -> f64| {
+        let mut counts: BTreeMap<u64, usize> = BTreeMap::new();
+        rows.iter()
+            .for_each(|r| *counts.entry(f(r).to_bits()).or_default() += 1);
+        f64::from_bits(
+            counts
+                .into_iter()
+                .max_by_key(|&(_, c)| c)
+                .map_or(0, |(k, _)| k),
+        )
+    };
+    let mu = mode(&|r: &Row| r.friction);
+    let freq = mode(&|r: &Row| r.frequency);
+    let g1 = curves(&rows, mu, freq, false);
+    let g2 = curves(&rows, mu, freq, true);
+    let g_res: Vec<f64> = g1.iter().map(|c| plateau(c, a.plateau_ratio)).collect();
+    let norm = |cs: &[Curve]| -> Vec<Curve> {
+        cs.iter()
+            .zip(&g_res)
+            .map(|(c, &gr)| Curve {
+                pressure: c.pressure,
+                points: c.points.iter().map(|&(g, y)| (g, y / gr)).collect(),
+            })
+            .collect()
+    };
+    let (n1, n2) = (norm(&g1), norm(&g2));
+    let b1 = if n1.len() >= 2 {
+        collapse_with_bootstrap(&n1, 0.0, 2.0, a.bootstrap, 1)
+    } else {
+        None
+    };
+    let b2 = if n2.len() >= 2 {
+        collapse_with_bootstrap(&n2, 0.0, 2.0, a.bootstrap, 2)
+    } else {
+        None
+    };
+    let pressures: Vec<f64> = g1.iter().map(|c| c.pressure).collect();
+    let res_fit = residual_modulus_fit(&pressures, &g_res);
+
+    let collapse_fig = |name: &str,
+                        curves: &[Curve],
+                        beta: f64,
+                        y_label: &str,
+                        what: &str|
+     -> anyhow::Result<()> {
+        let series: Vec<Series> = curves
+            .iter()
+            .map(|c| Series {
+                name: format!("P = {:.1e}", c.pressure),
+                points: c
+                    .points
+                    .iter()
+                    .map(|&(g, y)| (g / c.pressure.powf(beta), y))
+                    .collect(),
+                line: true,
+                marks: true,
+            })
+            .collect();
+        let x_label = format!("γ0 / P^β (β = {beta:.3})");
+        figure(
+            &out,
+            name,
+            &Figure {
+                title: &format!("{what} collapse, μ = {mu}, f = {freq:e}"),
+                x_label: &x_label,
+                y_label,
+                log_x: true,
+                log_y: true,
+                square: false,
+            },
+            &series,
+        )
+    };
+    collapse_fig(
+        "collapse_storage",
+        &n1,
+        b1.map_or(1.0, |b| b.0),
+        "G′ / G′_res",
+        "storage modulus",
+    )?;
+    collapse_fig(
+        "collapse_loss",
+        &n2,
+        b2.map_or(1.0, |b| b.0),
+        "G″ / G′_res",
+        "loss modulus",
+    )?;
+
+    let mut res_series = vec![Series {
+        name: "G′_res (plateau)".into(),
+        points: pressures
+            .iter()
+            .copied()
+            .zip(g_res.iter().copied())
+            .collect(),
+        line: false,
+        marks: true,
+    }];
+    if let Some(f) = res_fit {
+        let (lo, hi) = pressures
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &p| (a.min(p), b.max(p)));
+        res_series.push(Series {
+            name: format!(
+                "G′_1 + a P^1/2: G′_1 = {:.3e}, a = {:.3}",
+                f.intercept, f.slope
+            ),
+            points: (0..=50)
+                .map(|k| lo * (hi / lo).powf(k as f64 / 50.0))
+                .map(|p| (p, f.intercept + f.slope * p.sqrt()))
+                .collect(),
+            line: true,
+            marks: false,
+        });
+    }
+    figure(
+        &out,
+        "residual_modulus",
+        &Figure {
+            title: "residual storage modulus",
+            x_label: "P = P/k_n",
+            y_label: "G′_res / k_n",
+            log_x: true,
+            log_y: true,
+            square: false,
+        },
+        &res_series,
+    )?;
+
+    // Moduli against γ0 for each frequency (at the first pressure).
+    let p0 = pressures.first().copied().unwrap_or(f64::NAN);
+    let mut freqs: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.friction == mu && r.pressure == p0)
+        .map(|r| r.frequency)
+        .collect();
+    freqs.sort_by(f64::total_cmp);
+    freqs.dedup();
+    let mut fseries = Vec::new();
+    for &f in &freqs {
+        for (loss, sym) in [(false, "G′"), (true, "G″")] {
+            if let Some(c) = curves(&rows, mu, f, loss)
+                .into_iter()
+                .find(|c| c.pressure == p0)
+            {
+                fseries.push(Series {
+                    name: format!("{sym}, f = {f:e}"),
+                    points: c.points,
+                    line: true,
+                    marks: true,
+                });
+            }
+        }
+    }
+    figure(
+        &out,
+        "moduli_frequency",
+        &Figure {
+            title: &format!("moduli against γ0, P = {p0:e}"),
+            x_label: "γ0",
+            y_label: "G / k_n",
+            log_x: true,
+            log_y: true,
+            square: false,
+        },
+        &fseries,
+    )?;
+
+    // Per-point figures at the first pressure: loops, fabric, coupled stress.
+    let mut at_p0: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.pressure == p0 && r.friction == mu && r.frequency == freq)
+        .collect();
+    at_p0.sort_by(|x, y| x.amplitude.total_cmp(&y.amplitude));
+    at_p0.dedup_by(|x, y| x.amplitude == y.amplitude);
+    let mut loops = Vec::new();
+    let mut bc: Vec<(f64, f64, f64)> = Vec::new();
+    for r in &at_p0 {
+        let dir = a.dir.join("points").join(&r.key);
+        let (h, data) = read_csv(&dir.join("lissajous.csv"))?;
+        let (ic, ig, is) = (
+            column(&h, "cycle")?,
+            column(&h, "gamma_over_gamma0")?,
+            column(&h, "sigma_tilde")?,
+        );
+        let last = data.iter().map(|d| d[ic]).fold(f64::NEG_INFINITY, f64::max);
+        let pts: Vec<(f64, f64)> = data
+            .iter()
+            .filter(|d| d[ic] == last)
+            .map(|d| (d[ig], d[is]))
+            .collect();
+        let scale = pts
+            .iter()
+            .map(|p| p.1.abs())
+            .fold(0.0, f64::max)
+            .max(1e-300);
+        let mut pts: Vec<(f64, f64)> = pts.into_iter().map(|(x, y)| (x, y / scale)).collect();
+        if let Some(&first) = pts.first() {
+            pts.push(first);
+        }
+        loops.push(Series {
+            name: format!("γ0 = {:.0e}", r.amplitude),
+            points: pts,
+            line: true,
+            marks: false,
+        });
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json"))?)?;
+        if let Some(q) = summary["fabric_fit"]
+            .as_array()
+            .and_then(|v| v.iter().find(|f| f["phase"] == 0.25))
+        {
+            bc.push((
+                r.amplitude,
+                q["b"].as_f64().unwrap_or(f64::NAN),
+                q["c"].as_f64().unwrap_or(f64::NAN),
+            ));
+        }
+    }
+    figure(
+        &out,
+        "lissajous",
+        &Figure {
+            title: &format!("stress–strain loops, P = {p0:e}"),
+            x_label: "γ / γ0",
+            y_label: "σ̃ / max|σ̃|",
+            log_x: false,
+            log_y: false,
+            square: false,
+        },
+        &loops,
+    )?;
+    figure(
+        &out,
+        "fabric_coefficients",
+        &Figure {
+            title: &format!("fabric anisotropy at Ωt = π/2, P = {p0:e}"),
+            x_label: "γ0",
+            y_label: "b, c",
+            log_x: true,
+            log_y: false,
+            square: false,
+        },
+        &[
+            Series {
+                name: "b (ζ_N ≈ a + b sin 2θ)".into(),
+                points: bc.iter().map(|t| (t.0, t.1)).collect(),
+                line: true,
+                marks: true,
+            },
+            Series {
+                name: "c (ζ_T ≈ c cos 2θ)".into(),
+                points: bc.iter().map(|t| (t.0, t.2)).collect(),
+                line: true,
+                marks: true,
+            },
+        ],
+    )?;
+    if let Some(r) = at_p0.last() {
+        let dir = a.dir.join("points").join(&r.key);
+        let (h, data) = read_csv(&dir.join("fabric.csv"))?;
+        let (ip, it, izn, izt, ifn, ift) = (
+            column(&h, "phase")?,
+            column(&h, "theta")?,
+            column(&h, "zeta_N")?,
+            column(&h, "zeta_T")?,
+            column(&h, "zeta_N_fit")?,
+            column(&h, "zeta_T_fit")?,
+        );
+        let at: Vec<&Vec<f64>> = data.iter().filter(|d| d[ip] == 0.25).collect();
+        let s = |i: usize, name: &str, line: bool| Series {
+            name: name.into(),
+            points: at.iter().map(|d| (d[it], d[i])).collect(),
+            line,
+            marks: !line,
+        };
+        figure(
+            &out,
+            "fabric",
+            &Figure {
+                title: &format!("ζ_N, ζ_T at Ωt = π/2, γ0 = {:e}, P = {p0:e}", r.amplitude),
+                x_label: "θ (rad)",
+                y_label: "ζ",
+                log_x: false,
+                log_y: false,
+                square: false,
+            },
+            &[
+                s(izn, "ζ_N", false),
+                s(ifn, "a + b sin 2θ", true),
+                s(izt, "ζ_T", false),
+                s(ift, "c cos 2θ", true),
+            ],
+        )?;
+        let polar = |i: usize, name: &str, line: bool| Series {
+            name: name.into(),
+            points: at
+                .iter()
+                .map(|d| (d[i] * d[it].cos(), d[i] * d[it].sin()))
+                .chain(at.first().map(|d| (d[i] * d[it].cos(), d[i] * d[it].sin())))
+                .collect(),
+            line,
+            marks: !line,
+        };
+        figure(
+            &out,
+            "fabric_polar",
+            &Figure {
+                title: "ζ_N(θ) (polar)",
+                x_label: "ζ_N cos θ",
+                y_label: "ζ_N sin θ",
+                log_x: false,
+                log_y: false,
+                square: true,
+            },
+            &[polar(izn, "ζ_N", false), polar(ifn, "a + b sin 2θ", true)],
+        )?;
+        let (h, data) = read_csv(&dir.join("timeseries.csv"))?;
+        let (ig, ir, ixx, iyy, ic) = (
+            column(&h, "gamma")?,
+            column(&h, "R")?,
+            column(&h, "sigma_xx")?,
+            column(&h, "sigma_yy")?,
+            column(&h, "cycle")?,
+        );
+        let last = data.iter().map(|d| d[ic]).fold(f64::NEG_INFINITY, f64::max);
+        let pts: Vec<(f64, f64)> = data
+            .iter()
+            .filter(|d| d[ic] == last)
+            .map(|d| (d[ig] / r.amplitude, d[ir] / (-0.5 * (d[ixx] + d[iyy]))))
+            .collect();
+        figure(
+            &out,
+            "coupled_stress",
+            &Figure {
+                title: &format!("coupled stress, γ0 = {:e}, P = {p0:e}", r.amplitude),
+                x_label: "γ / γ0",
+                y_label: "R / P_int",
+                log_x: false,
+                log_y: false,
+                square: false,
+            },
+            &[Series {
+                name: "R̂".into(),
+                points: pts,
+                line: true,
+                marks: false,
+            }],
+        )?;
+    }
+
+    let per_p: Vec<_> = n1
+        .iter()
+        .zip(&n2)
+        .zip(&g_res)
+        .map(|((s, l), gr)| {
+            json!({
+                "pressure": s.pressure,
+                "residual_storage_modulus": gr,
+                "bending_point_gamma0_over_p": crossing(s, 0.5),
+                "loss_peak_gamma0_over_p": peak(l),
+            })
+        })
+        .collect();
+    let fits = json!({
+        "friction_coeff": mu,
+        "frequency": freq,
+        "plateau_ratio": a.plateau_ratio,
+        "collapse_measure": "mean squared difference of log(G/G'_res) between each point and every other pressure's curve interpolated (log-log) at the same gamma0/P^beta",
+        "beta_storage": b1.map(|b| b.0),
+        "beta_storage_error": b1.map(|b| b.1),
+        "beta_loss": b2.map(|b| b.0),
+        "beta_loss_error": b2.map(|b| b.1),
+        "bootstrap_resamples": a.bootstrap,
+        "residual_modulus_fit": res_fit.map(|f| json!({
+            "form": "G'_res = G'_1 + a P^(1/2)",
+            "g1": f.intercept, "g1_error": f.intercept_error, "a": f.slope, "a_error": f.slope_error,
+        })),
+        "per_pressure": per_p,
+    });
+    std::fs::write(
+        a.dir.join("fits.json"),
+        serde_json::to_string_pretty(&fits)?,
+    )?;
+    println!(
+        "figures in {}; fits in {}",
+        out.display(),
+        a.dir.join("fits.json").display()
+    );
+    if let Some((b, e)) = b1 {
+        println!("beta' = {b:.3} ± {e:.3}");
+    }
+    if let Some((b, e)) = b2 {
+        println!("beta'' = {b:.3} ± {e:.3}");
+    }
+    if let Some(f) = res_fit {
+        println!(
+            "G'_res = G'_1 + a P^1/2: G'_1 = {:.4e} ± {:.1e}, a = {:.4} ± {:.1e}",
+            f.intercept, f.intercept_error, f.slope, f.slope_error
+        );
+    }
+    Ok(())
+}

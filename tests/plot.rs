@@ -1,0 +1,74 @@
+//! `granrheo plot` on a small sweep: every figure is produced (PNG and SVG,
+//! not empty) and fits.json holds the fitted numbers.
+
+use std::process::Command;
+
+#[test]
+fn a_small_sweep_gives_every_figure_and_the_fits() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = dir.path().join("plan.toml");
+    std::fs::write(
+        &plan,
+        "[grid]\npressure = [1e-3, 3e-4]\namplitude = [1e-4, 1e-3, 1e-2]\nfriction = [1.0]\nfrequency = [2e-3]\n\
+         grains = [120]\nseed = [1]\n[run]\nwarmup_cycles = 1\ncycles = 2\nsamples_per_cycle = 40\n",
+    )
+    .unwrap();
+    let out = dir.path().join("sweep");
+    let s = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .args([
+            "sweep",
+            "--quiet",
+            "--plan",
+            plan.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let figs = dir.path().join("figs");
+    let p = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .args([
+            "plot",
+            out.to_str().unwrap(),
+            "--out",
+            figs.to_str().unwrap(),
+            "--bootstrap",
+            "20",
+        ])
+        .output()
+        .unwrap();
+    assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
+    for name in [
+        "collapse_storage",
+        "collapse_loss",
+        "residual_modulus",
+        "moduli_frequency",
+        "lissajous",
+        "fabric",
+        "fabric_polar",
+        "fabric_coefficients",
+        "coupled_stress",
+    ] {
+        for ext in ["png", "svg"] {
+            let f = figs.join(format!("{name}.{ext}"));
+            let size = std::fs::metadata(&f)
+                .unwrap_or_else(|_| panic!("{} missing", f.display()))
+                .len();
+            assert!(size > 5_000, "{} is only {size} bytes", f.display());
+        }
+        let svg = std::fs::read_to_string(figs.join(format!("{name}.svg"))).unwrap();
+        assert!(
+            svg.matches("<polyline").count() + svg.matches("<circle").count() > 3,
+            "{name}.svg draws no data"
+        );
+    }
+    let fits: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("fits.json")).unwrap()).unwrap();
+    assert!(
+        fits["beta_storage"].is_number() && fits["beta_loss"].is_number(),
+        "{fits}"
+    );
+    assert!(fits["residual_modulus_fit"]["g1"].is_number());
+    assert_eq!(fits["per_pressure"].as_array().unwrap().len(), 2);
+}
