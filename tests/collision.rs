@@ -10,13 +10,8 @@ mod common;
 use glam::DVec2;
 use granrheo::sim::{BoxSpec, GrainSpec, Material, SimParams, World};
 
-struct Outcome {
-    restitution: f64,
-    contact_time: f64,
-}
-
-fn collide(dt: f64, damping: f64) -> Outcome {
-    let v0 = 0.1;
+/// Two unit disks `gap` apart (centre to centre) closing at `v0`, no friction.
+fn head_on(dt: f64, damping: f64, gap: f64, v0: f64) -> World {
     let mut params = SimParams::default();
     params.material = Material {
         friction_coeff: 0.0,
@@ -24,23 +19,28 @@ fn collide(dt: f64, damping: f64) -> Outcome {
         ..Material::default()
     };
     params.numerics.dt = dt;
+    let disk = |x: f64, vx: f64| GrainSpec {
+        pos: DVec2::new(x, 5.0),
+        vel: DVec2::new(vx, 0.0),
+        omega: 0.0,
+        diameter: 1.0,
+        fixed: false,
+    };
     let specs = [
-        GrainSpec {
-            pos: DVec2::new(4.4, 5.0),
-            vel: DVec2::new(0.5 * v0, 0.0),
-            omega: 0.0,
-            diameter: 1.0,
-            fixed: false,
-        },
-        GrainSpec {
-            pos: DVec2::new(5.6, 5.0),
-            vel: DVec2::new(-0.5 * v0, 0.0),
-            omega: 0.0,
-            diameter: 1.0,
-            fixed: false,
-        },
+        disk(5.0 - 0.5 * gap, 0.5 * v0),
+        disk(5.0 + 0.5 * gap, -0.5 * v0),
     ];
-    let mut w = World::new(params, BoxSpec::Periodic { lx: 10.0, ly: 10.0 }, &specs).unwrap();
+    World::new(params, BoxSpec::Periodic { lx: 10.0, ly: 10.0 }, &specs).unwrap()
+}
+
+struct Outcome {
+    restitution: f64,
+    contact_time: f64,
+}
+
+fn collide(dt: f64, damping: f64) -> Outcome {
+    let v0 = 0.1;
+    let mut w = head_on(dt, damping, 1.2, v0);
     let mut contact_steps = 0u64;
     let mut touched = false;
     for _ in 0..((20.0 / dt) as usize) {
@@ -92,30 +92,7 @@ fn restitution_and_contact_time_match_the_damped_oscillator() {
 /// with closing speed v0, so that the contact starts on a step for every Δt.
 fn overlap_error(dt: f64, damping: f64) -> f64 {
     let v0 = 0.1;
-    let mut params = SimParams::default();
-    params.material = Material {
-        friction_coeff: 0.0,
-        normal_damping: damping,
-        ..Material::default()
-    };
-    params.numerics.dt = dt;
-    let specs = [
-        GrainSpec {
-            pos: DVec2::new(4.5, 5.0),
-            vel: DVec2::new(0.5 * v0, 0.0),
-            omega: 0.0,
-            diameter: 1.0,
-            fixed: false,
-        },
-        GrainSpec {
-            pos: DVec2::new(5.5, 5.0),
-            vel: DVec2::new(-0.5 * v0, 0.0),
-            omega: 0.0,
-            diameter: 1.0,
-            fixed: false,
-        },
-    ];
-    let mut w = World::new(params, BoxSpec::Periodic { lx: 10.0, ly: 10.0 }, &specs).unwrap();
+    let mut w = head_on(dt, damping, 1.0, v0);
     let gamma = damping;
     let omega = (2.0 - gamma * gamma).sqrt();
     let mut worst: f64 = 0.0;

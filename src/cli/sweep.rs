@@ -106,16 +106,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     if a.list {
         println!("index\tkey\tpressure\tamplitude\tfriction\tfrequency\tgrains\tseed");
         for (k, p) in points.iter().enumerate() {
-            println!(
-                "{k}\t{}\t{:e}\t{:e}\t{}\t{:e}\t{}\t{}",
-                p.key(),
-                p.pressure,
-                p.amplitude,
-                p.friction,
-                p.frequency,
-                p.grains,
-                p.seed
-            );
+            println!("{k}\t{}", point_fields(p, '\t'));
         }
         return Ok(());
     }
@@ -397,6 +388,20 @@ fn run_point(
         .context("reading back the point's summary")
 }
 
+/// key, P̂, γ0, μ, f, N, seed of a point, separated by `sep`.
+fn point_fields(p: &Point, sep: char) -> String {
+    [
+        p.key(),
+        format!("{:e}", p.pressure),
+        format!("{:e}", p.amplitude),
+        p.friction.to_string(),
+        format!("{:e}", p.frequency),
+        p.grains.to_string(),
+        p.seed.to_string(),
+    ]
+    .join(&sep.to_string())
+}
+
 fn header() -> String {
     let mut h = String::from("index,key,pressure,amplitude,friction,frequency,grains,seed");
     for c in RESULT_COLUMNS {
@@ -408,16 +413,7 @@ fn header() -> String {
 }
 
 fn row(index: usize, p: &Point, summary: &serde_json::Value) -> String {
-    let mut r = format!(
-        "{index},{},{:e},{:e},{},{:e},{},{}",
-        p.key(),
-        p.pressure,
-        p.amplitude,
-        p.friction,
-        p.frequency,
-        p.grains,
-        p.seed
-    );
+    let mut r = format!("{index},{}", point_fields(p, ','));
     for c in RESULT_COLUMNS {
         r.push(',');
         if let Some(v) = summary[c].as_f64() {

@@ -363,6 +363,27 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
     x | y
 }
 
+/// Books grain k's i-side sums: added to its force and torque when every
+/// contribution to k is known here, else kept for the deferred gather.
+#[inline(always)]
+fn flush<const BUDGET: bool>(
+    deferred: bool,
+    (force, torque, i_force, i_torque): (&mut DVec2, &mut f64, &mut DVec2, &mut f64),
+    (acc_f, acc_t, acc_e): (DVec2, f64, [f64; 4]),
+    dissipation: Option<&mut [f64; 4]>,
+) {
+    if deferred {
+        *i_force = acc_f;
+        *i_torque = acc_t;
+    } else {
+        *force += acc_f;
+        *torque += acc_t;
+    }
+    if BUDGET && let Some(d) = dissipation {
+        *d = acc_e;
+    }
+}
+
 /// One chunk: a single loop over its pairs, then the integration of its
 /// non-deferred grains.
 #[inline(never)]
@@ -397,16 +418,18 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         if i != current {
             if current != usize::MAX {
                 let k = current - first;
-                if deferred[current] {
-                    i_force[k] = acc_f;
-                    i_torque[k] = acc_t;
-                } else {
-                    force[k] += acc_f;
-                    torque[k] += acc_t;
-                }
-                if BUDGET {
-                    dissipation[k] = acc_e;
-                }
+                let sums = (
+                    &mut force[k],
+                    &mut torque[k],
+                    &mut i_force[k],
+                    &mut i_torque[k],
+                );
+                flush::<BUDGET>(
+                    deferred[current],
+                    sums,
+                    (acc_f, acc_t, acc_e),
+                    dissipation.get_mut(k),
+                );
             }
             current = i;
             acc_f = DVec2::ZERO;
@@ -479,16 +502,18 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
     }
     if current != usize::MAX {
         let k = current - first;
-        if deferred[current] {
-            i_force[k] = acc_f;
-            i_torque[k] = acc_t;
-        } else {
-            force[k] += acc_f;
-            torque[k] += acc_t;
-        }
-        if BUDGET {
-            dissipation[k] = acc_e;
-        }
+        let sums = (
+            &mut force[k],
+            &mut torque[k],
+            &mut i_force[k],
+            &mut i_torque[k],
+        );
+        flush::<BUDGET>(
+            deferred[current],
+            sums,
+            (acc_f, acc_t, acc_e),
+            dissipation.get_mut(k),
+        );
     }
 
     // Every non-deferred grain of the chunk is complete now.
