@@ -47,7 +47,8 @@ fn a_small_sweep_gives_every_figure_and_the_fits() {
         "lissajous",
         "fabric",
         "fabric_polar",
-        "fabric_coefficients",
+        "fabric_b",
+        "fabric_c",
         "coupled_stress",
     ] {
         for ext in ["png", "svg"] {

@@ -485,7 +485,6 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
     at_p0.sort_by(|x, y| x.amplitude.total_cmp(&y.amplitude));
     at_p0.dedup_by(|x, y| x.amplitude == y.amplitude);
     let mut loops = Vec::new();
-    let mut bc: Vec<(f64, f64, f64)> = Vec::new();
     for r in &at_p0 {
         let dir = a.dir.join("points").join(&r.key);
         let (h, data) = read_csv(&dir.join("lissajous.csv"))?;
@@ -515,18 +514,6 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
             line: true,
             marks: false,
         });
-        let summary: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json"))?)?;
-        if let Some(q) = summary["fabric_fit"]
-            .as_array()
-            .and_then(|v| v.iter().find(|f| f["phase"] == 0.25))
-        {
-            bc.push((
-                r.amplitude,
-                q["b"].as_f64().unwrap_or(f64::NAN),
-                q["c"].as_f64().unwrap_or(f64::NAN),
-            ));
-        }
     }
     figure(
         &out,
@@ -541,32 +528,59 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
         },
         &loops,
     )?;
-    figure(
-        &out,
-        "fabric_coefficients",
-        &Figure {
-            title: &format!("fabric anisotropy at Ωt = π/2, P = {p0:e}"),
-            x_label: "γ0",
-            y_label: "b, c",
-            log_x: true,
-            log_y: false,
-            square: false,
-        },
-        &[
-            Series {
-                name: "b (ζ_N ≈ a + b sin 2θ)".into(),
-                points: bc.iter().map(|t| (t.0, t.1)).collect(),
-                line: true,
-                marks: true,
+    // b and c against γ0/P̂ for every pressure (at Ωt = π/2).
+    let mut b_series = Vec::new();
+    let mut c_series = Vec::new();
+    for &p in &pressures {
+        let mut pts: Vec<(f64, f64, f64)> = Vec::new();
+        for r in rows
+            .iter()
+            .filter(|r| r.pressure == p && r.friction == mu && r.frequency == freq)
+        {
+            let path = a.dir.join("points").join(&r.key).join("summary.json");
+            let summary: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&path)?)?;
+            if let Some(q) = summary["fabric_fit"]
+                .as_array()
+                .and_then(|v| v.iter().find(|f| f["phase"] == 0.25))
+            {
+                let get = |k: &str| q[k].as_f64().unwrap_or(f64::NAN);
+                pts.push((r.amplitude / p, get("b"), get("c")));
+            }
+        }
+        pts.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let name = format!("P = {p:.1e}");
+        b_series.push(Series {
+            name: name.clone(),
+            points: pts.iter().map(|t| (t.0, t.1)).collect(),
+            line: true,
+            marks: true,
+        });
+        c_series.push(Series {
+            name,
+            points: pts.iter().map(|t| (t.0, t.2)).collect(),
+            line: true,
+            marks: true,
+        });
+    }
+    for (name, y, series) in [
+        ("fabric_b", "b (ζ_N ≈ a + b sin 2θ)", &b_series),
+        ("fabric_c", "c (ζ_T ≈ c cos 2θ)", &c_series),
+    ] {
+        figure(
+            &out,
+            name,
+            &Figure {
+                title: &format!("fabric anisotropy at Ωt = π/2, μ = {mu}"),
+                x_label: "γ0 / P",
+                y_label: y,
+                log_x: true,
+                log_y: false,
+                square: false,
             },
-            Series {
-                name: "c (ζ_T ≈ c cos 2θ)".into(),
-                points: bc.iter().map(|t| (t.0, t.2)).collect(),
-                line: true,
-                marks: true,
-            },
-        ],
-    )?;
+            series,
+        )?;
+    }
     if let Some(r) = at_p0.last() {
         let dir = a.dir.join("points").join(&r.key);
         let (h, data) = read_csv(&dir.join("fabric.csv"))?;
