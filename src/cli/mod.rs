@@ -24,7 +24,8 @@ pub struct Cli {
 pub enum Command {
     /// Prepare a packing at constant pressure and save it as a checkpoint.
     Prepare(prepare::PrepareArgs),
-    /// Integrate a scene file and optionally dump the final state as JSON.
+    /// Measure a state point (shear at constant pressure: moduli, loops,
+    /// fabric), or integrate a scene of explicit grains and dump its state.
     Run(run::RunArgs),
     /// Performance benchmarks.
     Bench(bench::BenchArgs),
