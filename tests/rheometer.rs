@@ -168,3 +168,38 @@ fn the_energy_books_close_and_the_error_shrinks_with_dt() {
         "imbalance {coarse} at Δt = 0.05, {fine} at 0.025"
     );
 }
+
+#[test]
+fn measurements_are_bitwise_identical_for_1_and_2_threads() {
+    let go = |threads: usize| {
+        let mut w = common::small_packing().world.clone();
+        w.parallel_min_pairs = 0;
+        let params = RheometerParams {
+            strain_amplitude: 0.02,
+            frequency: 2e-3,
+            warmup_cycles: 0,
+            cycles: 1,
+            samples_per_cycle: 40,
+            ..RheometerParams::default()
+        };
+        common::on_threads(threads, || {
+            measure(&mut w, &params, &AtomicBool::new(false), &mut |_| {}).unwrap()
+        })
+    };
+    let (a, b) = (go(1), go(2));
+    let ea = a.energy.unwrap();
+    let eb = b.energy.unwrap();
+    assert!(
+        ea.wall_work > 0.0 && ea.tangential_total > 0.0 && ea.sliding != 0.0,
+        "{ea:?}"
+    );
+    assert_eq!(
+        format!("{ea:?}"),
+        format!("{eb:?}"),
+        "energy books differ between thread counts"
+    );
+    for (x, y) in a.samples.iter().zip(&b.samples) {
+        assert_eq!(x.stress_xy.to_bits(), y.stress_xy.to_bits());
+        assert_eq!(x.elastic_energy.to_bits(), y.elastic_energy.to_bits());
+    }
+}

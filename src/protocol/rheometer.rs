@@ -235,8 +235,13 @@ pub struct EnergyReport {
     pub normal_damping: f64,
     /// Tangential dashpot dissipation.
     pub tangential_damping: f64,
-    /// Coulomb sliding dissipation.
+    /// Coulomb sliding dissipation: the tangential loss of the steps in which
+    /// a contact slid. This split between sticking and sliding steps is a
+    /// convention; it can be negative when the tangential dashpot exceeds
+    /// μ|f_n| (the trial force includes it), so compare totals.
     pub sliding: f64,
+    /// tangential_damping + sliding: the whole tangential loss, ≥ 0.
+    pub tangential_total: f64,
     /// Tangential spring energy forgotten when contacts opened.
     pub opened_contacts: f64,
     /// (ΔE − (W − D)) / max(|W|, D): how well the books close.
@@ -482,6 +487,7 @@ pub fn measure(
         e.normal_damping = b.normal_damping;
         e.tangential_damping = b.tangential_damping;
         e.sliding = b.sliding;
+        e.tangential_total = b.tangential_damping + b.sliding;
         e.opened_contacts = b.opened_contacts;
         let scale = b.wall_work.abs().max(b.dissipated());
         e.relative_imbalance = if scale > 0.0 {
