@@ -147,3 +147,39 @@ fn ctrl_c_stops_cleanly_and_keeps_what_was_measured() {
     assert_eq!(summary["complete"], false);
     assert!(out.join("timeseries.csv").exists());
 }
+
+#[test]
+fn ctrl_c_during_the_preparation_stops_it_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = granrheo()
+        .args([
+            "run", "--grains", "8000", "--cycles", "1", "--quiet", "--out",
+        ])
+        .arg(dir.path().join("run"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1000));
+    assert!(
+        Command::new("kill")
+            .args(["-INT", &child.id().to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "the preparation did not stop after SIGINT"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(!status.success());
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(err.contains("interrupted"), "{err}");
+}

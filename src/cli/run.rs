@@ -173,6 +173,7 @@ fn apply_overrides(scene: &mut Scene, a: &RunArgs) {
 fn measurement_world(
     scene: &Scene,
     a: &RunArgs,
+    stop: &AtomicBool,
 ) -> anyhow::Result<(World, Option<PrepareReport>, String)> {
     if let Some(path) = &a.packing {
         let c = checkpoint::load(path)
@@ -206,7 +207,7 @@ fn measurement_world(
         "a measurement needs a packing: give --packing FILE or a [packing] section"
     );
     let bar = bar(a.quiet, 0, "{spinner} [{elapsed_precise}] preparing: {msg}");
-    let (world, prepared) = scene.build(&mut |e| {
+    let (world, prepared) = scene.build_until(stop, &mut |e| {
         if let crate::protocol::prepare::PrepareEvent::Relax {
             stage,
             stages,
@@ -247,7 +248,7 @@ fn rheometer(
     // packing's own Δt).
     params.validate(scene.numerics.dt)?;
     let t_prep = Instant::now();
-    let (mut world, prep_report, source) = measurement_world(scene, a)?;
+    let (mut world, prep_report, source) = measurement_world(scene, a, stop)?;
     params.validate(world.params.numerics.dt)?;
     if let Some(r) = &prep_report
         && !a.quiet

@@ -20,7 +20,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 
 use crate::protocol::checkpoint;
-use crate::protocol::prepare::{PrepareParams, prepare};
+use crate::protocol::prepare::{PrepareError, PrepareParams, prepare_until};
 use crate::protocol::rheometer::{MeasureError, measure};
 use crate::protocol::sweep::{Plan, Point};
 use crate::sim::params::SimParams;
@@ -311,8 +311,11 @@ fn ensure_packing(out: &Path, p: &Point, dt: f64, stop: &AtomicBool) -> anyhow::
     let prepared = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()?
-        .install(|| prepare(&prep, &sim, &mut |_| {}))
-        .with_context(|| format!("preparing {}", p.packing_key()))?;
+        .install(|| prepare_until(&prep, &sim, stop, &mut |_| {}));
+    let prepared = match prepared {
+        Err(PrepareError::Interrupted) => return Ok(()),
+        other => other.with_context(|| format!("preparing {}", p.packing_key()))?,
+    };
     let meta =
         serde_json::to_string(&serde_json::json!({ "prepare": prepared.report, "sim": sim }))?;
     // A job array may prepare the same packing twice: each writes its own

@@ -2,6 +2,8 @@
 //! growth in stages with relaxation, then compression by the walls at the
 //! target pressure until the overlap energy is stationary.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
@@ -270,6 +272,9 @@ pub enum PrepareError {
         "random placement failed: no free spot for grain {0} after {1} attempts (initial packing too dense)"
     )]
     Placement(usize, u64),
+    /// The caller asked to stop (Ctrl-C).
+    #[error("preparation interrupted")]
+    Interrupted,
 }
 
 /// Places `prep.grains` grains with diameters reduced by `initial_shrink` at
@@ -376,6 +381,18 @@ pub fn prepare(
     sim: &SimParams,
     progress: &mut dyn FnMut(&PrepareEvent),
 ) -> Result<Prepared, PrepareError> {
+    prepare_until(prep, sim, &AtomicBool::new(false), progress)
+}
+
+/// [`prepare`] that gives up with [`PrepareError::Interrupted`] as soon as
+/// `stop` is set (checked at every relaxation check and compression window).
+pub fn prepare_until(
+    prep: &PrepareParams,
+    sim: &SimParams,
+    stop: &AtomicBool,
+    progress: &mut dyn FnMut(&PrepareEvent),
+) -> Result<Prepared, PrepareError> {
+    let stopped = || stop.load(Ordering::Relaxed);
     let mut rng = Rng::seed_from_u64(prep.seed);
     let (mut world, finals) = random_placement(prep, sim, &mut rng)?;
     let n = prep.grains as f64;
@@ -436,6 +453,9 @@ pub fn prepare(
                 window_start = (steps, vn);
             }
             let chunk = prep.relax_check_interval.min(prep.relax_max_steps - steps);
+            if stopped() {
+                return Err(PrepareError::Interrupted);
+            }
             world.run(chunk)?;
             steps += chunk;
         };
@@ -457,6 +477,9 @@ pub fn prepare(
     let mut steps = 0u64;
     let mut prev = observe::overlap_energy(&world);
     let compression = loop {
+        if stopped() {
+            return Err(PrepareError::Interrupted);
+        }
         world.run(prep.compress_window)?;
         steps += prep.compress_window;
         let vn = observe::overlap_energy(&world);

@@ -8,7 +8,7 @@ use std::path::Path;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
-use super::prepare::{PrepareParams, Prepared, prepare};
+use super::prepare::{PrepareParams, Prepared, prepare_until};
 use super::shear::start_shear;
 use crate::sim::error::ParamError;
 use crate::sim::grains::GrainSpec;
@@ -222,6 +222,15 @@ impl Scene {
         &self,
         progress: &mut dyn FnMut(&super::prepare::PrepareEvent),
     ) -> Result<(World, Option<Prepared>), SceneError> {
+        self.build_until(&std::sync::atomic::AtomicBool::new(false), progress)
+    }
+
+    /// [`Scene::build`], giving up when `stop` is set during a preparation.
+    pub fn build_until(
+        &self,
+        stop: &std::sync::atomic::AtomicBool,
+        progress: &mut dyn FnMut(&super::prepare::PrepareEvent),
+    ) -> Result<(World, Option<Prepared>), SceneError> {
         let sim = self.sim_params();
         sim.validate()?;
         let (mut world, prepared) = match (&self.packing, self.grains.is_empty()) {
@@ -253,7 +262,7 @@ impl Scene {
                     pressure: p.pressure,
                     ..PrepareParams::default()
                 };
-                let prepared = prepare(&prep, &sim, progress)?;
+                let prepared = prepare_until(&prep, &sim, stop, progress)?;
                 (prepared.world.clone(), Some(prepared))
             }
             (None, false) => {
