@@ -183,13 +183,17 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     })??;
 
     // Points in parallel across cores when there are enough, else inside.
-    let workers = threads.min(todo.len()).max(1);
-    let inner = (threads / workers).max(1);
+    // One pool for everything: a rayon worker that installs into a second
+    // pool spins while it waits, which halved the throughput. A point runs
+    // serially (its world's parallel threshold lifted) when there are enough
+    // points to fill the cores, else its steps use the whole pool.
+    let serial_points = todo.len() >= threads;
+    let inner = if serial_points { 1 } else { threads };
     let done = AtomicUsize::new(0);
     let results_lock = Mutex::new(());
     let failures = Mutex::new(Vec::new());
     let outer = rayon::ThreadPoolBuilder::new()
-        .num_threads(workers)
+        .num_threads(threads)
         .thread_name(|k| format!("granrheo-sweep-{k}"))
         .build()?;
     outer.install(|| {
@@ -199,17 +203,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
             }
             let p = points[k];
             let t0 = Instant::now();
-            let pool = match rayon::ThreadPoolBuilder::new().num_threads(inner).build() {
-                Ok(pool) => pool,
-                Err(e) => {
-                    failures
-                        .lock()
-                        .map(|mut f| f.push(format!("point {k}: {e}")))
-                        .ok();
-                    return;
-                }
-            };
-            match pool.install(|| run_point(&out, k, &p, &plan, inner, &stop)) {
+            match run_point(&out, k, &p, &plan, inner, &stop) {
                 Ok(Some(summary)) => {
                     if let Ok(_guard) = results_lock.lock() {
                         append_result(&out, k, &p, &summary).ok();
@@ -308,10 +302,7 @@ fn ensure_packing(out: &Path, p: &Point, dt: f64, stop: &AtomicBool) -> anyhow::
     let mut sim = SimParams::default();
     sim.material.friction_coeff = p.friction;
     sim.numerics.dt = dt;
-    let prepared = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()?
-        .install(|| prepare_until(&prep, &sim, stop, &mut |_| {}));
+    let prepared = prepare_until(&prep, &sim, stop, &mut |_| {});
     let prepared = match prepared {
         Err(PrepareError::Interrupted) => return Ok(()),
         other => other.with_context(|| format!("preparing {}", p.packing_key()))?,
@@ -343,6 +334,9 @@ fn run_point(
         .join(format!("{}.ckpt", p.packing_key()));
     let c = checkpoint::load(&pack).with_context(|| format!("reading {}", pack.display()))?;
     let mut world = c.world;
+    if threads == 1 {
+        world.parallel_min_pairs = usize::MAX;
+    }
     world.set_friction_coeff(p.friction)?;
     world.set_wall_control(WallControl::Pressure(p.pressure))?;
     let prep_report = serde_json::from_str::<serde_json::Value>(&c.metadata)
