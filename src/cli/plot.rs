@@ -29,6 +29,10 @@ pub struct PlotArgs {
     /// Bootstrap resamples for the exponents' errors.
     #[arg(long, default_value_t = 200)]
     pub bootstrap: usize,
+    /// Friction coefficient to plot (default: the most common in the sweep);
+    /// with it the fits go to DIR/fits_mu<μ>.json.
+    #[arg(long, allow_hyphen_values = true)]
+    pub friction: Option<f64>,
 }
 
 /// One row of results.csv.
@@ -320,7 +324,16 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
                 .map_or(0, |(k, _)| k),
         )
     };
-    let mu = mode(&|r: &Row| r.friction);
+    let mu = match a.friction {
+        Some(m) => {
+            anyhow::ensure!(
+                rows.iter().any(|r| r.friction == m),
+                "invalid --friction: the sweep has no point with μ = {m}"
+            );
+            m
+        }
+        None => mode(&|r: &Row| r.friction),
+    };
     let freq = mode(&|r: &Row| r.frequency);
     let g1 = curves(&rows, mu, freq, false);
     let g2 = curves(&rows, mu, freq, true);
