@@ -24,7 +24,8 @@ fn packing(grains: usize) -> World {
         ..PrepareParams::default()
     };
     let p = prepare(&prep, &SimParams::default(), &mut |_| {}).expect("preparation");
-    checkpoint::save(&path, &p.world, Some(&p.rng), "{}").expect("cache the packing");
+    p.save(&path, &SimParams::default())
+        .expect("cache the packing");
     p.world
 }
 

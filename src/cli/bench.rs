@@ -89,8 +89,8 @@ pub fn bench_packing(grains: usize, path: Option<&std::path::Path>) -> anyhow::R
     let sim = SimParams::default();
     let prepared = prepare(&prep, &sim, &mut |_| {})?;
     if let Some(p) = path {
-        let meta = serde_json::to_string(&prepared.report)?;
-        checkpoint::save(p, &prepared.world, Some(&prepared.rng), &meta)
+        prepared
+            .save(p, &sim)
             .with_context(|| format!("writing {}", p.display()))?;
     }
     Ok(prepared.world)

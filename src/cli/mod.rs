@@ -61,3 +61,12 @@ pub(crate) fn with_threads<T: Send>(
         .build()?;
     Ok(pool.install(f))
 }
+
+/// A flag that Ctrl-C sets (the handler only sets it, so the work polls it
+/// and stops cleanly, writing what it has).
+pub(crate) fn stop_on_ctrl_c() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed)).ok();
+    stop
+}

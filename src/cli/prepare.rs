@@ -8,7 +8,6 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::protocol::checkpoint;
 use crate::protocol::prepare::{
     GrowthFriction, PrepareEvent, PrepareParams, PrepareReport, prepare,
 };
@@ -133,8 +132,8 @@ pub fn run(a: PrepareArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
     let r = &prepared.report;
-    let metadata = serde_json::to_string(&serde_json::json!({ "prepare": r, "sim": sim }))?;
-    checkpoint::save(&a.out, &prepared.world, Some(&prepared.rng), &metadata)
+    prepared
+        .save(&a.out, &sim)
         .with_context(|| format!("writing {}", a.out.display()))?;
     print_report(r, secs);
     println!("checkpoint: {}", a.out.display());

@@ -3,7 +3,6 @@
 //! grains without `[rheometer]`, integrate it and dump the final state.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -103,12 +102,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     };
     apply_overrides(&mut scene, &a);
     let threads = a.threads.unwrap_or(scene.run.threads);
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        // A second Ctrl-C still stops at once: the handler only sets the flag.
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).ok();
-    }
+    let stop = super::stop_on_ctrl_c();
     if scene.rheometer.is_none() && a.packing.is_none() {
         return integrate(&scene, &a, threads, &stop);
     }
@@ -178,6 +172,7 @@ fn measurement_world(
     if let Some(path) = &a.packing {
         let c = checkpoint::load(path)
             .with_context(|| format!("reading the packing {}", path.display()))?;
+        let report = c.prepare_report();
         let mut world = c.world;
         anyhow::ensure!(
             world.walls.is_some(),
@@ -196,10 +191,6 @@ fn measurement_world(
         if let Some(p) = a.pressure {
             world.set_wall_control(WallControl::Pressure(p))?;
         }
-        let report = serde_json::from_str::<serde_json::Value>(&c.metadata)
-            .ok()
-            .and_then(|v| v.get("prepare").cloned())
-            .and_then(|v| serde_json::from_value(v).ok());
         return Ok((world, report, format!("checkpoint {}", path.display())));
     }
     anyhow::ensure!(

@@ -10,8 +10,8 @@
 //! the start and the end).
 
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use anyhow::Context;
@@ -135,11 +135,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     } else {
         a.threads
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).ok();
-    }
+    let stop = super::stop_on_ctrl_c();
     let bar = if a.quiet {
         ProgressBar::hidden()
     } else {
@@ -307,16 +303,9 @@ fn ensure_packing(out: &Path, p: &Point, dt: f64, stop: &AtomicBool) -> anyhow::
         Err(PrepareError::Interrupted) => return Ok(()),
         other => other.with_context(|| format!("preparing {}", p.packing_key()))?,
     };
-    let meta =
-        serde_json::to_string(&serde_json::json!({ "prepare": prepared.report, "sim": sim }))?;
-    // A job array may prepare the same packing twice: each writes its own
-    // temporary file, the rename is atomic and both results are identical.
-    let tmp = path.with_extension(format!("ckpt.{}.partial", std::process::id()));
-    std::fs::write(
-        &tmp,
-        checkpoint::encode(&prepared.world, Some(&prepared.rng), &meta),
-    )?;
-    std::fs::rename(&tmp, &path)?;
+    // A job array may prepare the same packing twice: the save is atomic and
+    // both results are the same bits.
+    prepared.save(&path, &sim)?;
     Ok(())
 }
 
@@ -333,16 +322,13 @@ fn run_point(
         .join("packings")
         .join(format!("{}.ckpt", p.packing_key()));
     let c = checkpoint::load(&pack).with_context(|| format!("reading {}", pack.display()))?;
+    let prep_report = c.prepare_report();
     let mut world = c.world;
     if threads == 1 {
         world.parallel_min_pairs = usize::MAX;
     }
     world.set_friction_coeff(p.friction)?;
     world.set_wall_control(WallControl::Pressure(p.pressure))?;
-    let prep_report = serde_json::from_str::<serde_json::Value>(&c.metadata)
-        .ok()
-        .and_then(|v| v.get("prepare").cloned())
-        .and_then(|v| serde_json::from_value(v).ok());
     let params = p.rheometer(&plan.run);
     let t0 = Instant::now();
     let report = match measure(&mut world, &params, stop, &mut |_| {}) {

@@ -35,6 +35,14 @@ pub struct Checkpoint {
     pub written_by: String,
 }
 
+impl Checkpoint {
+    /// The preparation report stored by [`crate::protocol::prepare::Prepared::save`], if any.
+    pub fn prepare_report(&self) -> Option<crate::protocol::prepare::PrepareReport> {
+        let v: serde_json::Value = serde_json::from_str(&self.metadata).ok()?;
+        serde_json::from_value(v.get("prepare")?.clone()).ok()
+    }
+}
+
 /// Why a checkpoint could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
@@ -495,7 +503,8 @@ pub fn save(
         path: path.display().to_string(),
         source,
     };
-    let tmp = path.with_extension("ckpt.partial");
+    // Unique per process: jobs of an array may write the same packing.
+    let tmp = path.with_extension(format!("ckpt.{}.partial", std::process::id()));
     std::fs::write(&tmp, encode(world, rng, metadata)).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(io)
 }

@@ -110,7 +110,7 @@ impl PrepareParams {
         in_range("packing_fraction", self.packing_fraction, 0.05, 0.9)?;
         in_range("initial_shrink", self.initial_shrink, 0.0, 0.65)?;
         positive("growth_step", self.growth_step)?;
-        if self.growth_step > self.initial_shrink.max(self.growth_step) {
+        if self.initial_shrink > 0.0 && self.growth_step > self.initial_shrink {
             return Err(ParamError::new(
                 "growth_step",
                 "must not exceed initial_shrink",
@@ -256,6 +256,19 @@ pub struct Prepared {
     pub rng: Rng,
     /// What happened.
     pub report: PrepareReport,
+}
+
+impl Prepared {
+    /// Writes the packing as a checkpoint whose metadata holds the report and
+    /// the engine parameters (`{"prepare": …, "sim": …}`).
+    pub fn save(
+        &self,
+        path: &std::path::Path,
+        sim: &SimParams,
+    ) -> Result<(), super::checkpoint::CheckpointError> {
+        let metadata = serde_json::json!({ "prepare": self.report, "sim": sim }).to_string();
+        super::checkpoint::save(path, &self.world, Some(&self.rng), &metadata)
+    }
 }
 
 /// Why a preparation failed.
