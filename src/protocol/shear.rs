@@ -17,11 +17,3 @@ pub fn start_shear(
     let amplitude = 0.5 * strain_amplitude * world.lx;
     world.set_drive(amplitude, std::f64::consts::TAU * frequency, 0.0)
 }
-
-/// γ0 of the world's current drive.
-pub fn strain_amplitude(world: &World) -> f64 {
-    world
-        .walls
-        .as_ref()
-        .map_or(0.0, |w| 2.0 * w.drive.amplitude / world.lx)
-}

@@ -147,14 +147,6 @@ pub fn momentum(world: &World) -> DVec2 {
         .fold(DVec2::ZERO, |a, b| a + b)
 }
 
-/// Largest overlap over d_ij among current contacts (0 if none).
-pub fn max_overlap_fraction(world: &World) -> f64 {
-    let g = &world.grains;
-    overlaps(world)
-        .map(|(i, j, d)| d / (0.5 * (g.diameter[i] + g.diameter[j])))
-        .fold(0.0, f64::max)
-}
-
 /// Total contact force and torque on every disk at the current state (what
 /// the next step will apply), wall disks included.
 pub fn contact_totals(world: &World) -> (Vec<DVec2>, Vec<f64>) {

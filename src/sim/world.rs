@@ -323,7 +323,7 @@ impl World {
         })
     }
 
-    /// Δt bound of the tangential stick mode (reported, not enforced; see
+    /// Δt bound of the tangential stick mode (not enforced; see
     /// [`tangential_dt_bound`]).
     pub fn tangential_dt_bound(&self) -> f64 {
         tangential_dt_bound(&self.params.material, self.grains.min_reduced_mass())
@@ -363,13 +363,6 @@ impl World {
             (None, Some(ly)) => ly,
             (None, None) => f64::NAN,
         }
-    }
-
-    /// Phase Ωt of the wall drive at the current step.
-    pub fn drive_phase(&self) -> f64 {
-        self.walls.as_ref().map_or(0.0, |w| {
-            w.drive.phase_at(self.step, self.params.numerics.dt)
-        })
     }
 
     /// Changes μ between steps (0 switches to the frictionless kernel; the
