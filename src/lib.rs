@@ -1,8 +1,9 @@
 //! granrheo: a virtual oscillatory rheometer for frictional granular matter.
 //!
 //! Data flows `sim` (pure engine) → `protocol` (preparation, measurement,
-//! checkpoints, scenes) → front ends (`cli`). Nothing in `sim` or `protocol`
-//! imports a front end.
+//! checkpoints, scenes) → `stream` (the simulation thread, its commands,
+//! events and frames) → front ends (`gui`, `record`, `cli`). Nothing in
+//! `sim`, `protocol` or `stream` imports a front end.
 //!
 //! # Units
 //! Reduced units throughout (spec `model.md`): lengths in d0 (largest grain
@@ -16,8 +17,17 @@
 //! (see `sim::forces`).
 
 pub mod cli;
+#[cfg(feature = "gui")]
+pub mod gui;
 pub mod protocol;
+#[cfg(feature = "record")]
+pub mod record;
 pub mod sim;
+pub mod stream;
+
+/// The built-in default scene (`assets/scenes/default.toml`), used when no
+/// scene file is given.
+pub const DEFAULT_SCENE: &str = include_str!("../assets/scenes/default.toml");
 
 /// The crate version, written into checkpoints and summaries.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -27,6 +27,28 @@ pub enum BenchKind {
     /// Grain-steps per second on a jammed packing under oscillatory shear
     /// (walls, P̂ = 1e-3, μ = 1), preparation excluded. Prints one JSON object.
     Throughput(ThroughputArgs),
+    /// Grain-steps per second of the simulation thread of `view` without a
+    /// window: the same runner, frames published at 60 Hz (grains and
+    /// chains) and taken by a stand-in consumer. The headless reference of
+    /// `view --bench-seconds`. Prints one JSON object.
+    Live(LiveArgs),
+}
+
+/// Flags of `bench live`.
+#[derive(Debug, Args)]
+pub struct LiveArgs {
+    /// Number of grains.
+    #[arg(long, default_value_t = 4000)]
+    pub grains: usize,
+    /// Seconds measured (after the runner is running).
+    #[arg(long, default_value_t = 15.0)]
+    pub seconds: f64,
+    /// Worker threads of the simulation thread (0 = all cores).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Reuse (or create) a prepared packing at this path.
+    #[arg(long)]
+    pub packing: Option<PathBuf>,
 }
 
 /// Flags of `bench throughput`.
@@ -62,6 +84,7 @@ pub struct ThroughputArgs {
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     match a.which {
         BenchKind::Throughput(t) => throughput(t),
+        BenchKind::Live(l) => live(l),
     }
 }
 
@@ -147,4 +170,73 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
     });
     println!("{out}");
     Ok(())
+}
+
+fn live(a: LiveArgs) -> anyhow::Result<()> {
+    use crate::stream::{Event, Frame, FrameRequest, RunState, RunnerConfig, Source};
+    anyhow::ensure!(
+        a.seconds.is_finite() && a.seconds > 0.0,
+        "invalid --seconds: must be > 0 (got {})",
+        a.seconds
+    );
+    anyhow::ensure!(a.threads <= 1024, "invalid --threads: must be in [0, 1024] (got {})", a.threads);
+    let world = bench_packing(a.grains, a.packing.as_deref())?;
+    let h = crate::stream::spawn(
+        RunnerConfig {
+            source: Source::World {
+                world: Box::new(world),
+                pressure: 1e-3,
+                strain_amplitude: 1e-3,
+                frequency: 1e-3,
+            },
+            threads: a.threads,
+            frame_interval: 1.0 / 60.0,
+            request: FrameRequest {
+                chains: true,
+                network: false,
+                fabric: false,
+            },
+            paused: false,
+            steps_per_second: None,
+            samples_per_cycle: 200,
+            sink: None,
+        },
+        None,
+    )?;
+    let mut frame = Frame::default();
+    let mut start: Option<(Instant, u64)> = None;
+    let mut frames = 0u64;
+    let mut last = (Instant::now(), 0u64);
+    loop {
+        while let Ok(e) = h.events.try_recv() {
+            match e {
+                Event::State { state: RunState::Running, step, .. } => {
+                    last = (Instant::now(), step);
+                    if start.is_none() {
+                        start = Some(last);
+                    }
+                }
+                Event::Error(m) => anyhow::bail!("{m}"),
+                _ => {}
+            }
+        }
+        if h.frames.take(&mut frame) && start.is_some() {
+            frames += 1;
+        }
+        if let Some((t0, s0)) = start
+            && last.0.duration_since(t0).as_secs_f64() >= a.seconds
+        {
+            let dt = last.0.duration_since(t0).as_secs_f64();
+            let steps = last.1 - s0;
+            println!(
+                "{{\"grains\": {}, \"threads\": {}, \"seconds\": {dt:.2}, \"steps\": {steps}, \"grain_steps_per_second\": {:.4e}, \"ns_per_grain_step\": {:.2}, \"frames\": {frames}}}",
+                a.grains,
+                a.threads,
+                a.grains as f64 * steps as f64 / dt,
+                dt * 1e9 / (a.grains as f64 * steps as f64)
+            );
+            return Ok(());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(16));
+    }
 }

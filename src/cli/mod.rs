@@ -1,12 +1,16 @@
-//! The command line: `prepare`, `run`, `sweep`, `plot`, `bench`. Parsing and output only; the
-//! work is done by `protocol` and `sim`.
+//! The command line: `prepare`, `run`, `record`, `serve`, `view`, `sweep`, `plot`, `bench`.
+//! Parsing and output only; the work is done by `protocol`, `stream` and the front ends.
 
 mod bench;
 mod output;
 mod plot;
 pub(crate) mod prepare;
+#[cfg(feature = "record")]
+mod record;
 mod run;
 mod sweep;
+#[cfg(feature = "gui")]
+mod view;
 
 use clap::{Parser, Subcommand};
 
@@ -27,6 +31,17 @@ pub enum Command {
     /// Measure a state point (shear at constant pressure: moduli, loops,
     /// fabric), or integrate a scene of explicit grains and dump its state.
     Run(run::RunArgs),
+    /// Measure a state point and record it for the Rerun viewer (`.rrd`,
+    /// a spawned viewer, or a running one).
+    #[cfg(feature = "record")]
+    Record(record::RecordArgs),
+    /// Measure a state point and serve it live to the Rerun web viewer on
+    /// 127.0.0.1.
+    #[cfg(feature = "record")]
+    Serve(record::ServeArgs),
+    /// The live desktop panel: watch and steer the rheometer.
+    #[cfg(feature = "gui")]
+    View(view::ViewArgs),
     /// Performance benchmarks.
     Bench(bench::BenchArgs),
     /// Run every point of a sweep plan (resumable), or merge sweep folders.
@@ -40,6 +55,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Some(Command::Prepare(a)) => prepare::run(a),
         Some(Command::Run(a)) => run::run(a),
+        #[cfg(feature = "record")]
+        Some(Command::Record(a)) => record::record(a),
+        #[cfg(feature = "record")]
+        Some(Command::Serve(a)) => record::serve(a),
+        #[cfg(feature = "gui")]
+        Some(Command::View(a)) => view::run(a),
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Sweep(a)) => sweep::run(a),
         Some(Command::Plot(a)) => plot::run(a),
@@ -69,4 +90,26 @@ pub(crate) fn stop_on_ctrl_c() -> std::sync::Arc<std::sync::atomic::AtomicBool> 
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed)).ok();
     stop
+}
+
+/// The recorder of `run --record FILE` (an error without the `record` feature).
+#[cfg(feature = "record")]
+pub(crate) fn record_sink(
+    path: &std::path::Path,
+    scene: &crate::protocol::scene::Scene,
+    params: &crate::protocol::rheometer::RheometerParams,
+    run: &run::RunArgs,
+) -> anyhow::Result<Box<dyn crate::stream::Sink>> {
+    record::file_sink(path, scene, params, run)
+}
+
+/// The recorder of `run --record FILE` (an error without the `record` feature).
+#[cfg(not(feature = "record"))]
+pub(crate) fn record_sink(
+    _path: &std::path::Path,
+    _scene: &crate::protocol::scene::Scene,
+    _params: &crate::protocol::rheometer::RheometerParams,
+    _run: &run::RunArgs,
+) -> anyhow::Result<Box<dyn crate::stream::Sink>> {
+    anyhow::bail!("--record needs a build with the `record` feature (on by default)")
 }

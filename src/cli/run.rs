@@ -18,6 +18,8 @@ use crate::protocol::scene::{PackingSection, Scene};
 use crate::sim::observe;
 use crate::sim::walls::WallControl;
 use crate::sim::world::World;
+use crate::stream::frame::fill_frame;
+use crate::stream::{Controls, Frame, LiveCycle, Sink};
 
 use super::output;
 
@@ -75,10 +77,13 @@ pub struct RunArgs {
     /// No progress bar or per-cycle lines.
     #[arg(long)]
     pub quiet: bool,
+    /// Also write a Rerun recording of the run (default settings of
+    /// `granrheo record`).
+    #[arg(long, value_name = "FILE.rrd")]
+    pub record: Option<PathBuf>,
 }
 
-/// The built-in default scene, used when no file is given.
-pub const DEFAULT_SCENE: &str = include_str!("../../assets/scenes/default.toml");
+use crate::DEFAULT_SCENE;
 
 fn bar(quiet: bool, len: u64, template: &str) -> ProgressBar {
     let b = if quiet {
@@ -92,7 +97,27 @@ fn bar(quiet: bool, len: u64, template: &str) -> ProgressBar {
     b
 }
 
+/// `granrheo run`.
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
+    let record = a.record.clone();
+    run_with_sink(
+        a,
+        move |scene, params, run| match &record {
+            Some(path) => Ok(Some(super::record_sink(path, scene, params, run)?)),
+            None => Ok(None),
+        },
+        |_| {},
+    )
+}
+
+/// `run` with an optional sink made once the settings are known, and
+/// `after` called (with the Ctrl-C flag) when the run ended, before the
+/// sink is finalised.
+pub(crate) fn run_with_sink(
+    a: RunArgs,
+    make_sink: impl FnOnce(&Scene, &RheometerParams, &RunArgs) -> anyhow::Result<Option<Box<dyn Sink>>>,
+    after: impl FnOnce(&AtomicBool),
+) -> anyhow::Result<()> {
     let (mut scene, origin) = match &a.scene {
         Some(p) => (Scene::load(p)?, p.display().to_string()),
         None => (
@@ -104,12 +129,95 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     let threads = a.threads.unwrap_or(scene.run.threads);
     let stop = super::stop_on_ctrl_c();
     if scene.rheometer.is_none() && a.packing.is_none() {
+        anyhow::ensure!(
+            a.record.is_none(),
+            "--record needs a measurement: a scene with [rheometer] or a --packing"
+        );
         return integrate(&scene, &a, threads, &stop);
     }
     let params = scene.rheometer.clone().unwrap_or_default();
-    super::with_threads(threads, || {
-        rheometer(&scene, &origin, params, &a, threads, &stop)
-    })?
+    params.validate(scene.numerics.dt)?;
+    let mut sink = make_sink(&scene, &params, &a)?;
+    let result = super::with_threads(threads, || {
+        rheometer(&scene, &origin, params, &a, threads, &stop, &mut sink)
+    })
+    .and_then(|r| r);
+    if sink.is_some() {
+        after(&stop);
+    }
+    // The recording is finalised whatever happened to the run.
+    let finished = sink.map(Sink::finish);
+    if let Some(Ok(msg)) = &finished
+        && !a.quiet
+    {
+        println!("{msg}");
+    }
+    result?;
+    if let Some(Err(e)) = finished {
+        anyhow::bail!("recording: {e}");
+    }
+    Ok(())
+}
+
+/// Feeds a sink from a measurement's events: every sample, frames every
+/// M/F samples, every cycle.
+pub(crate) struct Feed<'a> {
+    sink: &'a mut dyn Sink,
+    frame: Frame,
+    every: u64,
+    last: Option<crate::protocol::rheometer::Sample>,
+    gamma0: f64,
+}
+
+impl<'a> Feed<'a> {
+    pub(crate) fn new(sink: &'a mut dyn Sink, params: &RheometerParams, world: &World) -> Self {
+        let every = u64::from(params.samples_per_cycle / sink.frames_per_cycle().max(1)).max(1);
+        let controls = Controls {
+            pressure: match world.walls.as_ref().map(|w| w.control) {
+                Some(WallControl::Pressure(p)) => p,
+                _ => f64::NAN,
+            },
+            strain_amplitude: params.strain_amplitude,
+            frequency: params.frequency,
+            friction_coeff: world.params.material.friction_coeff,
+            steps_per_second: None,
+            paused: false,
+        };
+        sink.controls(&controls, 0.0);
+        Self {
+            sink,
+            frame: Frame::default(),
+            every,
+            last: None,
+            gamma0: params.strain_amplitude,
+        }
+    }
+
+    pub(crate) fn event(&mut self, e: &RheometerEvent) {
+        match e {
+            RheometerEvent::Sample(s) => self.last = Some(**s),
+            RheometerEvent::Observed { index, world } => {
+                let Some(s) = self.last.take() else { return };
+                self.sink.sample(world.step, &s);
+                if index % self.every == 0 {
+                    fill_frame(
+                        world,
+                        self.sink.request(),
+                        (s.time, s.phase, s.strain),
+                        &mut self.frame,
+                    );
+                    self.sink.frame(&self.frame);
+                }
+            }
+            RheometerEvent::Cycle(c) => self.sink.cycle(&LiveCycle {
+                cycle: u64::from(c.cycle),
+                moduli: c.moduli,
+                strain_amplitude: self.gamma0,
+                disturbed: false,
+            }),
+            RheometerEvent::Progress { .. } => {}
+        }
+    }
 }
 
 /// Flags override the scene's values.
@@ -234,6 +342,7 @@ fn rheometer(
     a: &RunArgs,
     threads: usize,
     stop: &AtomicBool,
+    sink: &mut Option<Box<dyn Sink>>,
 ) -> anyhow::Result<()> {
     // Refuse bad settings before any preparation (again below with the
     // packing's own Δt).
@@ -253,8 +362,33 @@ fn rheometer(
         1,
         "{spinner} [{elapsed_precise}] {bar:30} {percent:>3}% cycle {msg} ETA {eta}",
     );
+    if let Some(s) = sink.as_deref() {
+        let frames = u64::from(total_cycles) * u64::from(s.frames_per_cycle());
+        let samples = u64::from(total_cycles) * u64::from(params.samples_per_cycle);
+        let est = crate::stream::frame::estimate_bytes(
+            n,
+            observe::mean_coordination(&world),
+            frames,
+            samples,
+            s.request().chains,
+        );
+        if !a.quiet {
+            println!(
+                "recording to {}: {frames} frames, {samples} samples, at most ~{:.1} MB",
+                s.describe(),
+                est as f64 / 1e6
+            );
+        }
+    }
+    let mut feed = sink
+        .as_deref_mut()
+        .map(|s| Feed::new(s, &params, &world));
     let t0 = Instant::now();
-    let result = measure(&mut world, &params, stop, &mut |e| match e {
+    let result = measure(&mut world, &params, stop, &mut |e| {
+        if let Some(f) = &mut feed {
+            f.event(&e);
+        }
+        match e {
         RheometerEvent::Progress {
             steps,
             total,
@@ -282,8 +416,9 @@ fn rheometer(
                 c.coordination
             ));
         }
-        RheometerEvent::Sample(_) => {}
-    });
+        RheometerEvent::Sample(_) | RheometerEvent::Observed { .. } => {}
+    }});
+    drop(feed);
     bar.finish_and_clear();
     let wall_seconds = t0.elapsed().as_secs_f64();
     let (report, failure) = match result {
@@ -301,6 +436,11 @@ fn rheometer(
         failure: failure.as_ref().map(ToString::to_string),
     };
     output::write_all(&a.out, &world, &report, prep_report.as_ref(), &info)?;
+    if let Some(s) = sink.as_deref_mut() {
+        for (phase, f) in &report.fabric {
+            s.fabric(*phase, f);
+        }
+    }
     if let Some(e) = failure {
         return Err(anyhow::Error::new(e)
             .context(format!("partial results written to {}", a.out.display())));

@@ -153,7 +153,8 @@ pub struct Sample {
 }
 
 impl Sample {
-    fn observe(world: &World, which: StressContacts) -> Self {
+    /// Observes `world` now (time, phase, strain and cycle left at 0).
+    pub fn observe(world: &World, which: StressContacts) -> Self {
         let s = observe::stress(world, which);
         let net = observe::network(world);
         let [pb, pt] = observe::wall_pressures(world);
@@ -179,7 +180,8 @@ impl Sample {
         }
     }
 
-    fn lerp(a: &Self, b: &Self, w: f64) -> Self {
+    /// `a + w (b − a)` for every observable (cycle from `a`).
+    pub fn lerp(a: &Self, b: &Self, w: f64) -> Self {
         let l = |x: f64, y: f64| x + w * (y - x);
         Self {
             time: l(a.time, b.time),
@@ -297,6 +299,15 @@ pub enum RheometerEvent<'a> {
     Sample(&'a Sample),
     /// A cycle completed.
     Cycle(&'a CycleReport),
+    /// The world right after sample `index` (g = cycle·M + k) was taken:
+    /// the state at the sample's step (or the step after, when interpolated),
+    /// for front ends that draw or record frames at sample phases.
+    Observed {
+        /// g.
+        index: u64,
+        /// The world.
+        world: &'a World,
+    },
 }
 
 /// Why a measurement ended early.
@@ -437,6 +448,7 @@ pub fn measure(
             }
             report.samples.push(sample);
             events(RheometerEvent::Sample(&sample));
+            events(RheometerEvent::Observed { index: g, world });
         }
         // A cycle completes with its last sample.
         if g > 0 && g % m == 0 {

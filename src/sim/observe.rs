@@ -237,6 +237,12 @@ pub struct Network {
 
 /// The contact network's counts, rattlers removed as in [`Network`].
 pub fn network(world: &World) -> Network {
+    network_per_grain(world).0
+}
+
+/// [`network`] with, per grain, its contact count (walls included) and
+/// whether it is a rattler.
+pub fn network_per_grain(world: &World) -> (Network, Vec<u32>, Vec<bool>) {
     let ng = world.n_grains();
     let mut count = vec![0u32; ng];
     let mut links: Vec<(usize, usize)> = Vec::new();
@@ -276,6 +282,7 @@ pub fn network(world: &World) -> Network {
         adjacent[fill[b]] = a;
         fill[b] += 1;
     }
+    let contacts_per_grain = count.clone();
     let mut alive: Vec<bool> = (0..ng).map(|i| world.grains.is_mobile(i)).collect();
     let mut queue: Vec<usize> = (0..ng).filter(|&i| alive[i] && count[i] < min).collect();
     while let Some(i) = queue.pop() {
@@ -294,7 +301,7 @@ pub fn network(world: &World) -> Network {
     }
     let non_rattlers = alive.iter().filter(|&&a| a).count();
     let nr_ends: u32 = (0..ng).filter(|&i| alive[i]).map(|i| count[i]).sum();
-    Network {
+    let net = Network {
         contacts: contacts_n,
         sliding,
         coordination: if ng > 0 {
@@ -308,5 +315,7 @@ pub fn network(world: &World) -> Network {
         } else {
             0.0
         },
-    }
+    };
+    let rattler = alive.iter().map(|a| !a).collect();
+    (net, contacts_per_grain, rattler)
 }

@@ -1,0 +1,161 @@
+//! `granrheo view`: the live desktop panel on a scene, a checkpoint or a
+//! fresh packing; with `--screenshot` or `--bench-seconds` it runs itself
+//! and exits (for documentation images and UI benchmarks).
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::DEFAULT_SCENE;
+use crate::gui::{Automation, RecorderFactory};
+use crate::protocol::scene::{PackingSection, Scene};
+use crate::stream::{FrameRequest, RunnerConfig, Source};
+
+/// Flags of `view`.
+#[derive(Debug, Args)]
+pub struct ViewArgs {
+    /// Scene file (TOML); default: the built-in default scene.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Start from a prepared packing (checkpoint) instead.
+    #[arg(long, conflicts_with = "scene")]
+    pub packing: Option<PathBuf>,
+    /// N of the generated packing.
+    #[arg(long)]
+    pub grains: Option<usize>,
+    /// Seed of the generated packing.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// P̂.
+    #[arg(long, allow_hyphen_values = true)]
+    pub pressure: Option<f64>,
+    /// γ0.
+    #[arg(long, allow_hyphen_values = true)]
+    pub amplitude: Option<f64>,
+    /// f.
+    #[arg(long, allow_hyphen_values = true)]
+    pub frequency: Option<f64>,
+    /// μ.
+    #[arg(long, allow_hyphen_values = true)]
+    pub friction: Option<f64>,
+    /// Worker threads of the simulation (0 = all cores; one core is left
+    /// to drawing by default).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Start paused.
+    #[arg(long)]
+    pub paused: bool,
+    /// Save a screenshot of the window after `--after-cycles` cycles, then exit.
+    #[arg(long, value_name = "FILE.png")]
+    pub screenshot: Option<PathBuf>,
+    /// Cycles before the screenshot.
+    #[arg(long, default_value_t = 2)]
+    pub after_cycles: u64,
+    /// Measure frames per second and throughput for S seconds, print JSON, exit.
+    #[arg(long, value_name = "S")]
+    pub bench_seconds: Option<f64>,
+    /// Window size in points, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1500x900")]
+    pub window: String,
+}
+
+fn window_size(s: &str) -> anyhow::Result<[f32; 2]> {
+    let bad = || anyhow::anyhow!("invalid --window: expected WIDTHxHEIGHT with each in [200, 10000] (got {s})");
+    let (w, h) = s.split_once('x').ok_or_else(bad)?;
+    let w: f32 = w.trim().parse().map_err(|_| bad())?;
+    let h: f32 = h.trim().parse().map_err(|_| bad())?;
+    if !(200.0..=10000.0).contains(&w) || !(200.0..=10000.0).contains(&h) {
+        return Err(bad());
+    }
+    Ok([w, h])
+}
+
+pub fn run(a: ViewArgs) -> anyhow::Result<()> {
+    let size = window_size(&a.window)?;
+    if let Some(s) = a.bench_seconds {
+        anyhow::ensure!(
+            s.is_finite() && s > 0.0,
+            "invalid --bench-seconds: must be > 0 (got {s})"
+        );
+    }
+    anyhow::ensure!(
+        a.threads <= 1024,
+        "invalid --threads: must be in [0, 1024] (got {})",
+        a.threads
+    );
+    let source = if let Some(p) = &a.packing {
+        Source::Checkpoint(p.clone())
+    } else {
+        let (mut scene, origin) = match &a.scene {
+            Some(p) => (Scene::load(p)?, p.display().to_string()),
+            None => (
+                Scene::parse(DEFAULT_SCENE, "default scene")?,
+                "built-in default scene".to_owned(),
+            ),
+        };
+        if let Some(mu) = a.friction {
+            scene.material.friction_coeff = mu;
+        }
+        if a.grains.is_some() || a.seed.is_some() || a.pressure.is_some() {
+            let p = scene.packing.get_or_insert_with(PackingSection::default);
+            if let Some(n) = a.grains {
+                p.grains = n;
+            }
+            if let Some(s) = a.seed {
+                p.seed = s;
+            }
+            if let Some(pr) = a.pressure {
+                p.pressure = pr;
+                scene.walls.pressure = Some(pr);
+            }
+        }
+        let r = scene.rheometer.get_or_insert_with(Default::default);
+        if let Some(g) = a.amplitude {
+            r.strain_amplitude = g;
+        }
+        if let Some(f) = a.frequency {
+            r.frequency = f;
+        }
+        let r = r.clone();
+        scene.sim_params().validate()?;
+        r.validate(scene.numerics.dt)?;
+        Source::Scene {
+            scene: Box::new(scene),
+            origin,
+        }
+    };
+    let config = RunnerConfig {
+        source,
+        threads: a.threads,
+        frame_interval: 1.0 / 60.0,
+        request: FrameRequest::GRAINS,
+        paused: a.paused,
+        steps_per_second: None,
+        samples_per_cycle: 200,
+        sink: None,
+    };
+    let automation = Automation {
+        screenshot: a.screenshot.clone(),
+        after_cycles: a.after_cycles,
+        bench_seconds: a.bench_seconds,
+    };
+    crate::gui::run_native(config, recorder_factory(), automation, size)
+}
+
+#[cfg(feature = "record")]
+fn recorder_factory() -> Option<RecorderFactory> {
+    Some(Box::new(|path: &std::path::Path| {
+        let o = crate::record::RecordOptions {
+            target: crate::record::Target::File(path.to_owned()),
+            parameters: serde_json::json!({ "source": "granrheo view" }),
+            ..Default::default()
+        };
+        crate::record::Recorder::start(o, 200)
+            .map(|r| Box::new(r) as Box<dyn crate::stream::Sink>)
+    }))
+}
+
+#[cfg(not(feature = "record"))]
+fn recorder_factory() -> Option<RecorderFactory> {
+    None
+}

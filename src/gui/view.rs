@@ -1,0 +1,351 @@
+//! The packing view: grains as disks, walls, force chains, in one mesh per
+//! frame (culled to the visible rectangle, chains below a threshold
+//! skipped), with pan, zoom, fit-to-window and a scale bar in d0.
+
+use eframe::egui::{self, Color32, Mesh, Pos2, Rect, Sense, Shape, Stroke, Vec2, pos2, vec2};
+
+use crate::stream::Frame;
+
+/// How grains are coloured.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ColorMode {
+    /// Small and large grains.
+    SizeClass,
+    /// Angular velocity ω (blue negative, red positive).
+    Rotation,
+    /// Contacts per grain.
+    Coordination,
+    /// Rattlers grey, the load-bearing network coloured.
+    Rattlers,
+}
+
+impl ColorMode {
+    /// All modes with their labels.
+    pub const ALL: [(Self, &'static str); 4] = [
+        (Self::SizeClass, "size class"),
+        (Self::Rotation, "rotation rate ω"),
+        (Self::Coordination, "contacts per grain"),
+        (Self::Rattlers, "rattlers"),
+    ];
+
+    /// Whether it needs per-grain network data in the frames.
+    pub fn needs_network(self) -> bool {
+        matches!(self, Self::Coordination | Self::Rattlers)
+    }
+}
+
+/// Layers and view transform.
+#[derive(Clone, Debug)]
+pub struct ViewState {
+    /// Draw grains.
+    pub grains: bool,
+    /// Draw force chains.
+    pub chains: bool,
+    /// Draw the walls.
+    pub walls: bool,
+    /// Draw a radius per grain showing its rotation angle.
+    pub orientation: bool,
+    /// Grain colours.
+    pub color_mode: ColorMode,
+    /// Chains with |f_n| below this multiple of the mean are skipped.
+    pub chain_threshold: f32,
+    /// Chain width in pixels at the mean force.
+    pub chain_width: f32,
+    /// Zoom relative to fit-to-window.
+    pub zoom: f32,
+    /// Pan in world units.
+    pub pan: Vec2,
+    /// Shapes drawn in the last paint (grains + chains), for the stats.
+    pub drawn: (usize, usize),
+}
+
+impl Default for ViewState {
+    fn default() -> Self {
+        Self {
+            grains: true,
+            chains: true,
+            walls: true,
+            orientation: false,
+            color_mode: ColorMode::SizeClass,
+            chain_threshold: 0.5,
+            chain_width: 3.0,
+            zoom: 1.0,
+            pan: Vec2::ZERO,
+            drawn: (0, 0),
+        }
+    }
+}
+
+const BACKGROUND: Color32 = Color32::from_rgb(250, 249, 246);
+const SMALL: Color32 = Color32::from_rgb(150, 175, 215);
+const LARGE: Color32 = Color32::from_rgb(95, 125, 185);
+const WALL: Color32 = Color32::from_rgb(120, 120, 120);
+const CHAIN: Color32 = Color32::from_rgb(150, 20, 20);
+const SLIDING: Color32 = Color32::from_rgb(240, 150, 0);
+const RATTLER: Color32 = Color32::from_rgb(200, 200, 200);
+
+fn diverging(x: f32) -> Color32 {
+    // x in [-1, 1]: blue, white, red.
+    let x = x.clamp(-1.0, 1.0);
+    let t = x.abs();
+    let (r, g, b) = if x < 0.0 {
+        (1.0 - 0.8 * t, 1.0 - 0.6 * t, 1.0)
+    } else {
+        (1.0, 1.0 - 0.7 * t, 1.0 - 0.8 * t)
+    };
+    Color32::from_rgb((r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8)
+}
+
+fn coordination_color(z: u16) -> Color32 {
+    const P: [Color32; 7] = [
+        Color32::from_rgb(220, 220, 220),
+        Color32::from_rgb(253, 231, 37),
+        Color32::from_rgb(122, 209, 81),
+        Color32::from_rgb(34, 168, 132),
+        Color32::from_rgb(42, 120, 142),
+        Color32::from_rgb(65, 68, 135),
+        Color32::from_rgb(68, 1, 84),
+    ];
+    P[usize::from(z).min(6)]
+}
+
+/// Adds a disk as a triangle fan of `segments` around `c`.
+fn disk(mesh: &mut Mesh, c: Pos2, r: f32, segments: u32, color: Color32, unit: &[Vec2]) {
+    let base = mesh.vertices.len() as u32;
+    mesh.colored_vertex(c, color);
+    for u in unit {
+        mesh.colored_vertex(c + *u * r, color);
+    }
+    for k in 0..segments {
+        mesh.add_triangle(base, base + 1 + k, base + 1 + (k + 1) % segments);
+    }
+}
+
+fn segment(mesh: &mut Mesh, a: Pos2, b: Pos2, width: f32, color: Color32) {
+    let d = b - a;
+    let len = d.length();
+    if len <= 0.0 {
+        return;
+    }
+    let n = vec2(-d.y, d.x) / len * (0.5 * width);
+    let base = mesh.vertices.len() as u32;
+    mesh.colored_vertex(a + n, color);
+    mesh.colored_vertex(a - n, color);
+    mesh.colored_vertex(b - n, color);
+    mesh.colored_vertex(b + n, color);
+    mesh.add_triangle(base, base + 1, base + 2);
+    mesh.add_triangle(base, base + 2, base + 3);
+}
+
+/// The world rectangle a frame spans: [0, L_x] × the walls (± a disk).
+fn world_rect(frame: &Frame) -> Rect {
+    let (y0, y1) = if frame.wall_y[0].is_finite() {
+        let pad = frame.wall_disk_diameter.max(1.0);
+        (frame.wall_y[0] - pad, frame.wall_y[1] + pad)
+    } else {
+        let (lo, hi) = frame
+            .positions
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(lo, hi), p| (lo.min(p[1]), hi.max(p[1])));
+        (f64::from(lo) - 1.0, f64::from(hi) + 1.0)
+    };
+    Rect::from_min_max(pos2(0.0, y0 as f32), pos2(frame.lx as f32, y1 as f32))
+}
+
+/// Draws the packing into the available space; handles pan and zoom.
+pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Response {
+    let size = ui.available_size().max(vec2(50.0, 50.0));
+    let (response, painter) = ui.allocate_painter(size, Sense::click_and_drag());
+    let rect = response.rect;
+    painter.rect_filled(rect, 0.0, BACKGROUND);
+    if frame.positions.is_empty() {
+        painter.text(
+            rect.center(),
+            egui::Align2::CENTER_CENTER,
+            "waiting for the packing…",
+            egui::FontId::proportional(16.0),
+            Color32::GRAY,
+        );
+        return response;
+    }
+    let world = world_rect(frame);
+    // Fit: scale so the whole box shows, then the user's zoom and pan.
+    let fit = (rect.width() / world.width()).min(rect.height() / world.height());
+    if response.double_clicked() {
+        state.zoom = 1.0;
+        state.pan = Vec2::ZERO;
+    }
+    if response.hovered() {
+        let scroll = ui.input(|i| i.smooth_scroll_delta.y + 100.0 * (i.zoom_delta() - 1.0));
+        if scroll != 0.0 {
+            state.zoom = (state.zoom * (scroll * 0.002).exp()).clamp(0.2, 200.0);
+        }
+    }
+    let scale = fit * state.zoom;
+    if response.dragged() {
+        state.pan -= response.drag_delta() / scale * vec2(1.0, -1.0);
+    }
+    let centre = world.center() + state.pan;
+    // y up on screen.
+    let to_screen = |x: f32, y: f32| {
+        pos2(
+            rect.center().x + (x - centre.x) * scale,
+            rect.center().y - (y - centre.y) * scale,
+        )
+    };
+    let clip = rect;
+    let box_left = to_screen(0.0, 0.0).x;
+    let box_right = to_screen(frame.lx as f32, 0.0).x;
+    let lx_px = box_right - box_left;
+
+    let mut mesh = Mesh::default();
+    let n = frame.positions.len();
+    let mean_r_px = frame.radii.iter().sum::<f32>() / n.max(1) as f32 * scale;
+    let segments = (mean_r_px * 0.9).clamp(6.0, 40.0) as u32;
+    let unit: Vec<Vec2> = (0..segments)
+        .map(|k| {
+            let a = std::f32::consts::TAU * k as f32 / segments as f32;
+            vec2(a.cos(), a.sin())
+        })
+        .collect();
+    let mut drawn_grains = 0;
+    if state.grains {
+        mesh.reserve_vertices(n * (segments as usize + 1));
+        mesh.reserve_triangles(n * segments as usize);
+        let r_max = frame.radii.iter().copied().fold(0.0, f32::max);
+        let omega_scale = {
+            let rms = (frame.omegas.iter().map(|w| w * w).sum::<f32>() / n.max(1) as f32).sqrt();
+            if rms > 0.0 { 1.0 / (3.0 * rms) } else { 1.0 }
+        };
+        for i in 0..n {
+            let p = frame.positions[i];
+            let r = frame.radii[i];
+            let color = match state.color_mode {
+                ColorMode::SizeClass => {
+                    if r >= 0.85 * r_max {
+                        LARGE
+                    } else {
+                        SMALL
+                    }
+                }
+                ColorMode::Rotation => diverging(frame.omegas[i] * omega_scale),
+                ColorMode::Coordination => frame
+                    .contacts
+                    .get(i)
+                    .map_or(SMALL, |&z| coordination_color(z)),
+                ColorMode::Rattlers => {
+                    if frame.rattler.get(i).copied().unwrap_or(false) {
+                        RATTLER
+                    } else {
+                        LARGE
+                    }
+                }
+            };
+            let c = to_screen(p[0], p[1]);
+            let rp = r * scale;
+            // The periodic image that straddles the x boundary shows on both sides.
+            for shift in [0.0, lx_px, -lx_px] {
+                let cs = pos2(c.x + shift, c.y);
+                if shift != 0.0
+                    && !(cs.x + rp > box_left && cs.x - rp < box_right)
+                {
+                    continue;
+                }
+                if cs.x + rp < clip.left()
+                    || cs.x - rp > clip.right()
+                    || cs.y + rp < clip.top()
+                    || cs.y - rp > clip.bottom()
+                {
+                    continue;
+                }
+                disk(&mut mesh, cs, rp, segments, color, &unit);
+                drawn_grains += 1;
+            }
+        }
+    }
+    if state.walls && frame.wall_y[0].is_finite() {
+        let nw = frame.wall_base_x.len() / 2;
+        let r = 0.5 * frame.wall_disk_diameter as f32;
+        for (k, &bx) in frame.wall_base_x.iter().enumerate() {
+            let side = usize::from(k >= nw);
+            let lx = frame.lx as f32;
+            let mut x = bx + frame.wall_x[side] as f32;
+            x -= lx * (x / lx).floor();
+            let c = to_screen(x, frame.wall_y[side] as f32);
+            if clip.expand(r * scale).contains(c) {
+                disk(&mut mesh, c, r * scale, segments, WALL, &unit);
+            }
+        }
+    }
+    if state.orientation && state.grains {
+        let w = (0.08 * mean_r_px).clamp(0.5, 3.0);
+        for i in 0..n {
+            let p = frame.positions[i];
+            let c = to_screen(p[0], p[1]);
+            if !clip.contains(c) {
+                continue;
+            }
+            let a = frame.angles[i];
+            let e = c + vec2(a.cos(), -a.sin()) * frame.radii[i] * scale;
+            segment(&mut mesh, c, e, w, Color32::from_gray(40));
+        }
+    }
+    let mut drawn_chains = 0;
+    if state.chains && !frame.chains.is_empty() {
+        let mean = frame.mean_normal_force.max(f32::MIN_POSITIVE);
+        let threshold = state.chain_threshold * mean;
+        for c in &frame.chains {
+            if c.normal_force < threshold {
+                continue;
+            }
+            let width = (state.chain_width * c.normal_force / mean).clamp(0.5, 6.0 * state.chain_width);
+            let color = if c.sliding { SLIDING } else { CHAIN };
+            let a = to_screen(c.from[0], c.from[1]);
+            let b = to_screen(c.to[0], c.to[1]);
+            let crosses = b.x < box_left || b.x > box_right;
+            for shift in [0.0, if b.x < box_left { lx_px } else { -lx_px }] {
+                if shift != 0.0 && !crosses {
+                    break;
+                }
+                let (a, b) = (pos2(a.x + shift, a.y), pos2(b.x + shift, b.y));
+                if !clip.intersects(Rect::from_two_pos(a, b)) {
+                    continue;
+                }
+                segment(&mut mesh, a, b, width, color);
+                drawn_chains += 1;
+            }
+        }
+    }
+    state.drawn = (drawn_grains, drawn_chains);
+    // Keep the periodic box's two copies from spilling over the side bars.
+    let box_painter = painter.with_clip_rect(Rect::from_x_y_ranges(
+        box_left.max(rect.left())..=box_right.min(rect.right()),
+        rect.y_range(),
+    ));
+    box_painter.add(Shape::mesh(mesh));
+    scale_bar(&painter, rect, scale);
+    response
+}
+
+fn scale_bar(painter: &egui::Painter, rect: Rect, scale: f32) {
+    // The largest of 1, 2, 5 × 10^k d0 that fits in 150 px.
+    let target = 150.0 / scale;
+    let p = 10f32.powf(target.log10().floor());
+    let len = [5.0, 2.0, 1.0]
+        .iter()
+        .map(|m| m * p)
+        .find(|&l| l <= target)
+        .unwrap_or(p);
+    let y = rect.bottom() - 14.0;
+    let x0 = rect.left() + 14.0;
+    let x1 = x0 + len * scale;
+    let stroke = Stroke::new(3.0, Color32::BLACK);
+    painter.line_segment([pos2(x0, y), pos2(x1, y)], stroke);
+    painter.text(
+        pos2(0.5 * (x0 + x1), y - 4.0),
+        egui::Align2::CENTER_BOTTOM,
+        format!("{len} d0"),
+        egui::FontId::proportional(13.0),
+        Color32::BLACK,
+    );
+}

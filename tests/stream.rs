@@ -1,0 +1,264 @@
+//! The simulation thread: commands are applied and echoed, samples are
+//! never dropped and sit on the phase grid, frames carry only what was
+//! requested, pause stops the clock, reset rebuilds the packing, and a
+//! live run matches `measure` where both apply.
+
+mod common;
+
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use granrheo::protocol::rheometer::{RheometerParams, measure};
+use granrheo::stream::live::{LiveEvent, LiveRheometer};
+use granrheo::stream::{
+    Command, Event, Frame, FrameRequest, RunState, RunnerConfig, SimHandle, Source, spawn,
+};
+
+fn start(request: FrameRequest, paused: bool) -> SimHandle {
+    let world = common::small_packing().world.clone();
+    spawn(
+        RunnerConfig {
+            source: Source::World {
+                world: Box::new(world),
+                pressure: 1e-3,
+                strain_amplitude: 1e-2,
+                frequency: 1e-2,
+            },
+            threads: 1,
+            frame_interval: 0.0,
+            request,
+            paused,
+            steps_per_second: None,
+            samples_per_cycle: 40,
+            sink: None,
+        },
+        None,
+    )
+    .expect("thread starts")
+}
+
+/// Collects events until `done` says so (or panics after 60 s).
+fn until(h: &SimHandle, seen: &mut Vec<Event>, mut done: impl FnMut(&[Event]) -> bool) {
+    let t0 = Instant::now();
+    while !done(seen) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "timed out; last events: {:?}",
+            &seen[seen.len().saturating_sub(5)..]
+        );
+        if let Ok(e) = h.events.recv_timeout(Duration::from_millis(50)) {
+            seen.push(e);
+        }
+    }
+}
+
+fn last_step(seen: &[Event]) -> Option<u64> {
+    seen.iter().rev().find_map(|e| match e {
+        Event::Sample { step, .. } => Some(*step),
+        _ => None,
+    })
+}
+
+#[test]
+fn pressure_command_is_applied_and_echoed() {
+    let h = start(FrameRequest::GRAINS, false);
+    let mut seen = Vec::new();
+    until(&h, &mut seen, |s| s.iter().any(|e| matches!(e, Event::Controls(_))));
+    h.send(Command::SetPressure(2.5e-3));
+    until(&h, &mut seen, |s| {
+        s.iter()
+            .any(|e| matches!(e, Event::Controls(c) if c.pressure == 2.5e-3))
+    });
+    assert!(
+        seen.iter()
+            .any(|e| matches!(e, Event::Marker { label, .. } if label.starts_with("P ="))),
+        "a marker for the change"
+    );
+    // Out of range: refused by name, the echo keeps the value in use.
+    h.send(Command::SetPressure(-1.0));
+    until(&h, &mut seen, |s| {
+        s.iter()
+            .any(|e| matches!(e, Event::Error(m) if m.contains("pressure")))
+    });
+    until(&h, &mut seen, |s| {
+        matches!(s.iter().rev().find(|e| matches!(e, Event::Controls(_))),
+            Some(Event::Controls(c)) if c.pressure == 2.5e-3)
+    });
+}
+
+#[test]
+fn samples_are_never_dropped_and_cycles_complete() {
+    let h = start(FrameRequest::GRAINS, false);
+    let mut seen = Vec::new();
+    // Nobody reads for a while: the samples must still all arrive.
+    std::thread::sleep(Duration::from_millis(500));
+    until(&h, &mut seen, |s| {
+        s.iter().filter(|e| matches!(e, Event::Cycle(_))).count() >= 2
+    });
+    let samples: Vec<_> = seen
+        .iter()
+        .filter_map(|e| match e {
+            Event::Sample { sample, .. } => Some(*sample),
+            _ => None,
+        })
+        .collect();
+    for (g, s) in samples.iter().enumerate() {
+        let phase = std::f64::consts::TAU * g as f64 / 40.0;
+        assert!((s.phase - phase).abs() < 1e-12, "sample {g} off the grid");
+        assert_eq!(s.cycle, (g / 40) as u32);
+    }
+    let cycles: Vec<_> = seen
+        .iter()
+        .filter_map(|e| match e {
+            Event::Cycle(c) => Some(*c),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(cycles[0].cycle, 0);
+    assert_eq!(cycles[1].cycle, 1);
+    assert!(cycles.iter().all(|c| !c.disturbed));
+    assert!(cycles[1].moduli.storage > 0.0);
+}
+
+#[test]
+fn frames_carry_only_what_is_requested() {
+    let h = start(FrameRequest::GRAINS, false);
+    let mut frame = Frame::default();
+    let t0 = Instant::now();
+    while !h.frames.take(&mut frame) {
+        assert!(t0.elapsed() < Duration::from_secs(60));
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(frame.positions.len(), 200);
+    assert!(frame.chains.is_empty() && frame.contacts.is_empty() && frame.zeta_n.is_empty());
+    h.send(Command::SetFrameRequest(FrameRequest::ALL));
+    let t0 = Instant::now();
+    loop {
+        assert!(t0.elapsed() < Duration::from_secs(60));
+        if h.frames.take(&mut frame) && frame.request == Some(FrameRequest::ALL) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(!frame.chains.is_empty());
+    assert_eq!(frame.contacts.len(), 200);
+    assert_eq!(frame.rattler.len(), 200);
+    assert_eq!(frame.zeta_n.len(), 36);
+    h.send(Command::SetFrameRequest(FrameRequest::GRAINS));
+    let t0 = Instant::now();
+    loop {
+        assert!(t0.elapsed() < Duration::from_secs(60));
+        if h.frames.take(&mut frame) && frame.request == Some(FrameRequest::GRAINS) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(frame.chains.is_empty(), "chains stop when the layer is off");
+}
+
+#[test]
+fn pause_stops_the_clock_and_step_advances_it() {
+    let h = start(FrameRequest::GRAINS, false);
+    let mut seen = Vec::new();
+    until(&h, &mut seen, |s| last_step(s).is_some_and(|k| k > 200));
+    h.send(Command::Pause);
+    until(&h, &mut seen, |s| {
+        s.iter().any(|e| matches!(e, Event::Controls(c) if c.paused))
+    });
+    std::thread::sleep(Duration::from_millis(100));
+    let mut frame = Frame::default();
+    while h.frames.take(&mut frame) {}
+    let _ = h.frames.take(&mut frame);
+    let a = frame.step;
+    std::thread::sleep(Duration::from_millis(400));
+    let got = h.frames.take(&mut frame);
+    assert!(!got || frame.step == a, "no steps while paused");
+    h.send(Command::Step(7));
+    let t0 = Instant::now();
+    loop {
+        assert!(t0.elapsed() < Duration::from_secs(60));
+        if h.frames.take(&mut frame) && frame.step == a + 7 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let _ = h.frames.take(&mut frame);
+    assert_eq!(frame.step, a + 7, "seven steps, then paused again");
+}
+
+#[test]
+fn reset_with_another_n_rebuilds_the_packing() {
+    let h = start(FrameRequest::GRAINS, false);
+    let mut seen = Vec::new();
+    until(&h, &mut seen, |s| s.iter().any(|e| matches!(e, Event::World { .. })));
+    h.send(Command::Reset {
+        grains: 64,
+        seed: 3,
+    });
+    until(&h, &mut seen, |s| {
+        s.iter()
+            .any(|e| matches!(e, Event::World { grains: 64, .. }))
+    });
+    assert!(
+        seen.iter()
+            .any(|e| matches!(e, Event::State { state: RunState::Preparing(_), .. }))
+    );
+    let mut frame = Frame::default();
+    let t0 = Instant::now();
+    loop {
+        assert!(t0.elapsed() < Duration::from_secs(60));
+        if h.frames.take(&mut frame) && frame.positions.len() == 64 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // Bad reset: refused by name, the current packing stays.
+    h.send(Command::Reset { grains: 1, seed: 3 });
+    until(&h, &mut seen, |s| {
+        s.iter().any(|e| matches!(e, Event::Error(m) if m.contains("grains")))
+    });
+}
+
+/// The live rheometer samples the same states as `measure` (same phases,
+/// same interpolation): with no control changes the first cycle's samples
+/// agree to rounding.
+#[test]
+fn live_samples_match_measure() {
+    let world = common::small_packing().world.clone();
+    let params = RheometerParams {
+        strain_amplitude: 1e-2,
+        frequency: 7e-3,
+        warmup_cycles: 0,
+        cycles: 1,
+        samples_per_cycle: 40,
+        energy_budget: false,
+        ..RheometerParams::default()
+    };
+    let mut w1 = world.clone();
+    let report = measure(&mut w1, &params, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let mut live = LiveRheometer::new(world, 1e-3, 1e-2, 7e-3, 40).unwrap();
+    let mut samples = Vec::new();
+    live.collect(&mut |e| {
+        if let LiveEvent::Sample { sample, .. } = e {
+            samples.push(sample);
+        }
+    });
+    while samples.len() < 40 {
+        live.step(&mut |e| {
+            if let LiveEvent::Sample { sample, .. } = e {
+                samples.push(sample);
+            }
+        })
+        .unwrap();
+    }
+    for (a, b) in report.samples.iter().zip(&samples) {
+        assert!((a.phase - b.phase).abs() < 1e-12);
+        assert!(
+            (a.stress_xy - b.stress_xy).abs() <= 1e-12 * a.stress_xy.abs().max(1e-12),
+            "σ_xy {} vs {}",
+            a.stress_xy,
+            b.stress_xy
+        );
+    }
+}
