@@ -20,6 +20,35 @@ for component in rustfmt clippy; do
     fi
 done
 
+# System packages of the front-end tests: headless Chromium and chromedriver
+# (the web viewer test), Mesa's Vulkan driver (kittest's wgpu renderer; it
+# falls back to Mesa GL without it), Xvfb (the documented screenshot and UI
+# benchmark commands of the real window).
+apt_need=()
+need_cmd chromium || apt_need+=(chromium)
+need_cmd chromedriver || apt_need+=(chromium-driver)
+dpkg -s mesa-vulkan-drivers >/dev/null 2>&1 || apt_need+=(mesa-vulkan-drivers libvulkan1)
+need_cmd xvfb-run || apt_need+=(xvfb)
+python3 -m venv --help >/dev/null 2>&1 || apt_need+=(python3-venv)
+if ((${#apt_need[@]})); then
+    sudo=""
+    [ "$(id -u)" -ne 0 ] && sudo=sudo
+    echo "== apt-get install ${apt_need[*]}"
+    $sudo apt-get update -q
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q "${apt_need[@]}"
+fi
+
+# The Rerun tools of the SDK's exact version, for reading recordings back.
+venv="${GRANRHEO_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/granrheo/rerun-venv}"
+if ! "$venv/bin/python" -c "import rerun, sys; sys.exit(rerun.__version__ != '0.36.3')" 2>/dev/null; then
+    echo "== pip install rerun-sdk==0.36.3 into $venv"
+    python3 -m venv "$venv"
+    "$venv/bin/pip" install -q "rerun-sdk==0.36.3"
+fi
+"$venv/bin/rerun" analytics disable >/dev/null 2>&1 || true
+export GRANRHEO_PYTHON="$venv/bin/python" GRANRHEO_RERUN="$venv/bin/rerun"
+export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
+
 echo "== cargo fmt --check"
 cargo fmt --check
 echo "== cargo clippy --release --all-targets -- -D warnings"

@@ -52,7 +52,10 @@ fn until(h: &mut Harness<'static, GranrheoApp>, what: &str, done: impl Fn(&Granr
         if done(h.state()) {
             return;
         }
-        assert!(t0.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "timed out waiting for {what}"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
 }
@@ -74,7 +77,11 @@ fn pressure_slider_sends_the_command_and_shows_the_echo() {
         "the value in use is shown"
     );
     assert!(
-        h.state().history.markers.iter().any(|(_, l)| l.starts_with("P =")),
+        h.state()
+            .history
+            .markers
+            .iter()
+            .any(|(_, l)| l.starts_with("P =")),
         "the change is marked on the time axis"
     );
 }
@@ -82,7 +89,9 @@ fn pressure_slider_sends_the_command_and_shows_the_echo() {
 #[test]
 fn hiding_the_chains_layer_stops_chain_frames() {
     let mut h = harness(small());
-    until(&mut h, "a frame with chains", |a| !a.frame().chains.is_empty());
+    until(&mut h, "a frame with chains", |a| {
+        !a.frame().chains.is_empty()
+    });
     h.get_by_label("force chains").click();
     until(&mut h, "frames without chains", |a| {
         a.frame().request.is_some_and(|r| !r.chains) && a.frame().chains.is_empty()
@@ -100,7 +109,9 @@ fn pause_stops_the_step_counter() {
     let mut h = harness(small());
     until(&mut h, "running", |a| a.frame().step > 100);
     h.key_press(egui::Key::Space);
-    until(&mut h, "paused", |a| a.history.controls.is_some_and(|c| c.paused));
+    until(&mut h, "paused", |a| {
+        a.history.controls.is_some_and(|c| c.paused)
+    });
     // Let the last frame arrive, then nothing moves.
     for _ in 0..10 {
         h.step();
@@ -119,7 +130,9 @@ fn pause_stops_the_step_counter() {
 #[test]
 fn reset_with_another_n_rebuilds_the_packing() {
     let mut h = harness(small());
-    until(&mut h, "the first frame", |a| a.frame().positions.len() == 200);
+    until(&mut h, "the first frame", |a| {
+        a.frame().positions.len() == 200
+    });
     h.get_by_role_and_label(Role::SpinButton, "N")
         .set_value_accesskit(64.0);
     h.step();
@@ -174,11 +187,15 @@ fn screenshot_of_the_default_scene_is_not_blank() {
     }
     let frac = differing as f64 / (f64::from(w) * f64::from(hgt));
     assert!(colours.len() > 50, "only {} colours", colours.len());
-    assert!(frac > 0.2, "only {frac:.3} of the pixels differ from the background");
+    assert!(
+        frac > 0.2,
+        "only {frac:.3} of the pixels differ from the background"
+    );
     let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("view.png");
     img.save(&out).unwrap();
     if std::env::var_os("GRANRHEO_UPDATE_SCREENSHOT").is_some() {
-        let dst = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/screenshots/view.png");
+        let dst =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/screenshots/view.png");
         std::fs::create_dir_all(dst.parent().unwrap()).unwrap();
         img.save(&dst).unwrap();
     }

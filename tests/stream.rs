@@ -63,7 +63,9 @@ fn last_step(seen: &[Event]) -> Option<u64> {
 fn pressure_command_is_applied_and_echoed() {
     let h = start(FrameRequest::GRAINS, false);
     let mut seen = Vec::new();
-    until(&h, &mut seen, |s| s.iter().any(|e| matches!(e, Event::Controls(_))));
+    until(&h, &mut seen, |s| {
+        s.iter().any(|e| matches!(e, Event::Controls(_)))
+    });
     h.send(Command::SetPressure(2.5e-3));
     until(&h, &mut seen, |s| {
         s.iter()
@@ -163,7 +165,8 @@ fn pause_stops_the_clock_and_step_advances_it() {
     until(&h, &mut seen, |s| last_step(s).is_some_and(|k| k > 200));
     h.send(Command::Pause);
     until(&h, &mut seen, |s| {
-        s.iter().any(|e| matches!(e, Event::Controls(c) if c.paused))
+        s.iter()
+            .any(|e| matches!(e, Event::Controls(c) if c.paused))
     });
     std::thread::sleep(Duration::from_millis(100));
     let mut frame = Frame::default();
@@ -191,7 +194,9 @@ fn pause_stops_the_clock_and_step_advances_it() {
 fn reset_with_another_n_rebuilds_the_packing() {
     let h = start(FrameRequest::GRAINS, false);
     let mut seen = Vec::new();
-    until(&h, &mut seen, |s| s.iter().any(|e| matches!(e, Event::World { .. })));
+    until(&h, &mut seen, |s| {
+        s.iter().any(|e| matches!(e, Event::World { .. }))
+    });
     h.send(Command::Reset {
         grains: 64,
         seed: 3,
@@ -200,10 +205,13 @@ fn reset_with_another_n_rebuilds_the_packing() {
         s.iter()
             .any(|e| matches!(e, Event::World { grains: 64, .. }))
     });
-    assert!(
-        seen.iter()
-            .any(|e| matches!(e, Event::State { state: RunState::Preparing(_), .. }))
-    );
+    assert!(seen.iter().any(|e| matches!(
+        e,
+        Event::State {
+            state: RunState::Preparing(_),
+            ..
+        }
+    )));
     let mut frame = Frame::default();
     let t0 = Instant::now();
     loop {
@@ -216,7 +224,8 @@ fn reset_with_another_n_rebuilds_the_packing() {
     // Bad reset: refused by name, the current packing stays.
     h.send(Command::Reset { grains: 1, seed: 3 });
     until(&h, &mut seen, |s| {
-        s.iter().any(|e| matches!(e, Event::Error(m) if m.contains("grains")))
+        s.iter()
+            .any(|e| matches!(e, Event::Error(m) if m.contains("grains")))
     });
 }
 

@@ -179,7 +179,11 @@ fn live(a: LiveArgs) -> anyhow::Result<()> {
         "invalid --seconds: must be > 0 (got {})",
         a.seconds
     );
-    anyhow::ensure!(a.threads <= 1024, "invalid --threads: must be in [0, 1024] (got {})", a.threads);
+    anyhow::ensure!(
+        a.threads <= 1024,
+        "invalid --threads: must be in [0, 1024] (got {})",
+        a.threads
+    );
     let world = bench_packing(a.grains, a.packing.as_deref())?;
     let h = crate::stream::spawn(
         RunnerConfig {
@@ -210,7 +214,11 @@ fn live(a: LiveArgs) -> anyhow::Result<()> {
     loop {
         while let Ok(e) = h.events.try_recv() {
             match e {
-                Event::State { state: RunState::Running, step, .. } => {
+                Event::State {
+                    state: RunState::Running,
+                    step,
+                    ..
+                } => {
                     last = (Instant::now(), step);
                     if start.is_none() {
                         start = Some(last);

@@ -90,10 +90,7 @@ fn options(
     run: &RunArgs,
 ) -> anyhow::Result<RecordOptions> {
     if let Some(k) = c.cycles_recorded {
-        anyhow::ensure!(
-            k >= 1,
-            "invalid --cycles-recorded: must be >= 1 (got {k})"
-        );
+        anyhow::ensure!(k >= 1, "invalid --cycles-recorded: must be >= 1 (got {k})");
     }
     let total = u64::from(params.total_cycles());
     let parameters = serde_json::json!({
@@ -127,11 +124,10 @@ fn options(
 }
 
 fn default_path(run: &RunArgs) -> PathBuf {
-    let stem = run
-        .scene
-        .as_ref()
-        .and_then(|p| p.file_stem())
-        .map_or_else(|| "default".to_owned(), |s| s.to_string_lossy().into_owned());
+    let stem = run.scene.as_ref().and_then(|p| p.file_stem()).map_or_else(
+        || "default".to_owned(),
+        |s| s.to_string_lossy().into_owned(),
+    );
     PathBuf::from("recordings").join(format!("{stem}.rrd"))
 }
 
@@ -170,9 +166,8 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
         a.run,
         move |scene, params, run| {
             let o = options(target, &content, scene, params, run)?;
-            let sink: Box<dyn Sink> = Box::new(
-                Recorder::start(o, params.samples_per_cycle).map_err(anyhow::Error::msg)?,
-            );
+            let sink: Box<dyn Sink> =
+                Box::new(Recorder::start(o, params.samples_per_cycle).map_err(anyhow::Error::msg)?);
             Ok(Some(sink))
         },
         |_| {},
@@ -245,7 +240,10 @@ pub fn serve(a: ServeArgs) -> anyhow::Result<()> {
             Ok(Some(sink))
         },
         move |stop| {
-            println!("run finished; serving until Ctrl-C{}", linger.map_or(String::new(), |l| format!(" or {l} s")));
+            println!(
+                "run finished; serving until Ctrl-C{}",
+                linger.map_or(String::new(), |l| format!(" or {l} s"))
+            );
             let t0 = Instant::now();
             while !stop.load(Ordering::Relaxed)
                 && linger.is_none_or(|l| t0.elapsed().as_secs_f64() < l)

@@ -380,32 +380,30 @@ fn rheometer(
             );
         }
     }
-    let mut feed = sink
-        .as_deref_mut()
-        .map(|s| Feed::new(s, &params, &world));
+    let mut feed = sink.as_deref_mut().map(|s| Feed::new(s, &params, &world));
     let t0 = Instant::now();
     let result = measure(&mut world, &params, stop, &mut |e| {
         if let Some(f) = &mut feed {
             f.event(&e);
         }
         match e {
-        RheometerEvent::Progress {
-            steps,
-            total,
-            cycle,
-        } => {
-            bar.set_length(total);
-            bar.set_position(steps);
-            let rate = n as f64 * steps as f64 / t0.elapsed().as_secs_f64().max(1e-9);
-            bar.set_message(format!(
-                "{}/{total_cycles}, {:.2e} grain-steps/s",
-                (cycle + 1).min(total_cycles),
-                rate
-            ));
-        }
-        RheometerEvent::Cycle(c) => {
-            let kind = if c.measured { "measured" } else { "warm-up" };
-            bar.println(format!(
+            RheometerEvent::Progress {
+                steps,
+                total,
+                cycle,
+            } => {
+                bar.set_length(total);
+                bar.set_position(steps);
+                let rate = n as f64 * steps as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+                bar.set_message(format!(
+                    "{}/{total_cycles}, {:.2e} grain-steps/s",
+                    (cycle + 1).min(total_cycles),
+                    rate
+                ));
+            }
+            RheometerEvent::Cycle(c) => {
+                let kind = if c.measured { "measured" } else { "warm-up" };
+                bar.println(format!(
                 "cycle {:>3}/{total_cycles} ({kind}): G' = {:.5e}  G'' = {:.5e}  G'_1 = {:.5e}  G''_1 = {:.5e}  phi = {:.5}  z = {:.3}",
                 c.cycle + 1,
                 c.moduli.storage,
@@ -415,9 +413,10 @@ fn rheometer(
                 c.packing_fraction,
                 c.coordination
             ));
+            }
+            RheometerEvent::Sample(_) | RheometerEvent::Observed { .. } => {}
         }
-        RheometerEvent::Sample(_) | RheometerEvent::Observed { .. } => {}
-    }});
+    });
     drop(feed);
     bar.finish_and_clear();
     let wall_seconds = t0.elapsed().as_secs_f64();

@@ -60,7 +60,11 @@ pub struct ViewArgs {
 }
 
 fn window_size(s: &str) -> anyhow::Result<[f32; 2]> {
-    let bad = || anyhow::anyhow!("invalid --window: expected WIDTHxHEIGHT with each in [200, 10000] (got {s})");
+    let bad = || {
+        anyhow::anyhow!(
+            "invalid --window: expected WIDTHxHEIGHT with each in [200, 10000] (got {s})"
+        )
+    };
     let (w, h) = s.split_once('x').ok_or_else(bad)?;
     let w: f32 = w.trim().parse().map_err(|_| bad())?;
     let h: f32 = h.trim().parse().map_err(|_| bad())?;
@@ -150,8 +154,7 @@ fn recorder_factory() -> Option<RecorderFactory> {
             parameters: serde_json::json!({ "source": "granrheo view" }),
             ..Default::default()
         };
-        crate::record::Recorder::start(o, 200)
-            .map(|r| Box::new(r) as Box<dyn crate::stream::Sink>)
+        crate::record::Recorder::start(o, 200).map(|r| Box::new(r) as Box<dyn crate::stream::Sink>)
     }))
 }
 

@@ -368,7 +368,11 @@ impl GranrheoApp {
             if ui.button("step").on_hover_text("s").clicked() {
                 self.send(Command::Step(1));
             }
-            if ui.button("reset").on_hover_text("r: new packing with N and seed").clicked() {
+            if ui
+                .button("reset")
+                .on_hover_text("r: new packing with N and seed")
+                .clicked()
+            {
                 self.reset();
             }
             ui.separator();
@@ -393,10 +397,7 @@ impl GranrheoApp {
                 }
             }
             if ui.button("screenshot").clicked() {
-                let path = PathBuf::from(format!(
-                    "granrheo-screenshot-{}.png",
-                    self.frame.step
-                ));
+                let path = PathBuf::from(format!("granrheo-screenshot-{}.png", self.frame.step));
                 self.screenshot(ui.ctx(), path);
             }
             ui.separator();
@@ -485,7 +486,9 @@ impl GranrheoApp {
             .selected_text("load a scene…")
             .show_ui(ui, |ui| {
                 for p in &self.scenes {
-                    let name = p.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+                    let name = p
+                        .file_stem()
+                        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
                     if ui.selectable_label(false, name).clicked() {
                         cmds.push(Command::LoadScene(p.clone()));
                     }
@@ -499,7 +502,9 @@ impl GranrheoApp {
             )
             .on_hover_text("checkpoint file");
             if ui.button("load").clicked() && !self.checkpoint_path.is_empty() {
-                cmds.push(Command::LoadCheckpoint(PathBuf::from(&self.checkpoint_path)));
+                cmds.push(Command::LoadCheckpoint(PathBuf::from(
+                    &self.checkpoint_path,
+                )));
             }
         });
         ui.separator();
@@ -522,8 +527,7 @@ impl GranrheoApp {
                 }
             });
         ui.add(
-            egui::Slider::new(&mut v.chain_threshold, 0.0..=3.0)
-                .text("chains above × mean |f_n|"),
+            egui::Slider::new(&mut v.chain_threshold, 0.0..=3.0).text("chains above × mean |f_n|"),
         );
         ui.add(egui::Slider::new(&mut v.chain_width, 0.5..=8.0).text("chain width (px)"));
         if ui.button("fit to window").clicked() {
@@ -577,7 +581,10 @@ impl GranrheoApp {
         egui::CollapsingHeader::new("G', G'' per cycle")
             .default_open(true)
             .show(ui, |ui| {
-                ui.checkbox(&mut self.plots.fourier_moduli, "first harmonics G'_1, G''_1");
+                ui.checkbox(
+                    &mut self.plots.fourier_moduli,
+                    "first harmonics G'_1, G''_1",
+                );
                 plots::moduli(ui, &self.history, &self.plots, 160.0);
             });
         let fabric = egui::CollapsingHeader::new("Fabric ζ_N(θ)")
@@ -604,13 +611,20 @@ impl GranrheoApp {
             row("N", format!("{}", h.grains));
             row("t", format!("{:.1}", last.map_or(0.0, |s| s.time)));
             row("cycle", format!("{cycle_pos:.2} ({m} samples/cycle)"));
-            row("φ", format!("{:.4}", last.map_or(f64::NAN, |s| s.packing_fraction)));
-            row("z", format!("{:.3}", last.map_or(f64::NAN, |s| s.coordination)));
+            row(
+                "φ",
+                format!("{:.4}", last.map_or(f64::NAN, |s| s.packing_fraction)),
+            );
+            row(
+                "z",
+                format!("{:.3}", last.map_or(f64::NAN, |s| s.coordination)),
+            );
             row(
                 "P_wall",
                 format!(
                     "{:.4e}",
-                    last.map_or(f64::NAN, |s| 0.5 * (s.wall_pressure_bottom + s.wall_pressure_top))
+                    last.map_or(f64::NAN, |s| 0.5
+                        * (s.wall_pressure_bottom + s.wall_pressure_top))
                 ),
             );
             row("G' (last cycle)", format!("{g1:.4e}"));
@@ -639,7 +653,11 @@ pub fn save_png(img: &egui::ColorImage, path: &Path) -> Result<(), String> {
         std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
     }
     let [w, h] = img.size;
-    let rgba: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_srgba_unmultiplied()).collect();
+    let rgba: Vec<u8> = img
+        .pixels
+        .iter()
+        .flat_map(|c| c.to_srgba_unmultiplied())
+        .collect();
     let buf = image::RgbaImage::from_raw(w as u32, h as u32, rgba)
         .ok_or_else(|| "image size mismatch".to_owned())?;
     buf.save(path).map_err(|e| e.to_string())

@@ -48,7 +48,10 @@ impl Series {
     }
 
     fn label(self) -> &'static str {
-        Self::ALL.iter().find(|(s, _)| *s == self).map_or("", |x| x.1)
+        Self::ALL
+            .iter()
+            .find(|(s, _)| *s == self)
+            .map_or("", |x| x.1)
     }
 }
 
@@ -102,8 +105,16 @@ fn cycle_mean(h: &History, cycle: u32) -> f64 {
 pub fn lissajous(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) {
     let ranges = h.loop_ranges();
     let n = ranges.len();
-    let x_label = if st.loop_normalised_strain { "γ/γ0" } else { "γ" };
-    let y_label = if st.loop_normalised_stress { "(σ - mean)/P" } else { "σ - mean" };
+    let x_label = if st.loop_normalised_strain {
+        "γ/γ0"
+    } else {
+        "γ"
+    };
+    let y_label = if st.loop_normalised_stress {
+        "(σ - mean)/P"
+    } else {
+        "σ - mean"
+    };
     Plot::new("lissajous")
         .height(height)
         .x_axis_label(x_label)
@@ -189,18 +200,28 @@ pub fn moduli(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) {
         .y_axis_label("modulus")
         .allow_scroll(false)
         .show(ui, |p| {
-            let series = |f: &dyn Fn(&crate::stream::LiveCycle) -> f64, disturbed: bool| -> PlotPoints {
-                h.cycles
-                    .iter()
-                    .filter(|c| c.disturbed == disturbed)
-                    .map(|c| [(c.cycle + 1) as f64, f(c)])
-                    .collect()
-            };
+            let series =
+                |f: &dyn Fn(&crate::stream::LiveCycle) -> f64, disturbed: bool| -> PlotPoints {
+                    h.cycles
+                        .iter()
+                        .filter(|c| c.disturbed == disturbed)
+                        .map(|c| [(c.cycle + 1) as f64, f(c)])
+                        .collect()
+                };
             for (name, color, f) in [
-                ("G'", STORAGE, (|c: &crate::stream::LiveCycle| c.moduli.storage) as fn(&_) -> f64),
+                (
+                    "G'",
+                    STORAGE,
+                    (|c: &crate::stream::LiveCycle| c.moduli.storage) as fn(&_) -> f64,
+                ),
                 ("G''", LOSS, |c| c.moduli.loss),
             ] {
-                p.points(Points::new(name, series(&f, false)).color(color).radius(3.0).filled(true));
+                p.points(
+                    Points::new(name, series(&f, false))
+                        .color(color)
+                        .radius(3.0)
+                        .filled(true),
+                );
                 p.points(
                     Points::new(name, series(&f, true))
                         .color(color)
@@ -248,6 +269,10 @@ pub fn fabric(ui: &mut egui::Ui, zeta_n: &[f64], height: f32) {
             };
             let iso = 1.0 / std::f64::consts::TAU;
             p.line(Line::new("isotropic", polar(&|_| iso)).color(Color32::GRAY));
-            p.line(Line::new("ζ_N(θ)", polar(&|k| zeta_n[k])).color(LOOP).width(2.0));
+            p.line(
+                Line::new("ζ_N(θ)", polar(&|k| zeta_n[k]))
+                    .color(LOOP)
+                    .width(2.0),
+            );
         });
 }

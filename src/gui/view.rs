@@ -146,7 +146,9 @@ fn world_rect(frame: &Frame) -> Rect {
         let (lo, hi) = frame
             .positions
             .iter()
-            .fold((f32::MAX, f32::MIN), |(lo, hi), p| (lo.min(p[1]), hi.max(p[1])));
+            .fold((f32::MAX, f32::MIN), |(lo, hi), p| {
+                (lo.min(p[1]), hi.max(p[1]))
+            });
         (f64::from(lo) - 1.0, f64::from(hi) + 1.0)
     };
     Rect::from_min_max(pos2(0.0, y0 as f32), pos2(frame.lx as f32, y1 as f32))
@@ -246,9 +248,7 @@ pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Re
             // The periodic image that straddles the x boundary shows on both sides.
             for shift in [0.0, lx_px, -lx_px] {
                 let cs = pos2(c.x + shift, c.y);
-                if shift != 0.0
-                    && !(cs.x + rp > box_left && cs.x - rp < box_right)
-                {
+                if shift != 0.0 && !(cs.x + rp > box_left && cs.x - rp < box_right) {
                     continue;
                 }
                 if cs.x + rp < clip.left()
@@ -298,7 +298,8 @@ pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Re
             if c.normal_force < threshold {
                 continue;
             }
-            let width = (state.chain_width * c.normal_force / mean).clamp(0.5, 6.0 * state.chain_width);
+            let width =
+                (state.chain_width * c.normal_force / mean).clamp(0.5, 6.0 * state.chain_width);
             let color = if c.sliding { SLIDING } else { CHAIN };
             let a = to_screen(c.from[0], c.from[1]);
             let b = to_screen(c.to[0], c.to[1]);

@@ -16,7 +16,7 @@ pub const BOX: &str = "packing/box";
 pub const SERIES: &str = "series";
 /// Moduli per cycle, one entity each, under this prefix.
 pub const MODULI: &str = "moduli";
-/// One Lissajous loop per cycle: `lissajous/cycle_0007`.
+/// One Lissajous loop per cycle, (γ/γ0, σ̃/max|σ̃|): `lissajous/cycle_0007`.
 pub const LISSAJOUS: &str = "lissajous";
 /// ζ_N(θ) polar curves: `fabric/phase_0.25` (measured) or `fabric/now`.
 pub const FABRIC: &str = "fabric";
@@ -63,7 +63,7 @@ pub fn blueprint() -> Blueprint {
         Horizontal::new([
             Spatial2DView::new("Packing").with_origin("/packing").into(),
             Vertical::new([
-                Spatial2DView::new("Lissajous loops (γ/γ0, σ̃/P)")
+                Spatial2DView::new("Lissajous loops (γ/γ0, σ̃/max|σ̃|)")
                     .with_origin("/lissajous")
                     .into(),
                 TimeSeriesView::new("Shear stress σ_xy")

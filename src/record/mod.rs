@@ -128,7 +128,9 @@ impl std::fmt::Debug for Msg {
 }
 
 fn open_stream(options: &RecordOptions) -> Result<RecordingStream, String> {
-    let mut b = rerun::RecordingStreamBuilder::new(APP_ID).with_default_blueprint(layout::blueprint());
+    // Active, not only default: a live viewer would otherwise keep its
+    // automatic layout.
+    let mut b = rerun::RecordingStreamBuilder::new(APP_ID).with_blueprint(layout::blueprint());
     if let Some(id) = &options.recording_id {
         b = b.recording_id(id.clone());
     }
@@ -140,7 +142,8 @@ fn open_stream(options: &RecordOptions) -> Result<RecordingStream, String> {
                 std::fs::create_dir_all(dir)
                     .map_err(|e| format!("creating {}: {e}", dir.display()))?;
             }
-            b.save(path).map_err(|e| format!("{}: {e}", path.display()))?
+            b.save(path)
+                .map_err(|e| format!("{}: {e}", path.display()))?
         }
         Target::Spawn => b
             .spawn()
@@ -173,7 +176,7 @@ impl Recorder {
     /// is the run's M (frames are taken every M/F samples).
     pub fn start(options: RecordOptions, samples_per_cycle: u32) -> Result<Self, String> {
         let f = options.frames_per_cycle;
-        if f == 0 || samples_per_cycle % f != 0 {
+        if f == 0 || !samples_per_cycle.is_multiple_of(f) {
             return Err(format!(
                 "invalid --frames-per-cycle: must divide the samples per cycle {samples_per_cycle} (got {f})"
             ));
@@ -266,7 +269,9 @@ impl Sink for Recorder {
             self.counters.frames_dropped.fetch_add(1, Ordering::Relaxed);
             return;
         }
-        self.counters.frames_in_flight.fetch_add(1, Ordering::Relaxed);
+        self.counters
+            .frames_in_flight
+            .fetch_add(1, Ordering::Relaxed);
         let _ = self.tx.send(Msg::Frame(Box::new(frame.clone())));
     }
 
@@ -306,8 +311,6 @@ impl Sink for Recorder {
 
 struct State {
     radii_logged_for: usize,
-    pressure: f64,
-    strain_amplitude: f64,
     loop_points: Vec<[f32; 2]>,
     loop_cycle: u32,
     loop_raw: Vec<(f64, f64)>,
@@ -325,8 +328,6 @@ fn record_loop(
 ) -> Result<(), String> {
     let mut st = State {
         radii_logged_for: usize::MAX,
-        pressure: f64::NAN,
-        strain_amplitude: f64::NAN,
         loop_points: Vec::new(),
         loop_cycle: 0,
         loop_raw: Vec::new(),
@@ -349,8 +350,6 @@ fn record_loop(
         match msg {
             Msg::Finish => break,
             Msg::Controls(c, t) => {
-                st.pressure = c.pressure;
-                st.strain_amplitude = c.strain_amplitude;
                 let _ = t;
                 note(log_controls(&rec, &c, st.last_step, st.last_time));
             }
@@ -390,7 +389,11 @@ fn log_statics(rec: &RecordingStream, options: &RecordOptions) -> Result<(), Str
             (class::SMALL, "small grain", Rgba32::from_rgb(150, 175, 215)),
             (class::LARGE, "large grain", Rgba32::from_rgb(95, 125, 185)),
             (class::CHAIN, "force chain", Rgba32::from_rgb(150, 20, 20)),
-            (class::SLIDING, "sliding contact", Rgba32::from_rgb(240, 150, 0)),
+            (
+                class::SLIDING,
+                "sliding contact",
+                Rgba32::from_rgb(240, 150, 0),
+            ),
             (class::WALL, "wall disk", Rgba32::from_rgb(120, 120, 120)),
             (class::RATTLER, "rattler", Rgba32::from_rgb(205, 205, 205)),
         ]),
@@ -524,7 +527,8 @@ fn log_frame(rec: &RecordingStream, f: &Frame, st: &mut State) -> Result<(), Str
             layout::WALLS,
             &Points2D::new(pts)
                 .with_radii([0.5 * f.wall_disk_diameter as f32])
-                .with_class_ids([class::WALL]),
+                .with_class_ids([class::WALL])
+                .with_show_labels(false),
         )
         .map_err(err)?;
         let (y0, y1) = (f.wall_y[0] as f32, f.wall_y[1] as f32);
@@ -552,7 +556,10 @@ fn log_frame(rec: &RecordingStream, f: &Frame, st: &mut State) -> Result<(), Str
                     } else {
                         class::CHAIN
                     }
-                })),
+                }))
+                .with_show_labels(false)
+                // Over the grains (points default to a higher order).
+                .with_draw_order(40.0),
         )
         .map_err(err)?;
     }
@@ -632,12 +639,19 @@ fn log_cycle(rec: &RecordingStream, c: &LiveCycle, st: &mut State) -> Result<(),
         return Ok(());
     };
     if !raw.is_empty() {
+        // Both axes in [−1, 1], so the loop's shape shows in a 2D view:
+        // γ/γ0 against σ̃/max|σ̃|.
         let mean = c.moduli.mean_stress;
-        let p = if st.pressure.is_finite() { st.pressure } else { 1.0 };
+        let peak = raw
+            .iter()
+            .map(|&(_, s)| (s - mean).abs())
+            .fold(0.0, f64::max)
+            .max(f64::MIN_POSITIVE);
         st.loop_points.clear();
-        st.loop_points.extend(raw.iter().map(|&(g, s)| {
-            [(g / c.strain_amplitude) as f32, ((s - mean) / p) as f32]
-        }));
+        st.loop_points.extend(
+            raw.iter()
+                .map(|&(g, s)| [(g / c.strain_amplitude) as f32, ((s - mean) / peak) as f32]),
+        );
         if let Some(&first) = st.loop_points.first() {
             st.loop_points.push(first);
         }

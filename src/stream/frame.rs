@@ -11,12 +11,7 @@ pub const FRAME_FABRIC_BINS: usize = 36;
 
 /// Refills `frame` with the state of `world`. `time`, `phase` and `strain`
 /// are the rheometer's clock.
-pub fn fill_frame(
-    world: &World,
-    request: FrameRequest,
-    clock: (f64, f64, f64),
-    frame: &mut Frame,
-) {
+pub fn fill_frame(world: &World, request: FrameRequest, clock: (f64, f64, f64), frame: &mut Frame) {
     let g = &world.grains;
     let ng = world.n_grains();
     let lx = world.lx;
@@ -96,7 +91,13 @@ pub fn fill_frame(
 
 /// An upper bound of a recording's size before compression: per frame N
 /// positions, angles and ω, and ~z N/2 chains; per sample 14 scalars.
-pub fn estimate_bytes(grains: usize, contacts_per_grain: f64, frames: u64, samples: u64, chains: bool) -> u64 {
+pub fn estimate_bytes(
+    grains: usize,
+    contacts_per_grain: f64,
+    frames: u64,
+    samples: u64,
+    chains: bool,
+) -> u64 {
     let per_grain = 8 + 8 + 8;
     let per_chain = 16 + 4 + 2 + 8;
     let chains_n = if chains {
@@ -108,4 +109,3 @@ pub fn estimate_bytes(grains: usize, contacts_per_grain: f64, frames: u64, sampl
     let sample = 14 * (8 + 16 + 40);
     frames * frame + samples * sample
 }
-

@@ -141,11 +141,7 @@ impl LiveRheometer {
     /// (t, Ωt, γ) now.
     pub fn clock(&self) -> (f64, f64, f64) {
         let phase = self.phase();
-        (
-            self.time(),
-            phase,
-            self.strain_amplitude * phase.sin(),
-        )
+        (self.time(), phase, self.strain_amplitude * phase.sin())
     }
 
     fn clamp_frequency(&self, f: f64) -> Result<f64, ParamError> {
@@ -255,8 +251,7 @@ impl LiveRheometer {
             let mut sample = sample;
             let phase = std::f64::consts::TAU * g as f64 / m as f64;
             sample.phase = phase;
-            sample.time =
-                (target - self.shear_origin as f64) * self.world.params.numerics.dt;
+            sample.time = (target - self.shear_origin as f64) * self.world.params.numerics.dt;
             sample.strain = self.strain_amplitude * phase.sin();
             sample.cycle = u32::try_from(g / m).unwrap_or(u32::MAX);
             self.pending = None;

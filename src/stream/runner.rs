@@ -189,7 +189,9 @@ pub fn spawn(config: RunnerConfig, waker: Option<Waker>) -> std::io::Result<SimH
             match pool {
                 Ok(pool) => pool.install(|| runner.main(source)),
                 Err(e) => {
-                    let _ = runner.events.send(Event::Error(format!("thread pool: {e}")));
+                    let _ = runner
+                        .events
+                        .send(Event::Error(format!("thread pool: {e}")));
                 }
             }
         })?;
@@ -314,8 +316,9 @@ impl Runner {
                 let allowed = (t0.elapsed().as_secs_f64() * sps) as u64;
                 let done = self.shear_steps().saturating_sub(s0);
                 if done >= allowed {
-                    let wait = Duration::from_secs_f64(((done + 1) as f64 / sps)
-                        - t0.elapsed().as_secs_f64());
+                    let wait = Duration::from_secs_f64(
+                        ((done + 1) as f64 / sps) - t0.elapsed().as_secs_f64(),
+                    );
                     let until = Instant::now() + wait;
                     if until >= deadline {
                         std::thread::sleep(deadline.saturating_duration_since(Instant::now()));

@@ -1,0 +1,390 @@
+//! Recordings read back with the real Rerun tools of the same version
+//! (`rerun` CLI and the Python SDK's reader, rerun-sdk 0.36.3, installed by
+//! `scripts/test.sh`): the file verifies, holds the documented entities,
+//! timelines and frame counts, its σ_xy series equals `timeseries.csv`, a
+//! recording cut by SIGINT still verifies, and `granrheo serve` feeds the
+//! web viewer in headless Chromium.
+#![cfg(feature = "record")]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn granrheo() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_granrheo"))
+}
+
+/// A tool the tests need; missing means the test environment is broken,
+/// which must fail, never skip.
+fn tool(env: &str, default: &str) -> PathBuf {
+    let p = std::env::var_os(env).map_or_else(|| PathBuf::from(default), PathBuf::from);
+    let ok = Command::new(&p)
+        .arg("--version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        ok,
+        "{} not found (set {env}); scripts/test.sh installs it",
+        p.display()
+    );
+    p
+}
+
+fn rerun_cli() -> PathBuf {
+    tool("GRANRHEO_RERUN", "rerun")
+}
+
+fn python() -> PathBuf {
+    let p = tool("GRANRHEO_PYTHON", "python3");
+    let ok = Command::new(&p)
+        .args([
+            "-c",
+            "import rerun, sys; sys.exit(0 if rerun.__version__ == '0.36.3' else 1)",
+        ])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        ok,
+        "{} lacks rerun-sdk==0.36.3; scripts/test.sh installs it",
+        p.display()
+    );
+    p
+}
+
+fn verify(rrd: &Path) -> bool {
+    Command::new(rerun_cli())
+        .args(["rrd", "verify"])
+        .arg(rrd)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap()
+        .success()
+}
+
+fn read(rrd: &Path, series: &[&str]) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/read_rrd.py");
+    let out = Command::new(python())
+        .arg(script)
+        .arg(rrd)
+        .args(series)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "reader failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Small and quick: N = 160, f = 1e-2 (2000 steps per cycle), 1 + 2 cycles
+/// of M = 40 samples, 10 frames per cycle.
+const SMALL: &[&str] = &[
+    "--grains",
+    "160",
+    "--frequency",
+    "1e-2",
+    "--amplitude",
+    "2e-2",
+    "--warmup-cycles",
+    "1",
+    "--cycles",
+    "2",
+    "--samples-per-cycle",
+    "40",
+    "--threads",
+    "1",
+    "--quiet",
+];
+
+#[test]
+fn a_recording_verifies_and_holds_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("run.rrd");
+    let out = dir.path().join("out");
+    let st = granrheo()
+        .arg("record")
+        .args(SMALL)
+        .args(["--frames-per-cycle", "10", "--save"])
+        .arg(&rrd)
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert!(verify(&rrd), "rerun rrd verify");
+    let sigma = "/series/sigma_xy";
+    let v = read(&rrd, &[sigma]);
+    assert_eq!(v["recordings"].as_array().unwrap().len(), 1);
+    assert_eq!(v["recordings"][0]["application_id"], "granrheo");
+    let e = &v["entities"];
+    for path in [
+        "/packing/grains",
+        "/packing/walls",
+        "/packing/chains",
+        "/packing/box",
+        "/series/sigma_xy",
+        "/series/packing_fraction",
+        "/series/energy/kinetic",
+        "/moduli/storage",
+        "/moduli/loss",
+        "/lissajous/cycle_0001",
+        "/lissajous/cycle_0003",
+        "/fabric/phase_0.250",
+        "/run/parameters",
+    ] {
+        assert!(e.get(path).is_some(), "missing entity {path}");
+    }
+    let grains = &e["/packing/grains"];
+    assert!(grains["static"].as_bool().unwrap(), "radii logged static");
+    for t in ["step", "sim_time"] {
+        assert!(
+            grains["timelines"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|x| x == t),
+            "timeline {t}"
+        );
+    }
+    // Frames: 10 per cycle × 3 cycles; positions, then angle/omega rows.
+    assert_eq!(e["/packing/chains"]["rows"], 30);
+    assert_eq!(e["/packing/walls"]["rows"], 30);
+    assert_eq!(e["/packing/grains"]["rows"], 60);
+    assert_eq!(e["/moduli/storage"]["rows"], 3);
+    // Every sample: 3 cycles × 40.
+    assert_eq!(e[sigma]["rows"], 120);
+    // The recorded series is timeseries.csv's, bit for bit.
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = head.iter().position(|h| *h == "sigma_xy").unwrap();
+    let tcol = head.iter().position(|h| *h == "t").unwrap();
+    let rows: Vec<(f64, f64)> = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[tcol].parse().unwrap(), f[col].parse().unwrap())
+        })
+        .collect();
+    let rec = v["series"][sigma].as_array().unwrap();
+    assert_eq!(rec.len(), rows.len());
+    for (r, (t, s)) in rec.iter().zip(&rows) {
+        let rt = r[1].as_f64().unwrap();
+        let rs: f64 = r[2].as_str().unwrap().parse().unwrap();
+        assert!(
+            (rt - t).abs() <= 1e-6 * t.abs().max(1.0),
+            "time {rt} vs {t}"
+        );
+        assert_eq!(rs, *s, "σ_xy at t = {t}");
+    }
+}
+
+#[test]
+fn switches_record_only_what_is_asked() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("lean.rrd");
+    let st = granrheo()
+        .arg("record")
+        .args(SMALL)
+        .args([
+            "--frames-per-cycle",
+            "4",
+            "--cycles-recorded",
+            "1",
+            "--no-chains",
+            "--save",
+        ])
+        .arg(&rrd)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert!(verify(&rrd));
+    let v = read(&rrd, &[]);
+    let e = &v["entities"];
+    assert!(e.get("/packing/chains").is_none(), "no chains recorded");
+    assert_eq!(
+        e["/packing/walls"]["rows"], 4,
+        "frames of the last cycle only"
+    );
+    assert_eq!(e["/series/sigma_xy"]["rows"], 120, "scalars of every cycle");
+}
+
+#[test]
+fn run_with_record_writes_the_same_kind_of_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("run.rrd");
+    let st = granrheo()
+        .arg("run")
+        .args(SMALL)
+        .arg("--record")
+        .arg(&rrd)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert!(verify(&rrd));
+    assert!(dir.path().join("out/summary.json").exists());
+}
+
+#[test]
+fn bad_record_flags_are_refused_by_name_without_a_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("bad.rrd");
+    let out = granrheo()
+        .arg("record")
+        .args(SMALL)
+        .args(["--frames-per-cycle", "7", "--save"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--frames-per-cycle"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    assert!(!rrd.exists());
+}
+
+#[test]
+fn a_recording_interrupted_by_sigint_still_verifies() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("cut.rrd");
+    let mut child = granrheo()
+        .arg("record")
+        .args([
+            "--grains",
+            "400",
+            "--frequency",
+            "1e-3",
+            "--warmup-cycles",
+            "2",
+            "--cycles",
+            "20",
+            "--threads",
+            "1",
+            "--quiet",
+            "--save",
+        ])
+        .arg(&rrd)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the measurement has started writing, then interrupt.
+    let t0 = Instant::now();
+    while std::fs::metadata(&rrd).map_or(0, |m| m.len()) < 200_000 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the recording never grew"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no exit after SIGINT"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(!status.success(), "an interrupted run exits non-zero");
+    assert!(verify(&rrd), "the cut recording verifies (footer written)");
+    let summary = std::fs::read_to_string(dir.path().join("out/summary.json")).unwrap();
+    assert!(summary.contains("\"complete\": false"));
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// Pixels within ±16 of a grain colour of the annotation context.
+fn grain_pixels(png: &Path) -> usize {
+    let img = image::open(png).unwrap().to_rgb8();
+    img.pixels()
+        .filter(|p| {
+            [[95, 125, 185], [150, 175, 215]]
+                .iter()
+                .any(|c: &[i32; 3]| (0..3).all(|k| (i32::from(p.0[k]) - c[k]).abs() <= 16))
+        })
+        .count()
+}
+
+#[test]
+fn serve_feeds_the_web_viewer_in_headless_chromium() {
+    let python = python();
+    let dir = tempfile::tempdir().unwrap();
+    let (grpc, web) = (free_port(), free_port());
+    let mut server = granrheo()
+        .arg("serve")
+        .args(SMALL)
+        .args([
+            "--grpc-port",
+            &grpc.to_string(),
+            "--web-port",
+            &web.to_string(),
+        ])
+        .args(["--linger", "300", "--out"])
+        .arg(dir.path().join("out"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = std::io::BufReader::new(server.stdout.take().unwrap());
+    let mut url = String::new();
+    let t0 = Instant::now();
+    while !url.starts_with("web viewer: ") {
+        url.clear();
+        let n = std::io::BufRead::read_line(&mut stdout, &mut url).unwrap();
+        assert!(
+            n > 0 && t0.elapsed() < Duration::from_secs(120),
+            "no URL printed"
+        );
+    }
+    let url = url.trim_start_matches("web viewer: ").trim().to_owned();
+    assert!(
+        url.starts_with(&format!("http://127.0.0.1:{web}/")),
+        "{url}"
+    );
+    let shots = dir.path().join("web");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/web_screenshot.py");
+    let out = Command::new(&python)
+        .arg(script)
+        .arg(&url)
+        .arg(&shots)
+        .arg("60")
+        .output()
+        .unwrap();
+    Command::new("kill")
+        .args(["-INT", &server.id().to_string()])
+        .status()
+        .unwrap();
+    let _ = server.wait();
+    assert!(
+        out.status.success(),
+        "browser: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let best = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|p| grain_pixels(Path::new(p.trim())))
+        .max()
+        .unwrap_or(0);
+    // 160 grains of ≥ 4 px radius at the smallest: thousands of pixels.
+    assert!(best > 2000, "the viewer drew {best} grain-coloured pixels");
+}
