@@ -363,7 +363,8 @@ fn rheometer(
         "{spinner} [{elapsed_precise}] {bar:30} {percent:>3}% cycle {msg} ETA {eta}",
     );
     if let Some(s) = sink.as_deref() {
-        let frames = u64::from(total_cycles) * u64::from(s.frames_per_cycle());
+        let frames =
+            s.cycles_with_frames(u64::from(total_cycles)) * u64::from(s.frames_per_cycle());
         let samples = u64::from(total_cycles) * u64::from(params.samples_per_cycle);
         let est = crate::stream::frame::estimate_bytes(
             n,

@@ -256,6 +256,10 @@ impl Sink for Recorder {
         self.options.frames_per_cycle
     }
 
+    fn cycles_with_frames(&self, total: u64) -> u64 {
+        total - self.options.frames_from_cycle.map_or(0, |c0| c0.min(total))
+    }
+
     fn controls(&mut self, controls: &Controls, time: f64) {
         let _ = self.tx.send(Msg::Controls(*controls, time));
     }

@@ -24,6 +24,10 @@ pub trait Sink: Send + std::fmt::Debug {
     fn request(&self) -> FrameRequest;
     /// Frames per cycle it wants (taken at sample phases; M/F samples apart).
     fn frames_per_cycle(&self) -> u32;
+    /// Of a run of `total` cycles, how many get frames (all by default).
+    fn cycles_with_frames(&self, total: u64) -> u64 {
+        total
+    }
     /// The controls now in effect, from sim time `time` on.
     fn controls(&mut self, controls: &Controls, time: f64);
     /// A frame at a sample phase.
