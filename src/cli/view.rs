@@ -57,6 +57,10 @@ pub struct ViewArgs {
     /// Window size in points, WIDTHxHEIGHT.
     #[arg(long, default_value = "1500x900")]
     pub window: String,
+    /// Renderer: glow (OpenGL; 4-5x the frame rate of wgpu on Mesa's software
+    /// rasteriser) or wgpu (Vulkan, Metal, DX12 or GL).
+    #[arg(long, default_value = "glow", value_parser = ["glow", "wgpu"])]
+    pub renderer: String,
 }
 
 fn window_size(s: &str) -> anyhow::Result<[f32; 2]> {
@@ -143,7 +147,12 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         after_cycles: a.after_cycles,
         bench_seconds: a.bench_seconds,
     };
-    crate::gui::run_native(config, recorder_factory(), automation, size)
+    let renderer = if a.renderer == "glow" {
+        eframe::Renderer::Glow
+    } else {
+        eframe::Renderer::Wgpu
+    };
+    crate::gui::run_native(config, recorder_factory(), automation, size, renderer)
 }
 
 #[cfg(feature = "record")]

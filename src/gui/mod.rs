@@ -11,12 +11,14 @@ pub use app::{Automation, GranrheoApp, RecorderFactory};
 
 use crate::stream::RunnerConfig;
 
-/// Opens the window (`window_size` in points) and runs until it is closed.
+/// Opens the window (`window_size` in points, drawn by `renderer`) and runs
+/// until it is closed.
 pub fn run_native(
     config: RunnerConfig,
     recorder: Option<RecorderFactory>,
     automation: Automation,
     window_size: [f32; 2],
+    renderer: eframe::Renderer,
 ) -> anyhow::Result<()> {
     let options = eframe::NativeOptions {
         viewport: eframe::egui::ViewportBuilder::default()
@@ -25,6 +27,7 @@ pub fn run_native(
         // Dithering costs a noise evaluation per pixel, which a software
         // renderer (llvmpipe on machines without a GPU) feels.
         dithering: false,
+        renderer,
         ..Default::default()
     };
     eframe::run_native(

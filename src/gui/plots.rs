@@ -165,10 +165,14 @@ pub fn time_series(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) 
         .y_axis_label(st.series.label())
         .allow_scroll(false)
         .show(ui, |p| {
+            // At most ~2000 points: egui_plot tessellates every point of
+            // every frame.
+            let stride = h.samples.len().div_ceil(2000).max(1);
             let pts: PlotPoints = h
                 .samples
                 .iter()
                 .zip(&h.sample_pressure)
+                .step_by(stride)
                 .map(|(s, &pr)| [s.time, st.series.value(s, pr)])
                 .collect();
             p.line(Line::new(st.series.label(), pts).color(STORAGE));

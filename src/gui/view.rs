@@ -2,6 +2,8 @@
 //! frame (culled to the visible rectangle, chains below a threshold
 //! skipped), with pan, zoom, fit-to-window and a scale bar in d0.
 
+use std::sync::Arc;
+
 use eframe::egui::{self, Color32, Mesh, Pos2, Rect, Sense, Shape, Stroke, Vec2, pos2, vec2};
 
 use crate::stream::Frame;
@@ -57,6 +59,10 @@ pub struct ViewState {
     pub pan: Vec2,
     /// Shapes drawn in the last paint (grains + chains), for the stats.
     pub drawn: (usize, usize),
+    /// Last frame's mesh: once egui has let go of it its buffers are
+    /// refilled, so a frame allocates nothing (large fresh allocations
+    /// cost page faults every frame).
+    mesh: Arc<Mesh>,
 }
 
 impl Default for ViewState {
@@ -72,6 +78,7 @@ impl Default for ViewState {
             zoom: 1.0,
             pan: Vec2::ZERO,
             drawn: (0, 0),
+            mesh: Arc::new(Mesh::default()),
         }
     }
 }
@@ -200,7 +207,11 @@ pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Re
     let box_right = to_screen(frame.lx as f32, 0.0).x;
     let lx_px = box_right - box_left;
 
-    let mut mesh = Mesh::default();
+    if Arc::get_mut(&mut state.mesh).is_none() {
+        state.mesh = Arc::new(Mesh::default());
+    }
+    let mesh = Arc::get_mut(&mut state.mesh).expect("unique after the check");
+    mesh.clear();
     let n = frame.positions.len();
     let mean_r_px = frame.radii.iter().sum::<f32>() / n.max(1) as f32 * scale;
     let segments = (mean_r_px * 0.9).clamp(6.0, 40.0) as u32;
@@ -258,7 +269,7 @@ pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Re
                 {
                     continue;
                 }
-                disk(&mut mesh, cs, rp, segments, color, &unit);
+                disk(mesh, cs, rp, segments, color, &unit);
                 drawn_grains += 1;
             }
         }
@@ -273,7 +284,7 @@ pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Re
             x -= lx * (x / lx).floor();
             let c = to_screen(x, frame.wall_y[side] as f32);
             if clip.expand(r * scale).contains(c) {
-                disk(&mut mesh, c, r * scale, segments, WALL, &unit);
+                disk(mesh, c, r * scale, segments, WALL, &unit);
             }
         }
     }
@@ -287,7 +298,7 @@ pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Re
             }
             let a = frame.angles[i];
             let e = c + vec2(a.cos(), -a.sin()) * frame.radii[i] * scale;
-            segment(&mut mesh, c, e, w, Color32::from_gray(40));
+            segment(mesh, c, e, w, Color32::from_gray(40));
         }
     }
     let mut drawn_chains = 0;
@@ -312,7 +323,7 @@ pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Re
                 if !clip.intersects(Rect::from_two_pos(a, b)) {
                     continue;
                 }
-                segment(&mut mesh, a, b, width, color);
+                segment(mesh, a, b, width, color);
                 drawn_chains += 1;
             }
         }
@@ -323,7 +334,7 @@ pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Re
         box_left.max(rect.left())..=box_right.min(rect.right()),
         rect.y_range(),
     ));
-    box_painter.add(Shape::mesh(mesh));
+    box_painter.add(Shape::mesh(state.mesh.clone()));
     scale_bar(&painter, rect, scale);
     response
 }
