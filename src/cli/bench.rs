@@ -32,6 +32,44 @@ pub enum BenchKind {
     /// chains) and taken by a stand-in consumer. The headless reference of
     /// `view --bench-seconds`. Prints one JSON object.
     Live(LiveArgs),
+    /// A Δt scan up to and past the stability bound on one state point:
+    /// moduli, energy books and overlaps against Δt, and where blow-up is
+    /// detected (never a NaN in the results). Writes DIR/stability.csv and
+    /// DIR/stability.md.
+    Stability(StabilityArgs),
+}
+
+/// Flags of `bench stability`.
+#[derive(Debug, Args)]
+pub struct StabilityArgs {
+    /// Number of grains.
+    #[arg(long, default_value_t = 400)]
+    pub grains: usize,
+    /// Reuse (or create) a prepared packing at this path.
+    #[arg(long)]
+    pub packing: Option<PathBuf>,
+    /// γ0 of the state point.
+    #[arg(long, allow_hyphen_values = true, default_value_t = 2e-3)]
+    pub amplitude: f64,
+    /// f of the state point.
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1e-3)]
+    pub frequency: f64,
+    /// Warm-up cycles.
+    #[arg(long, default_value_t = 1)]
+    pub warmup_cycles: u32,
+    /// Measured cycles.
+    #[arg(long, default_value_t = 2)]
+    pub cycles: u32,
+    /// Δt as fractions of the enforced stability bound (values above 1 show
+    /// the refusal).
+    #[arg(long, value_delimiter = ',', default_value = "0.0125,0.025,0.05,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,1.0,1.05")]
+    pub ratios: Vec<f64>,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Output folder.
+    #[arg(long, default_value = "bench-stability")]
+    pub out: PathBuf,
 }
 
 /// Flags of `bench live`.
@@ -85,6 +123,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     match a.which {
         BenchKind::Throughput(t) => throughput(t),
         BenchKind::Live(l) => live(l),
+        BenchKind::Stability(st) => stability(st),
     }
 }
 
@@ -247,4 +286,192 @@ fn live(a: LiveArgs) -> anyhow::Result<()> {
         }
         std::thread::sleep(std::time::Duration::from_millis(16));
     }
+}
+
+/// One row of the Δt scan.
+struct ScanRow {
+    ratio: f64,
+    dt: f64,
+    outcome: String,
+    steps: u64,
+    seconds: f64,
+    storage: f64,
+    loss: f64,
+    storage_fourier: f64,
+    loss_fourier: f64,
+    imbalance: f64,
+    max_overlap: f64,
+    mean_overlap: f64,
+}
+
+fn stability(a: StabilityArgs) -> anyhow::Result<()> {
+    use crate::protocol::rheometer::{MeasureError, RheometerParams, measure};
+    use crate::sim::params::stable_dt_bound;
+    use std::fmt::Write as _;
+    use std::sync::atomic::AtomicBool;
+    anyhow::ensure!(!a.ratios.is_empty(), "invalid --ratios: give at least one");
+    for &r in &a.ratios {
+        anyhow::ensure!(
+            r.is_finite() && r > 0.0 && r <= 10.0,
+            "invalid --ratios: each must be in (0, 10] (got {r})"
+        );
+    }
+    let base = super::with_threads(0, || bench_packing(a.grains, a.packing.as_deref()))??;
+    let bound = stable_dt_bound(&base.params.material, base.grains.min_reduced_mass());
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("creating {}", a.out.display()))?;
+    let mut rows = Vec::new();
+    for &ratio in &a.ratios {
+        let dt = ratio * bound;
+        let mut world = base.clone();
+        let mut numerics = world.params.numerics;
+        numerics.dt = dt;
+        let mut row = ScanRow {
+            ratio,
+            dt,
+            outcome: String::new(),
+            steps: 0,
+            seconds: 0.0,
+            storage: f64::NAN,
+            loss: f64::NAN,
+            storage_fourier: f64::NAN,
+            loss_fourier: f64::NAN,
+            imbalance: f64::NAN,
+            max_overlap: f64::NAN,
+            mean_overlap: f64::NAN,
+        };
+        let refused = numerics
+            .validate()
+            .err()
+            .map(|e| e.to_string())
+            .or_else(|| {
+                (dt > bound * (1.0 + 1e-12))
+                    .then(|| format!("dt: must be <= the stability bound {bound:.6} (got {dt:.6})"))
+            });
+        if let Some(msg) = refused {
+            row.outcome = format!("refused: {msg}");
+            eprintln!("Δt = {dt:.5} ({ratio} of the bound): {}", row.outcome);
+            rows.push(row);
+            continue;
+        }
+        world.params.numerics = numerics;
+        let params = RheometerParams {
+            strain_amplitude: a.amplitude,
+            frequency: a.frequency,
+            warmup_cycles: a.warmup_cycles,
+            cycles: a.cycles,
+            samples_per_cycle: 200,
+            ..RheometerParams::default()
+        };
+        let t0 = Instant::now();
+        let result = super::with_threads(a.threads, || {
+            measure(&mut world, &params, &AtomicBool::new(false), &mut |_| {})
+        })?;
+        row.seconds = t0.elapsed().as_secs_f64();
+        let report = match result {
+            Ok(r) => {
+                row.outcome = "ok".into();
+                r
+            }
+            Err(MeasureError::Param(e)) => {
+                row.outcome = format!("refused: {e}");
+                eprintln!("Δt = {dt:.5} ({ratio} of the bound): {}", row.outcome);
+                rows.push(row);
+                continue;
+            }
+            Err(MeasureError::Sim { report, error }) => {
+                // Detected before any NaN reached the results.
+                let finite = report
+                    .samples
+                    .iter()
+                    .all(|s| s.stress_xy.is_finite() && s.packing_fraction.is_finite());
+                anyhow::ensure!(
+                    finite,
+                    "a non-finite sample reached the results at Δt = {dt}"
+                );
+                row.outcome = format!("blow-up detected: {error}");
+                *report
+            }
+        };
+        row.steps = report.steps;
+        if report.complete {
+            row.storage = report.stat(|c| c.moduli.storage).0;
+            row.loss = report.stat(|c| c.moduli.loss).0;
+            row.storage_fourier = report.stat(|c| c.moduli.storage_fourier).0;
+            row.loss_fourier = report.stat(|c| c.moduli.loss_fourier).0;
+            row.imbalance = report.energy.map_or(f64::NAN, |e| e.relative_imbalance);
+            let overlaps: Vec<f64> = observe::contacts(&world)
+                .map(|c| c.force.overlap)
+                .collect();
+            if !overlaps.is_empty() {
+                row.max_overlap = overlaps.iter().copied().fold(0.0, f64::max);
+                row.mean_overlap = overlaps.iter().sum::<f64>() / overlaps.len() as f64;
+            }
+        }
+        eprintln!(
+            "Δt = {dt:.5} ({ratio} of the bound): {}, G' = {:.5e}, G'' = {:.5e}, imbalance {:.2e}, {:.1} s",
+            row.outcome, row.storage, row.loss, row.imbalance, row.seconds
+        );
+        rows.push(row);
+    }
+    // Deviations from the smallest Δt that completed.
+    let reference = rows
+        .iter()
+        .filter(|r| r.storage.is_finite())
+        .min_by(|x, y| x.dt.total_cmp(&y.dt))
+        .map(|r| (r.storage, r.loss));
+    let mut csv = String::from(
+        "dt_over_bound,dt,outcome,steps,seconds,G_storage,G_loss,G_storage_fourier,G_loss_fourier,rel_dev_storage,rel_dev_loss,energy_imbalance,max_overlap,mean_overlap\n",
+    );
+    let mut md = format!(
+        "Δt scan: N = {}, P = 1e-3, μ = 1, γ0 = {}, f = {}, {} + {} cycles; stability bound Δt_max = {bound:.6}\n\n| Δt/Δt_max | Δt | outcome | steps | s | G′ | G″ | ΔG′/G′ | ΔG″/G″ | energy imbalance | max δ | mean δ |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        base.n_grains(),
+        a.amplitude,
+        a.frequency,
+        a.warmup_cycles,
+        a.cycles
+    );
+    for r in &rows {
+        let (d1, d2) = reference.map_or((f64::NAN, f64::NAN), |(g1, g2)| {
+            ((r.storage - g1) / g1, (r.loss - g2) / g2)
+        });
+        let _ = writeln!(
+            csv,
+            "{},{},\"{}\",{},{:.3},{},{},{},{},{},{},{},{},{}",
+            r.ratio,
+            r.dt,
+            r.outcome.replace('"', "'"),
+            r.steps,
+            r.seconds,
+            r.storage,
+            r.loss,
+            r.storage_fourier,
+            r.loss_fourier,
+            d1,
+            d2,
+            r.imbalance,
+            r.max_overlap,
+            r.mean_overlap
+        );
+        let _ = writeln!(
+            md,
+            "| {} | {:.5} | {} | {} | {:.1} | {:.5e} | {:.5e} | {:+.2e} | {:+.2e} | {:+.2e} | {:.2e} | {:.2e} |",
+            r.ratio,
+            r.dt,
+            r.outcome,
+            r.steps,
+            r.seconds,
+            r.storage,
+            r.loss,
+            d1,
+            d2,
+            r.imbalance,
+            r.max_overlap,
+            r.mean_overlap
+        );
+    }
+    std::fs::write(a.out.join("stability.csv"), csv)?;
+    std::fs::write(a.out.join("stability.md"), &md)?;
+    print!("{md}");
+    Ok(())
 }
