@@ -62,7 +62,11 @@ pub struct StabilityArgs {
     pub cycles: u32,
     /// Δt as fractions of the enforced stability bound (values above 1 show
     /// the refusal).
-    #[arg(long, value_delimiter = ',', default_value = "0.0125,0.025,0.05,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,1.0,1.05")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.0125,0.025,0.05,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,1.0,1.05"
+    )]
     pub ratios: Vec<f64>,
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 1)]
@@ -318,8 +322,7 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
     }
     let base = super::with_threads(0, || bench_packing(a.grains, a.packing.as_deref()))??;
     let bound = stable_dt_bound(&base.params.material, base.grains.min_reduced_mass());
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("creating {}", a.out.display()))?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut rows = Vec::new();
     for &ratio in &a.ratios {
         let dt = ratio * bound;
@@ -400,9 +403,7 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
             row.storage_fourier = report.stat(|c| c.moduli.storage_fourier).0;
             row.loss_fourier = report.stat(|c| c.moduli.loss_fourier).0;
             row.imbalance = report.energy.map_or(f64::NAN, |e| e.relative_imbalance);
-            let overlaps: Vec<f64> = observe::contacts(&world)
-                .map(|c| c.force.overlap)
-                .collect();
+            let overlaps: Vec<f64> = observe::contacts(&world).map(|c| c.force.overlap).collect();
             if !overlaps.is_empty() {
                 row.max_overlap = overlaps.iter().copied().fold(0.0, f64::max);
                 row.mean_overlap = overlaps.iter().sum::<f64>() / overlaps.len() as f64;

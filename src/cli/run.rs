@@ -221,7 +221,7 @@ impl<'a> Feed<'a> {
 }
 
 /// Flags override the scene's values.
-fn apply_overrides(scene: &mut Scene, a: &RunArgs) {
+pub(crate) fn apply_overrides(scene: &mut Scene, a: &RunArgs) {
     if let Some(mu) = a.friction {
         scene.material.friction_coeff = mu;
     }

@@ -8,7 +8,7 @@ use clap::Args;
 
 use crate::DEFAULT_SCENE;
 use crate::gui::{Automation, RecorderFactory};
-use crate::protocol::scene::{PackingSection, Scene};
+use crate::protocol::scene::Scene;
 use crate::stream::{FrameRequest, RunnerConfig, Source};
 
 /// Flags of `view`.
@@ -101,29 +101,18 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
                 "built-in default scene".to_owned(),
             ),
         };
-        if let Some(mu) = a.friction {
-            scene.material.friction_coeff = mu;
-        }
-        if a.grains.is_some() || a.seed.is_some() || a.pressure.is_some() {
-            let p = scene.packing.get_or_insert_with(PackingSection::default);
-            if let Some(n) = a.grains {
-                p.grains = n;
-            }
-            if let Some(s) = a.seed {
-                p.seed = s;
-            }
-            if let Some(pr) = a.pressure {
-                p.pressure = pr;
-                scene.walls.pressure = Some(pr);
-            }
-        }
+        // The same overrides as `run`.
+        let flags = super::run::RunArgs {
+            pressure: a.pressure,
+            amplitude: a.amplitude,
+            frequency: a.frequency,
+            friction: a.friction,
+            grains: a.grains,
+            seed: a.seed,
+            ..Default::default()
+        };
+        super::run::apply_overrides(&mut scene, &flags);
         let r = scene.rheometer.get_or_insert_with(Default::default);
-        if let Some(g) = a.amplitude {
-            r.strain_amplitude = g;
-        }
-        if let Some(f) = a.frequency {
-            r.frequency = f;
-        }
         let r = r.clone();
         scene.sim_params().validate()?;
         r.validate(scene.numerics.dt)?;
