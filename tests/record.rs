@@ -388,3 +388,51 @@ fn serve_feeds_the_web_viewer_in_headless_chromium() {
     // 160 grains of ≥ 4 px radius at the smallest: thousands of pixels.
     assert!(best > 2000, "the viewer drew {best} grain-coloured pixels");
 }
+
+/// `record --connect URL` streams to a running Rerun server (the Python
+/// CLI's, saving what it receives): every sample and frame arrives.
+#[test]
+fn record_connects_to_a_running_viewer() {
+    let dir = tempfile::tempdir().unwrap();
+    let saved = dir.path().join("received.rrd");
+    let port = free_port();
+    let mut server = Command::new(rerun_cli())
+        .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
+        .arg(&saved)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // The server is up when it accepts connections.
+    let t0 = Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "rerun server did not start"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let st = granrheo()
+        .arg("record")
+        .args(SMALL)
+        .args(["--frames-per-cycle", "10", "--connect"])
+        .arg(format!("rerun+http://127.0.0.1:{port}/proxy"))
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .status()
+        .unwrap();
+    assert!(st.success());
+    // Let the server write what it received, then stop it.
+    std::thread::sleep(Duration::from_secs(2));
+    Command::new("kill")
+        .args(["-INT", &server.id().to_string()])
+        .status()
+        .unwrap();
+    let _ = server.wait();
+    let v = read(&saved, &["/series/sigma_xy"]);
+    assert_eq!(
+        v["series"]["/series/sigma_xy"].as_array().unwrap().len(),
+        120
+    );
+    assert_eq!(v["entities"]["/packing/chains"]["rows"], 30);
+}
