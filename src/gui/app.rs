@@ -74,6 +74,11 @@ pub struct GranrheoApp {
     bench: Option<Bench>,
     /// The JSON line a benchmark printed, for tests.
     pub bench_report: Option<String>,
+    /// Leave the panels and the packing view unfilled and let the window's
+    /// clear colour (the panel colour) show through: one full-window fill
+    /// less for a software rasteriser. Set by the native window, whose clear
+    /// colour this app sets; off in renders that clear to something else.
+    pub clear_under_panels: bool,
 }
 
 impl std::fmt::Debug for GranrheoApp {
@@ -150,6 +155,7 @@ impl GranrheoApp {
             screenshot_requested: false,
             bench: None,
             bench_report: None,
+            clear_under_panels: false,
         })
     }
 
@@ -327,14 +333,22 @@ impl GranrheoApp {
         self.keyboard(&ctx);
         self.automate(&ctx);
 
-        egui::Panel::top("bar").show(ui, |ui| self.top_bar(ui));
+        let mut panel_frame = egui::Frame::side_top_panel(ui.style());
+        if self.clear_under_panels {
+            panel_frame = panel_frame.fill(Color32::TRANSPARENT);
+        }
+        egui::Panel::top("bar")
+            .frame(panel_frame)
+            .show(ui, |ui| self.top_bar(ui));
         egui::Panel::left("controls")
+            .frame(panel_frame)
             .resizable(true)
             .default_size(270.0)
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| self.controls(ui));
             });
         egui::Panel::right("plots")
+            .frame(panel_frame)
             .resizable(true)
             .default_size(430.0)
             .show(ui, |ui| {
@@ -342,6 +356,7 @@ impl GranrheoApp {
             });
         // No panel fill under the view: it paints its own background, and
         // on a software renderer every filled pixel counts.
+        self.view.fill_background = !self.clear_under_panels;
         egui::CentralPanel::default()
             .frame(egui::Frame::NONE)
             .show(ui, |ui| {
@@ -642,6 +657,10 @@ impl GranrheoApp {
 impl eframe::App for GranrheoApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.show(ui);
+    }
+
+    fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
+        visuals.panel_fill.to_normalized_gamma_f32()
     }
 }
 

@@ -34,7 +34,8 @@ pub fn run_native(
         "granrheo",
         options,
         Box::new(move |cc| {
-            let app = GranrheoApp::new(&cc.egui_ctx, config, recorder, automation)?;
+            let mut app = GranrheoApp::new(&cc.egui_ctx, config, recorder, automation)?;
+            app.clear_under_panels = true;
             Ok(Box::new(app))
         }),
     )

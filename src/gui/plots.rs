@@ -120,6 +120,8 @@ pub fn lissajous(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) {
         .x_axis_label(x_label)
         .y_axis_label(y_label)
         .allow_scroll(false)
+        // The panel shows through; a software rasteriser fills each pixel once.
+        .show_background(false)
         .show(ui, |p| {
             for (k, r) in ranges.into_iter().enumerate() {
                 let Some(first) = h.samples.get(r.start) else {
@@ -164,6 +166,7 @@ pub fn time_series(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) 
         .x_axis_label("t")
         .y_axis_label(st.series.label())
         .allow_scroll(false)
+        .show_background(false)
         .show(ui, |p| {
             // At most ~2000 points: egui_plot tessellates every point of
             // every frame.
@@ -203,6 +206,7 @@ pub fn moduli(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) {
         .x_axis_label("cycle")
         .y_axis_label("modulus")
         .allow_scroll(false)
+        .show_background(false)
         .show(ui, |p| {
             let series =
                 |f: &dyn Fn(&crate::stream::LiveCycle) -> f64, disturbed: bool| -> PlotPoints {

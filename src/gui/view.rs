@@ -57,6 +57,9 @@ pub struct ViewState {
     pub zoom: f32,
     /// Pan in world units.
     pub pan: Vec2,
+    /// Paint the view's background (off when the window's clear colour,
+    /// the same colour, shows through).
+    pub fill_background: bool,
     /// Shapes drawn in the last paint (grains + chains), for the stats.
     pub drawn: (usize, usize),
     /// Last frame's mesh: once egui has let go of it its buffers are
@@ -77,19 +80,22 @@ impl Default for ViewState {
             chain_width: 3.0,
             zoom: 1.0,
             pan: Vec2::ZERO,
+            fill_background: true,
             drawn: (0, 0),
             mesh: Arc::new(Mesh::default()),
         }
     }
 }
 
-const BACKGROUND: Color32 = Color32::from_rgb(250, 249, 246);
-const SMALL: Color32 = Color32::from_rgb(150, 175, 215);
-const LARGE: Color32 = Color32::from_rgb(95, 125, 185);
-const WALL: Color32 = Color32::from_rgb(120, 120, 120);
-const CHAIN: Color32 = Color32::from_rgb(150, 20, 20);
-const SLIDING: Color32 = Color32::from_rgb(240, 150, 0);
-const RATTLER: Color32 = Color32::from_rgb(200, 200, 200);
+// Dark, like a photoelastic image: bright chains over dim grains. The
+// background is the panels' colour, so the window's clear colour can stand
+// in for it (a software rasteriser then fills the view's pixels once less).
+const SMALL: Color32 = Color32::from_rgb(92, 110, 142);
+const LARGE: Color32 = Color32::from_rgb(64, 82, 116);
+const WALL: Color32 = Color32::from_rgb(135, 135, 135);
+const CHAIN: Color32 = Color32::from_rgb(255, 190, 60);
+const SLIDING: Color32 = Color32::from_rgb(80, 200, 255);
+const RATTLER: Color32 = Color32::from_rgb(50, 50, 50);
 
 fn diverging(x: f32) -> Color32 {
     // x in [-1, 1]: blue, white, red.
@@ -166,7 +172,9 @@ pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Re
     let size = ui.available_size().max(vec2(50.0, 50.0));
     let (response, painter) = ui.allocate_painter(size, Sense::click_and_drag());
     let rect = response.rect;
-    painter.rect_filled(rect, 0.0, BACKGROUND);
+    if state.fill_background {
+        painter.rect_filled(rect, 0.0, ui.visuals().panel_fill);
+    }
     if frame.positions.is_empty() {
         painter.text(
             rect.center(),
@@ -298,7 +306,7 @@ pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Re
             }
             let a = frame.angles[i];
             let e = c + vec2(a.cos(), -a.sin()) * frame.radii[i] * scale;
-            segment(mesh, c, e, w, Color32::from_gray(40));
+            segment(mesh, c, e, w, Color32::from_gray(225));
         }
     }
     let mut drawn_chains = 0;
@@ -351,13 +359,13 @@ fn scale_bar(painter: &egui::Painter, rect: Rect, scale: f32) {
     let y = rect.bottom() - 14.0;
     let x0 = rect.left() + 14.0;
     let x1 = x0 + len * scale;
-    let stroke = Stroke::new(3.0, Color32::BLACK);
+    let stroke = Stroke::new(3.0, Color32::from_gray(230));
     painter.line_segment([pos2(x0, y), pos2(x1, y)], stroke);
     painter.text(
         pos2(0.5 * (x0 + x1), y - 4.0),
         egui::Align2::CENTER_BOTTOM,
         format!("{len} d0"),
         egui::FontId::proportional(13.0),
-        Color32::BLACK,
+        Color32::from_gray(230),
     );
 }
