@@ -203,3 +203,42 @@ fn measurements_are_bitwise_identical_for_1_and_2_threads() {
         assert_eq!(x.elastic_energy.to_bits(), y.elastic_energy.to_bits());
     }
 }
+
+/// The walls' shear work per cycle equals the loop area of the contact
+/// stress times the box, L_x L_0 ∮σ_xy dγ, up to the grains' inertia: two
+/// independent measurements of the same dissipated work.
+#[test]
+fn wall_work_matches_the_stress_loop_area() {
+    let mut world = common::small_packing().world.clone();
+    let params = RheometerParams {
+        strain_amplitude: 2e-2,
+        frequency: 1e-3,
+        warmup_cycles: 1,
+        cycles: 2,
+        samples_per_cycle: 200,
+        stress_contacts: granrheo::sim::observe::StressContacts::WithWalls,
+        energy_budget: false,
+        ..RheometerParams::default()
+    };
+    let report = measure(
+        &mut world,
+        &params,
+        &std::sync::atomic::AtomicBool::new(false),
+        &mut |_| {},
+    )
+    .unwrap();
+    for c in report.measured() {
+        assert!(
+            c.wall_shear_work > 0.0,
+            "the walls do work on a dissipative packing"
+        );
+        let rel = (c.stress_work - c.wall_shear_work) / c.wall_shear_work;
+        assert!(
+            rel.abs() < 0.05,
+            "cycle {}: wall work {} vs L_x L_0 ∮σ dγ {} ({rel:+.3})",
+            c.cycle,
+            c.wall_shear_work,
+            c.stress_work
+        );
+    }
+}

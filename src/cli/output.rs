@@ -134,6 +134,7 @@ fn summary(
         "sliding_fraction_mean": sl,
         "coupled_stress_max_normalised": coupled,
         "energy_imbalance": r.energy.map(|e| e.relative_imbalance),
+        "wall_work_check": wall_work_check(r),
         "energy": r.energy,
         "fabric_fit": fabric,
         "cycles_completed": r.cycles.len(),
@@ -144,14 +145,33 @@ fn summary(
     })
 }
 
+/// The walls' shear work per measured cycle against L_x L_0 ∮σ dγ.
+fn wall_work_check(r: &RheometerReport) -> serde_json::Value {
+    let n = r.measured().count();
+    if n == 0 {
+        return serde_json::Value::Null;
+    }
+    let (w, s) = r.measured().fold((0.0, 0.0), |(w, s), c| {
+        (w + c.wall_shear_work, s + c.stress_work)
+    });
+    let (w, s) = (w / n as f64, s / n as f64);
+    json!({
+        "wall_shear_work_per_cycle": w,
+        "stress_work_per_cycle": s,
+        "relative_difference": if w != 0.0 { (s - w) / w.abs() } else { f64::NAN },
+        "wall_shear_work_cycles": r.measured().map(|c| c.wall_shear_work).collect::<Vec<_>>(),
+        "stress_work_cycles": r.measured().map(|c| c.stress_work).collect::<Vec<_>>(),
+    })
+}
+
 fn timeseries(r: &RheometerReport) -> String {
     let mut out = String::from(
-        "t,phase,cycle,gamma,sigma_xy,sigma_xx,sigma_yy,R,L_y,phi,z,non_rattlers,sliding_fraction,E_kin,E_el,P_wall_bottom,P_wall_top\n",
+        "t,phase,cycle,gamma,sigma_xy,sigma_xx,sigma_yy,R,L_y,phi,z,non_rattlers,sliding_fraction,E_kin,E_el,P_wall_bottom,P_wall_top,F_x_bottom,F_x_top\n",
     );
     for s in &r.samples {
         let _ = writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             s.time,
             s.phase,
             s.cycle,
@@ -168,7 +188,9 @@ fn timeseries(r: &RheometerReport) -> String {
             s.kinetic_energy,
             s.elastic_energy,
             s.wall_pressure_bottom,
-            s.wall_pressure_top
+            s.wall_pressure_top,
+            s.wall_shear_bottom,
+            s.wall_shear_top
         );
     }
     out

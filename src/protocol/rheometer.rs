@@ -150,6 +150,10 @@ pub struct Sample {
     pub wall_pressure_bottom: f64,
     /// Pressure on the top wall.
     pub wall_pressure_top: f64,
+    /// x force of the grains on the bottom wall (last step).
+    pub wall_shear_bottom: f64,
+    /// x force of the grains on the top wall (last step).
+    pub wall_shear_top: f64,
 }
 
 impl Sample {
@@ -158,7 +162,13 @@ impl Sample {
         let s = observe::stress(world, which);
         let net = observe::network(world);
         let [pb, pt] = observe::wall_pressures(world);
+        let [fb, ft] = world
+            .walls
+            .as_ref()
+            .map_or([0.0; 2], |w| [w.force[0].x, w.force[1].x]);
         Self {
+            wall_shear_bottom: fb,
+            wall_shear_top: ft,
             stress_xy: s.xy,
             stress_xx: s.xx,
             stress_yy: s.yy,
@@ -201,6 +211,8 @@ impl Sample {
             elastic_energy: l(a.elastic_energy, b.elastic_energy),
             wall_pressure_bottom: l(a.wall_pressure_bottom, b.wall_pressure_bottom),
             wall_pressure_top: l(a.wall_pressure_top, b.wall_pressure_top),
+            wall_shear_bottom: l(a.wall_shear_bottom, b.wall_shear_bottom),
+            wall_shear_top: l(a.wall_shear_top, b.wall_shear_top),
         }
     }
 }
@@ -222,6 +234,14 @@ pub struct CycleReport {
     pub sliding_fraction: f64,
     /// max |R| / P_int over the cycle.
     pub coupled_stress_max_normalised: f64,
+    /// Work of the walls' x motion on the grains over the cycle,
+    /// −∮ (F_bottom dx_bottom + F_top dx_top) with F the grains' force on
+    /// each wall.
+    pub wall_shear_work: f64,
+    /// The same from the contact stress: L_x L_0 ∮ σ_xy dγ. Differs from
+    /// `wall_shear_work` by the grains' inertia and by the wall contacts'
+    /// part of the stress when the stress is grain–grain only.
+    pub stress_work: f64,
 }
 
 /// Energy books over the measured cycles.
@@ -475,6 +495,29 @@ pub fn measure(
                         }
                     })
                     .fold(0.0, f64::max),
+                wall_shear_work: {
+                    // x_top = +A sin φ, x_bottom = −A sin φ, so
+                    // dx = ±A cos φ dφ; the rectangle rule is exact on the grid.
+                    let amplitude = 0.5 * gamma0 * world.lx;
+                    let dphi = std::f64::consts::TAU / m as f64;
+                    -amplitude
+                        * dphi
+                        * slice
+                            .iter()
+                            .map(|s| (s.wall_shear_top - s.wall_shear_bottom) * s.phase.cos())
+                            .sum::<f64>()
+                },
+                stress_work: {
+                    let dphi = std::f64::consts::TAU / m as f64;
+                    world.lx
+                        * gamma0
+                        * world.lx
+                        * dphi
+                        * slice
+                            .iter()
+                            .map(|s| s.stress_xy * s.phase.cos())
+                            .sum::<f64>()
+                },
             };
             report.cycles.push(cycle);
             events(RheometerEvent::Cycle(&cycle));
