@@ -37,6 +37,27 @@ pub enum BenchKind {
     /// detected (never a NaN in the results). Writes DIR/stability.csv and
     /// DIR/stability.md.
     Stability(StabilityArgs),
+    /// A long run: drift of the energy books and of the walls' position
+    /// bookkeeping under oscillatory shear, and of the total momentum in a
+    /// periodic box (where it is conserved). Prints one JSON object.
+    Drift(DriftArgs),
+}
+
+/// Flags of `bench drift`.
+#[derive(Debug, Args)]
+pub struct DriftArgs {
+    /// Number of grains.
+    #[arg(long, default_value_t = 400)]
+    pub grains: usize,
+    /// Steps of each of the two runs.
+    #[arg(long, default_value_t = 10_000_000)]
+    pub steps: u64,
+    /// Reuse (or create) a prepared packing at this path.
+    #[arg(long)]
+    pub packing: Option<PathBuf>,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
 }
 
 /// Flags of `bench stability`.
@@ -128,6 +149,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         BenchKind::Throughput(t) => throughput(t),
         BenchKind::Live(l) => live(l),
         BenchKind::Stability(st) => stability(st),
+        BenchKind::Drift(d) => drift(d),
     }
 }
 
@@ -474,5 +496,132 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
     std::fs::write(a.out.join("stability.csv"), csv)?;
     std::fs::write(a.out.join("stability.md"), &md)?;
     print!("{md}");
+    Ok(())
+}
+
+fn drift(a: DriftArgs) -> anyhow::Result<()> {
+    use crate::sim::grains::GrainSpec;
+    use crate::sim::world::{BoxSpec, EnergyBudget};
+    use glam::DVec2;
+    anyhow::ensure!(
+        (1..=1_000_000_000).contains(&a.steps),
+        "invalid --steps: must be in [1, 1e9] (got {})",
+        a.steps
+    );
+    let t0 = Instant::now();
+    // 1. Sheared packing between walls, energy books over the whole run.
+    let mut world = super::with_threads(0, || bench_packing(a.grains, a.packing.as_deref()))??;
+    start_shear(&mut world, 2e-3, 1e-3)?;
+    let e0 = observe::kinetic_energy(&world) + observe::elastic_energy(&world);
+    world.budget = EnergyBudget {
+        enabled: true,
+        ..EnergyBudget::default()
+    };
+    let chunk = 100_000u64;
+    let mut wall_error = 0.0f64;
+    let mut offset_error = 0.0f64;
+    let outcome = super::with_threads(a.threads, || -> anyhow::Result<()> {
+        let mut done = 0;
+        while done < a.steps {
+            let k = chunk.min(a.steps - done);
+            world.run(k)?;
+            done += k;
+            let w = world.walls.as_ref().expect("a packing has walls");
+            let dt = world.params.numerics.dt;
+            let phase = w.drive.phase_at(world.step, dt);
+            let expected = w.drive.amplitude * phase.sin();
+            offset_error = offset_error
+                .max((w.x_offset[1] - expected).abs())
+                .max((w.x_offset[0] + expected).abs());
+            // Every wall disk sits on its lattice site, shifted by the offset,
+            // modulo L_x (the base positions are re-wrapped at rebuilds).
+            let ng = world.n_grains();
+            for k in 0..2 * w.n_disks {
+                let side = k / w.n_disks;
+                let ideal = (k % w.n_disks) as f64 * w.spacing + w.x_offset[side];
+                let mut d = world.grains.pos[ng + k].x - ideal;
+                d -= world.lx * (d / world.lx).round();
+                wall_error = wall_error.max(d.abs());
+            }
+        }
+        Ok(())
+    })?;
+    outcome?;
+    let b = world.budget;
+    let e1 = observe::kinetic_energy(&world) + observe::elastic_energy(&world);
+    let scale = b.wall_work.abs().max(b.dissipated());
+    let imbalance = ((e1 - e0) - (b.wall_work - b.dissipated())) / scale;
+    let sheared_seconds = t0.elapsed().as_secs_f64();
+
+    // 2. A periodic box (no walls): total momentum is conserved.
+    let side = (a.grains as f64).sqrt().ceil() as usize;
+    let spacing = 1.25;
+    let l = side as f64 * spacing;
+    let mut rng = crate::protocol::rng::Rng::seed_from_u64(7);
+    let mut specs: Vec<GrainSpec> = (0..a.grains)
+        .map(|k| {
+            let d = if k % 2 == 0 { 1.0 } else { 0.7 };
+            let mut g = GrainSpec::at_rest(
+                DVec2::new((k % side) as f64 + 0.5, (k / side) as f64 + 0.5) * spacing,
+                d,
+            );
+            g.vel = DVec2::new(rng.uniform() - 0.5, rng.uniform() - 0.5) * 0.2;
+            g.omega = (rng.uniform() - 0.5) * 0.2;
+            g
+        })
+        .collect();
+    let total: DVec2 = specs
+        .iter()
+        .map(|g| g.vel * crate::sim::grains::mass_of_diameter(g.diameter))
+        .fold(DVec2::ZERO, |x, y| x + y);
+    let mass: f64 = specs
+        .iter()
+        .map(|g| crate::sim::grains::mass_of_diameter(g.diameter))
+        .sum();
+    for g in &mut specs {
+        g.vel -= total / mass;
+    }
+    let mut gas = World::new(world.params, BoxSpec::Periodic { lx: l, ly: l }, &specs)?;
+    let p0 = observe::momentum(&gas);
+    let mut p_max = 0.0f64;
+    let t1 = Instant::now();
+    super::with_threads(a.threads, || -> anyhow::Result<()> {
+        let mut done = 0;
+        while done < a.steps {
+            let k = chunk.min(a.steps - done);
+            gas.run(k)?;
+            done += k;
+            p_max = p_max.max((observe::momentum(&gas) - p0).length());
+        }
+        Ok(())
+    })??;
+    let kinetic = observe::kinetic_energy(&gas);
+    println!(
+        "{}",
+        serde_json::json!({
+            "grains": a.grains,
+            "steps": a.steps,
+            "sheared": {
+                "cycles": a.steps as f64 * world.params.numerics.dt * 1e-3,
+                "energy_start": e0,
+                "energy_end": e1,
+                "wall_work": b.wall_work,
+                "dissipated": b.dissipated(),
+                "relative_imbalance": imbalance,
+                "max_wall_disk_position_error": wall_error,
+                "max_wall_offset_error": offset_error,
+                "neighbor_rebuilds": world.neighbors.rebuilds,
+                "seconds": sheared_seconds,
+            },
+            "periodic": {
+                "box": l,
+                "momentum_start": [p0.x, p0.y],
+                "max_momentum_drift": p_max,
+                "momentum_scale": mass * 0.1,
+                "kinetic_energy_end": kinetic,
+                "seconds": t1.elapsed().as_secs_f64(),
+            },
+        })
+    );
     Ok(())
 }
