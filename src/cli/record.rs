@@ -182,12 +182,8 @@ pub fn serve(a: ServeArgs) -> anyhow::Result<()> {
             a.bind
         );
     }
-    let memory = rerun::MemoryLimit::parse(&a.server_memory_limit).map_err(|e| {
-        anyhow::anyhow!(
-            "invalid --server-memory-limit: {e} (e.g. 1GB, 500MB; got {})",
-            a.server_memory_limit
-        )
-    })?;
+    let memory = rerun::MemoryLimit::parse(&a.server_memory_limit)
+        .map_err(|e| anyhow::anyhow!("invalid --server-memory-limit: {e}"))?;
     let memory_limit = memory.as_bytes();
     if let Some(l) = a.linger {
         anyhow::ensure!(

@@ -39,5 +39,9 @@ pub fn run_native(
             Ok(Box::new(app))
         }),
     )
-    .map_err(|e| anyhow::anyhow!("the window could not be opened: {e}"))
+    .map_err(|e| {
+        anyhow::anyhow!(
+            "the window could not be opened (no display? try `xvfb-run -a granrheo view …`): {e}"
+        )
+    })
 }
