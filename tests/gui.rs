@@ -200,3 +200,51 @@ fn screenshot_of_the_default_scene_is_not_blank() {
         img.save(&dst).unwrap();
     }
 }
+
+/// The record button uses the same recorder as `granrheo record`: a click
+/// starts it, another stops it, and the file verifies with the Rerun CLI.
+#[cfg(feature = "record")]
+#[test]
+fn the_record_button_writes_a_recording_that_verifies() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("button.rrd");
+    let target = rrd.clone();
+    let factory: granrheo::gui::RecorderFactory = Box::new(move |_path| {
+        let o = granrheo::record::RecordOptions {
+            target: granrheo::record::Target::File(target.clone()),
+            frames_per_cycle: 10,
+            ..Default::default()
+        };
+        granrheo::record::Recorder::start(o, 40)
+            .map(|r| Box::new(r) as Box<dyn granrheo::stream::Sink>)
+    });
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1400.0, 850.0))
+        .build_eframe(move |cc| {
+            GranrheoApp::new(
+                &cc.egui_ctx,
+                config(small()),
+                Some(factory),
+                Automation::default(),
+            )
+            .expect("simulation thread")
+        });
+    until(&mut h, "running", |a| a.frame().step > 10);
+    h.get_by_role_and_label(Role::Button, "record").click();
+    until(&mut h, "recording", |a| a.history.recording.is_some());
+    let step = h.state().frame().step;
+    // At least one cycle (2000 steps at f = 1e-2) recorded.
+    until(&mut h, "a cycle recorded", |a| a.frame().step > step + 2500);
+    h.get_by_role_and_label(Role::Button, "stop recording")
+        .click();
+    until(&mut h, "the recording finalised", |a| {
+        a.history.recording.is_none() && a.history.messages.iter().any(|m| m.contains("finalised"))
+    });
+    let rerun = std::env::var_os("GRANRHEO_RERUN").unwrap_or_else(|| "rerun".into());
+    let ok = std::process::Command::new(&rerun)
+        .args(["rrd", "verify"])
+        .arg(&rrd)
+        .status()
+        .unwrap_or_else(|e| panic!("{rerun:?} not found ({e}); scripts/test.sh installs it"));
+    assert!(ok.success(), "rerun rrd verify");
+}
