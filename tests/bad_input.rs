@@ -98,6 +98,42 @@ fn the_dt_bound_message_gives_the_allowed_range() {
     assert!(err.contains("stability bound"), "{err}");
 }
 
+/// Large μ at a Δt above the tangential stick bound blew up in the
+/// preparation; it is refused before anything runs, naming the bound.
+#[test]
+fn large_friction_needs_the_tangential_dt_bound() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p.ckpt");
+    let out = out.to_str().unwrap();
+    let (code, _, err) = granrheo(&[
+        "prepare",
+        "--friction",
+        "10",
+        "--grains",
+        "40",
+        "--out",
+        out,
+    ]);
+    assert_ne!(code, 0);
+    assert!(err.contains("numerics.dt"), "{err}");
+    assert!(err.contains("tangential stick bound"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    // Below the bound it runs.
+    let (code, _, err) = granrheo(&[
+        "prepare",
+        "--friction",
+        "10",
+        "--dt",
+        "0.025",
+        "--grains",
+        "40",
+        "--out",
+        out,
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+}
+
 #[test]
 fn scene_errors_name_the_offending_entry() {
     let base = "[box]\nkind = \"periodic\"\nlx = 10.0\nly = 10.0\n";

@@ -108,6 +108,33 @@ impl PartialEq for World {
     }
 }
 
+/// μ from which Δt must also resolve the tangential stick mode. Measured
+/// (`granrheo prepare --grains 200 --friction μ`, Δt = 0.05, above the stick
+/// bound of the 0.3 d0 grains the growth starts with): μ = 2, 3, 4 prepare,
+/// μ = 5 and 10 blow up within 600 steps; both prepare at Δt = 0.025, below
+/// that bound. Up to μ ≈ 4 the Coulomb cap keeps the stick chatter bounded.
+pub const TANGENTIAL_DT_FRICTION: f64 = 4.5;
+
+/// Refuses Δt above the tangential stick bound when μ is large enough for
+/// the chatter to blow up.
+fn check_tangential_dt(params: &SimParams, min_reduced_mass: f64) -> Result<(), ParamError> {
+    let mu = params.material.friction_coeff;
+    if mu < TANGENTIAL_DT_FRICTION {
+        return Ok(());
+    }
+    let bound = tangential_dt_bound(&params.material, min_reduced_mass);
+    if params.numerics.dt >= bound {
+        return Err(ParamError::new(
+            "numerics.dt",
+            format!(
+                "must be below {bound:.4}, the tangential stick bound of the lightest pair, when friction_coeff >= {TANGENTIAL_DT_FRICTION} (got dt = {}, friction_coeff = {mu})",
+                params.numerics.dt
+            ),
+        ));
+    }
+    Ok(())
+}
+
 fn escaped(step: u64, grain: usize, y: f64, walls: Option<&Walls>) -> SimError {
     let (y_bottom, y_top) = walls.map_or((f64::NAN, f64::NAN), |w| (w.y[0], w.y[1]));
     SimError::Escaped {
@@ -205,6 +232,7 @@ impl World {
                 ),
             ));
         }
+        check_tangential_dt(&params, grains.min_reduced_mass())?;
         let mut world = Self {
             params,
             grains,
@@ -371,6 +399,9 @@ impl World {
         let mut m = self.params.material;
         m.friction_coeff = mu;
         m.validate()?;
+        let mut p = self.params;
+        p.material = m;
+        check_tangential_dt(&p, self.grains.min_reduced_mass())?;
         if m.is_frictionless() {
             for p in &mut self.neighbors.pairs {
                 p.history = 0.0;
