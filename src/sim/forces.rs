@@ -363,23 +363,25 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
     x | y
 }
 
-/// Books grain k's i-side sums: added to its force and torque when every
-/// contribution to k is known here, else kept for the deferred gather.
+/// Books the i-side sums of chunk-local grain k: added to its force and
+/// torque when every contribution to k is known here, else kept for the
+/// deferred gather.
 #[inline(always)]
 fn flush<const BUDGET: bool>(
+    k: usize,
     deferred: bool,
-    (force, torque, i_force, i_torque): (&mut DVec2, &mut f64, &mut DVec2, &mut f64),
+    (force, torque, i_force, i_torque): (&mut [DVec2], &mut [f64], &mut [DVec2], &mut [f64]),
     (acc_f, acc_t, acc_e): (DVec2, f64, [f64; 4]),
-    dissipation: Option<&mut [f64; 4]>,
+    dissipation: &mut [[f64; 4]],
 ) {
     if deferred {
-        *i_force = acc_f;
-        *i_torque = acc_t;
+        i_force[k] = acc_f;
+        i_torque[k] = acc_t;
     } else {
-        *force += acc_f;
-        *torque += acc_t;
+        force[k] += acc_f;
+        torque[k] += acc_t;
     }
-    if BUDGET && let Some(d) = dissipation {
+    if BUDGET && let Some(d) = dissipation.get_mut(k) {
         *d = acc_e;
     }
 }
@@ -417,18 +419,12 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         let (i, j) = (p.i as usize, p.j as usize);
         if i != current {
             if current != usize::MAX {
-                let k = current - first;
-                let sums = (
-                    &mut force[k],
-                    &mut torque[k],
-                    &mut i_force[k],
-                    &mut i_torque[k],
-                );
                 flush::<BUDGET>(
+                    current - first,
                     deferred[current],
-                    sums,
+                    (&mut *force, &mut *torque, &mut *i_force, &mut *i_torque),
                     (acc_f, acc_t, acc_e),
-                    dissipation.get_mut(k),
+                    &mut *dissipation,
                 );
             }
             current = i;
@@ -501,18 +497,12 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         }
     }
     if current != usize::MAX {
-        let k = current - first;
-        let sums = (
-            &mut force[k],
-            &mut torque[k],
-            &mut i_force[k],
-            &mut i_torque[k],
-        );
         flush::<BUDGET>(
+            current - first,
             deferred[current],
-            sums,
+            (&mut *force, &mut *torque, &mut *i_force, &mut *i_torque),
             (acc_f, acc_t, acc_e),
-            dissipation.get_mut(k),
+            &mut *dissipation,
         );
     }
 
