@@ -344,9 +344,8 @@ fn rheometer(
     stop: &AtomicBool,
     sink: &mut Option<Box<dyn Sink>>,
 ) -> anyhow::Result<()> {
-    // Refuse bad settings before any preparation (again below with the
-    // packing's own Δt).
-    params.validate(scene.numerics.dt)?;
+    // The settings were checked against the scene's Δt before any sink or
+    // preparation (`run_with_sink`); again here with the packing's own Δt.
     let t_prep = Instant::now();
     let (mut world, prep_report, source) = measurement_world(scene, a, stop)?;
     params.validate(world.params.numerics.dt)?;

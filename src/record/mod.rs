@@ -110,7 +110,6 @@ pub struct Recorder {
     thread: Option<JoinHandle<Result<(), String>>>,
     counters: Arc<Counters>,
     options: RecordOptions,
-    samples_per_cycle: u32,
     description: String,
 }
 
@@ -203,7 +202,6 @@ impl Recorder {
             thread: Some(thread),
             counters,
             options,
-            samples_per_cycle,
             description,
         })
     }
@@ -305,7 +303,6 @@ impl Sink for Recorder {
                 .unwrap_or_default(),
             _ => String::new(),
         };
-        let _ = self.samples_per_cycle;
         Ok(format!(
             "recording {} finalised: {logged} frames ({dropped} dropped), {samples} samples{size}",
             self.description

@@ -416,16 +416,25 @@ impl Runner {
         }
     }
 
+    /// Sends the controls in effect (`sync_controls` keeps them equal to
+    /// the world's after every change).
     fn echo(&self) {
-        let mut c = self.controls;
-        if let Some(live) = &self.live {
-            let l = live.controls();
-            c.pressure = l.pressure;
-            c.strain_amplitude = l.strain_amplitude;
-            c.frequency = l.frequency;
-            c.friction_coeff = l.friction_coeff;
+        self.send(Event::Controls(self.controls));
+    }
+
+    /// Applies a control change to the world (when there is one), marks it
+    /// on the time axis or reports the refusal, then echoes what is in use.
+    fn apply_control(
+        &mut self,
+        set: impl FnOnce(&mut LiveRheometer) -> Result<String, crate::sim::error::ParamError>,
+    ) {
+        if let Some(live) = &mut self.live {
+            match set(live) {
+                Ok(label) => self.marker(label),
+                Err(e) => self.refuse(e),
+            }
         }
-        self.send(Event::Controls(c));
+        self.sync_controls();
     }
 
     fn marker(&self, label: String) {
@@ -445,43 +454,19 @@ impl Runner {
         match command {
             Command::SetPressure(p) => {
                 self.controls.pressure = p;
-                if let Some(live) = &mut self.live {
-                    match live.set_pressure(p) {
-                        Ok(()) => self.marker(format!("P = {p:.3e}")),
-                        Err(e) => self.refuse(e),
-                    }
-                }
-                self.sync_controls();
+                self.apply_control(|l| l.set_pressure(p).map(|()| format!("P = {p:.3e}")));
             }
             Command::SetStrainAmplitude(g) => {
                 self.controls.strain_amplitude = g;
-                if let Some(live) = &mut self.live {
-                    match live.set_strain_amplitude(g) {
-                        Ok(()) => self.marker(format!("γ0 = {g:.3e}")),
-                        Err(e) => self.refuse(e),
-                    }
-                }
-                self.sync_controls();
+                self.apply_control(|l| l.set_strain_amplitude(g).map(|()| format!("γ0 = {g:.3e}")));
             }
             Command::SetFrequency(f) => {
                 self.controls.frequency = f;
-                if let Some(live) = &mut self.live {
-                    match live.set_frequency(f) {
-                        Ok(used) => self.marker(format!("f = {used:.3e}")),
-                        Err(e) => self.refuse(e),
-                    }
-                }
-                self.sync_controls();
+                self.apply_control(|l| l.set_frequency(f).map(|used| format!("f = {used:.3e}")));
             }
             Command::SetFriction(mu) => {
                 self.controls.friction_coeff = mu;
-                if let Some(live) = &mut self.live {
-                    match live.set_friction(mu) {
-                        Ok(()) => self.marker(format!("μ = {mu:.3}")),
-                        Err(e) => self.refuse(e),
-                    }
-                }
-                self.sync_controls();
+                self.apply_control(|l| l.set_friction(mu).map(|()| format!("μ = {mu:.3}")));
             }
             Command::SetSpeed(s) => {
                 match s {
