@@ -23,12 +23,10 @@ use crate::stream::{Controls, Frame, LiveCycle, Sink};
 
 use super::output;
 
-/// Flags of `run`. Flags override the scene.
-#[derive(Debug, Default, Args)]
-pub struct RunArgs {
-    /// Scene file (TOML); default: the built-in `assets/scenes/default.toml`.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
+/// The state point's flags, shared by `run`, `record`, `serve` and `view`;
+/// they override the scene.
+#[derive(Clone, Debug, Default, Args)]
+pub struct StatePointArgs {
     /// Wall pressure P̂ (and the preparation's).
     #[arg(long, allow_hyphen_values = true)]
     pub pressure: Option<f64>,
@@ -47,6 +45,17 @@ pub struct RunArgs {
     /// Seed of a generated packing.
     #[arg(long)]
     pub seed: Option<u64>,
+}
+
+/// Flags of `run`. Flags override the scene.
+#[derive(Debug, Default, Args)]
+pub struct RunArgs {
+    /// Scene file (TOML); default: the built-in `assets/scenes/default.toml`.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// P̂, γ0, μ, f, N, seed.
+    #[command(flatten)]
+    pub point: StatePointArgs,
     /// Cycles discarded before measuring (N_ini).
     #[arg(long)]
     pub warmup_cycles: Option<u32>,
@@ -220,13 +229,10 @@ impl<'a> Feed<'a> {
     }
 }
 
-/// Flags override the scene's values.
-pub(crate) fn apply_overrides(scene: &mut Scene, a: &RunArgs) {
+/// The state point's flags override the scene's values.
+pub(crate) fn apply_state_point(scene: &mut Scene, a: &StatePointArgs) {
     if let Some(mu) = a.friction {
         scene.material.friction_coeff = mu;
-    }
-    if let Some(dt) = a.dt {
-        scene.numerics.dt = dt;
     }
     let wants_packing = a.grains.is_some() || a.seed.is_some() || a.pressure.is_some();
     if wants_packing && scene.grains.is_empty() {
@@ -244,21 +250,29 @@ pub(crate) fn apply_overrides(scene: &mut Scene, a: &RunArgs) {
     if let Some(pr) = a.pressure {
         scene.walls.pressure = Some(pr);
     }
-    let measuring = a.amplitude.is_some()
-        || a.frequency.is_some()
-        || a.cycles.is_some()
-        || a.warmup_cycles.is_some()
-        || a.samples_per_cycle.is_some();
-    if measuring || (scene.rheometer.is_none() && a.packing.is_some()) {
-        scene.rheometer.get_or_insert_with(RheometerParams::default);
-    }
-    if let Some(r) = &mut scene.rheometer {
+    if a.amplitude.is_some() || a.frequency.is_some() {
+        let r = scene.rheometer.get_or_insert_with(RheometerParams::default);
         if let Some(g) = a.amplitude {
             r.strain_amplitude = g;
         }
         if let Some(f) = a.frequency {
             r.frequency = f;
         }
+    }
+}
+
+/// `run`'s flags override the scene's values.
+fn apply_overrides(scene: &mut Scene, a: &RunArgs) {
+    apply_state_point(scene, &a.point);
+    if let Some(dt) = a.dt {
+        scene.numerics.dt = dt;
+    }
+    let measuring =
+        a.cycles.is_some() || a.warmup_cycles.is_some() || a.samples_per_cycle.is_some();
+    if measuring || (scene.rheometer.is_none() && a.packing.is_some()) {
+        scene.rheometer.get_or_insert_with(RheometerParams::default);
+    }
+    if let Some(r) = &mut scene.rheometer {
         if let Some(k) = a.warmup_cycles {
             r.warmup_cycles = k;
         }
@@ -287,7 +301,7 @@ fn measurement_world(
             "the packing {} has no walls: prepare it with `granrheo prepare`",
             path.display()
         );
-        if let Some(mu) = a.friction {
+        if let Some(mu) = a.point.friction {
             world.set_friction_coeff(mu)?;
         }
         if let Some(dt) = a.dt {
@@ -296,7 +310,7 @@ fn measurement_world(
             n.validate()?;
             world.params.numerics = n;
         }
-        if let Some(p) = a.pressure {
+        if let Some(p) = a.point.pressure {
             world.set_wall_control(WallControl::Pressure(p))?;
         }
         return Ok((world, report, format!("checkpoint {}", path.display())));

@@ -20,24 +20,9 @@ pub struct ViewArgs {
     /// Start from a prepared packing (checkpoint) instead.
     #[arg(long, conflicts_with = "scene")]
     pub packing: Option<PathBuf>,
-    /// N of the generated packing.
-    #[arg(long)]
-    pub grains: Option<usize>,
-    /// Seed of the generated packing.
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// P̂.
-    #[arg(long, allow_hyphen_values = true)]
-    pub pressure: Option<f64>,
-    /// γ0.
-    #[arg(long, allow_hyphen_values = true)]
-    pub amplitude: Option<f64>,
-    /// f.
-    #[arg(long, allow_hyphen_values = true)]
-    pub frequency: Option<f64>,
-    /// μ.
-    #[arg(long, allow_hyphen_values = true)]
-    pub friction: Option<f64>,
+    /// P̂, γ0, μ, f, N, seed (as for `run`).
+    #[command(flatten)]
+    pub point: super::run::StatePointArgs,
     /// Worker threads of the simulation (0 = all cores; one core is left
     /// to drawing by default).
     #[arg(long, default_value_t = 1)]
@@ -101,17 +86,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
                 "built-in default scene".to_owned(),
             ),
         };
-        // The same overrides as `run`.
-        let flags = super::run::RunArgs {
-            pressure: a.pressure,
-            amplitude: a.amplitude,
-            frequency: a.frequency,
-            friction: a.friction,
-            grains: a.grains,
-            seed: a.seed,
-            ..Default::default()
-        };
-        super::run::apply_overrides(&mut scene, &flags);
+        super::run::apply_state_point(&mut scene, &a.point);
         let r = scene.rheometer.get_or_insert_with(Default::default);
         let r = r.clone();
         scene.sim_params().validate()?;
