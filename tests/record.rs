@@ -436,3 +436,43 @@ fn record_connects_to_a_running_viewer() {
     );
     assert_eq!(v["entities"]["/packing/chains"]["rows"], 30);
 }
+
+/// A run that blows up mid-measurement still finalises its recording and
+/// writes its partial results.
+#[test]
+fn a_recording_of_a_failed_run_still_verifies() {
+    let dir = tempfile::tempdir().unwrap();
+    let packing = dir.path().join("p160.ckpt");
+    let st = granrheo()
+        .args(["prepare", "--grains", "160", "--quiet", "--out"])
+        .arg(&packing)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let rrd = dir.path().join("failed.rrd");
+    let out = dir.path().join("out");
+    // Δt = 0.3 is below the enforced bound but blows up within a few steps.
+    let run = granrheo()
+        .arg("record")
+        .arg("--packing")
+        .arg(&packing)
+        .args([
+            "--dt",
+            "0.3",
+            "--frequency",
+            "1e-2",
+            "--samples-per-cycle",
+            "40",
+        ])
+        .args(["--warmup-cycles", "1", "--cycles", "1", "--quiet", "--save"])
+        .arg(&rrd)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("blow-up at step"));
+    assert!(verify(&rrd), "the recording of the failed run verifies");
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    assert!(summary.contains("\"complete\": false"));
+}
