@@ -154,8 +154,9 @@ fn a_recording_verifies_and_holds_the_run() {
     assert_eq!(e["/packing/walls"]["rows"], 30);
     assert_eq!(e["/packing/grains"]["rows"], 60);
     assert_eq!(e["/moduli/storage"]["rows"], 3);
-    // Every sample: 3 cycles × 40.
+    // Every sample: 3 cycles × 40; σ̃ too, sent when each cycle ends.
     assert_eq!(e[sigma]["rows"], 120);
+    assert_eq!(e["/series/sigma_tilde"]["rows"], 120);
     // The recorded series is timeseries.csv's, bit for bit.
     let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
     let mut lines = csv.lines();

@@ -314,9 +314,10 @@ struct State {
     radii_logged_for: usize,
     loop_points: Vec<[f32; 2]>,
     loop_cycle: u32,
-    loop_raw: Vec<(f64, f64)>,
+    /// (step, t, γ, σ_xy) of the current cycle's samples.
+    loop_raw: Vec<(u64, f64, f64, f64)>,
     prev_cycle: u32,
-    prev_raw: Vec<(f64, f64)>,
+    prev_raw: Vec<(u64, f64, f64, f64)>,
     last_time: f64,
     last_step: u64,
 }
@@ -419,6 +420,11 @@ fn log_statics(rec: &RecordingStream, options: &RecordOptions) -> Result<(), Str
         }
         rec.send_property("parameters", &props).map_err(err)?;
     }
+    rec.log_static(
+        format!("{}/sigma_tilde", layout::SERIES),
+        &SeriesLines::new().with_names(["σ̃ (σ_xy − cycle mean)"]),
+    )
+    .map_err(err)?;
     for (path, name) in layout::SCALARS {
         rec.log_static(
             format!("{}/{path}", layout::SERIES),
@@ -614,7 +620,7 @@ fn log_sample(rec: &RecordingStream, step: u64, s: &Sample, st: &mut State) -> R
         st.loop_raw.clear();
         st.loop_cycle = s.cycle;
     }
-    st.loop_raw.push((s.strain, s.stress_xy));
+    st.loop_raw.push((step, s.time, s.strain, s.stress_xy));
     Ok(())
 }
 
@@ -645,17 +651,30 @@ fn log_cycle(rec: &RecordingStream, c: &LiveCycle, st: &mut State) -> Result<(),
         let mean = c.moduli.mean_stress;
         let peak = raw
             .iter()
-            .map(|&(_, s)| (s - mean).abs())
+            .map(|&(_, _, _, s)| (s - mean).abs())
             .fold(0.0, f64::max)
             .max(f64::MIN_POSITIVE);
         st.loop_points.clear();
-        st.loop_points.extend(
-            raw.iter()
-                .map(|&(g, s)| [(g / c.strain_amplitude) as f32, ((s - mean) / peak) as f32]),
-        );
+        st.loop_points
+            .extend(raw.iter().map(|&(_, _, g, s)| {
+                [(g / c.strain_amplitude) as f32, ((s - mean) / peak) as f32]
+            }));
         if let Some(&first) = st.loop_points.first() {
             st.loop_points.push(first);
         }
+        // σ̃ = σ − cycle mean is known only now: the cycle's samples are
+        // sent as columns at their own times.
+        let steps = rerun::TimeColumn::new_sequence("step", raw.iter().map(|r| r.0 as i64));
+        let times =
+            rerun::TimeColumn::new_duration_secs("sim_time", raw.iter().map(|r| r.1.max(0.0)));
+        rec.send_columns(
+            format!("{}/sigma_tilde", layout::SERIES),
+            [steps, times],
+            Scalars::new(raw.iter().map(|r| r.3 - mean))
+                .columns_of_unit_batches()
+                .map_err(err)?,
+        )
+        .map_err(err)?;
         rec.log(
             format!("{}/cycle_{:04}", layout::LISSAJOUS, c.cycle + 1),
             &LineStrips2D::new([st.loop_points.clone()])
