@@ -452,14 +452,15 @@ fn a_recording_of_a_failed_run_still_verifies() {
     assert!(st.success());
     let rrd = dir.path().join("failed.rrd");
     let out = dir.path().join("out");
-    // Δt = 0.3 is below the enforced bound but blows up within a few steps.
+    // P̂ = 1 squeezes the packing: the overlap guard stops it within a few
+    // dozen steps of the measurement.
     let run = granrheo()
         .arg("record")
         .arg("--packing")
         .arg(&packing)
         .args([
-            "--dt",
-            "0.3",
+            "--pressure",
+            "1",
             "--frequency",
             "1e-2",
             "--samples-per-cycle",

@@ -242,3 +242,43 @@ fn wall_work_matches_the_stress_loop_area() {
         );
     }
 }
+
+#[test]
+fn observing_never_changes_the_trajectory_so_fewer_cycles_are_a_prefix() {
+    // `bench accuracy` reads settings with fewer cycles off one long run:
+    // that is only sound if warm-up vs measured, the energy books and the
+    // fabric leave the dynamics alone. Both runs start from the same packing.
+    let long = {
+        let mut w = common::small_packing().world.clone();
+        let params = RheometerParams {
+            strain_amplitude: 2e-3,
+            frequency: 1e-2,
+            warmup_cycles: 0,
+            cycles: 4,
+            samples_per_cycle: 40,
+            fabric_phases: Vec::new(),
+            energy_budget: false,
+            ..RheometerParams::default()
+        };
+        measure(&mut w, &params, &AtomicBool::new(false), &mut |_| {}).expect("measurement")
+    };
+    let short = {
+        let mut w = common::small_packing().world.clone();
+        let params = RheometerParams {
+            strain_amplitude: 2e-3,
+            frequency: 1e-2,
+            warmup_cycles: 1,
+            cycles: 2,
+            samples_per_cycle: 40,
+            ..RheometerParams::default()
+        };
+        measure(&mut w, &params, &AtomicBool::new(false), &mut |_| {}).expect("measurement")
+    };
+    assert_eq!(short.cycles.len(), 3);
+    for (a, b) in short.cycles.iter().zip(&long.cycles) {
+        assert_eq!(a.moduli, b.moduli, "cycle {}", a.cycle);
+    }
+    for (a, b) in short.samples.iter().zip(&long.samples) {
+        assert_eq!(a.stress_xy.to_bits(), b.stress_xy.to_bits());
+    }
+}

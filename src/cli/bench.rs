@@ -41,6 +41,12 @@ pub enum BenchKind {
     /// bookkeeping under oscillatory shear, and of the total momentum in a
     /// periodic box (where it is conserved). Prints one JSON object.
     Drift(DriftArgs),
+    /// Run time against the error of G′ and G″: a reference at the seed's
+    /// settings (several seeds) against cheaper settings, one change at a
+    /// time and in combination, with the Pareto front. Writes
+    /// DIR/accuracy.csv, DIR/accuracy.md and DIR/pareto.{png,svg}; runs
+    /// are cached in DIR/runs, so a rerun only computes what is missing.
+    Accuracy(super::accuracy::AccuracyArgs),
 }
 
 /// Flags of `bench drift`.
@@ -150,6 +156,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         BenchKind::Live(l) => live(l),
         BenchKind::Stability(st) => stability(st),
         BenchKind::Drift(d) => drift(d),
+        BenchKind::Accuracy(x) => super::accuracy::run(x),
     }
 }
 
@@ -316,6 +323,8 @@ fn live(a: LiveArgs) -> anyhow::Result<()> {
 
 /// One row of the Δt scan.
 struct ScanRow {
+    /// Whether the contact network's Δt check would let the run start.
+    guard: String,
     ratio: f64,
     dt: f64,
     outcome: String,
@@ -344,6 +353,7 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
     }
     let base = super::with_threads(0, || bench_packing(a.grains, a.packing.as_deref()))??;
     let bound = stable_dt_bound(&base.params.material, base.grains.min_reduced_mass());
+    let network = observe::network_dt_bound(&base).0;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut rows = Vec::new();
     for &ratio in &a.ratios {
@@ -355,6 +365,7 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
             ratio,
             dt,
             outcome: String::new(),
+            guard: String::new(),
             steps: 0,
             seconds: 0.0,
             storage: f64::NAN,
@@ -380,12 +391,19 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
             continue;
         }
         world.params.numerics = numerics;
+        // The network guard's verdict, then the run without it, to show
+        // what it prevents.
+        row.guard = match crate::protocol::shear::check_network_dt(&world) {
+            Ok(()) => "passes".into(),
+            Err(_) => "refuses".into(),
+        };
         let params = RheometerParams {
             strain_amplitude: a.amplitude,
             frequency: a.frequency,
             warmup_cycles: a.warmup_cycles,
             cycles: a.cycles,
             samples_per_cycle: 200,
+            unguarded_dt: true,
             ..RheometerParams::default()
         };
         let t0 = Instant::now();
@@ -444,10 +462,10 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
         .min_by(|x, y| x.dt.total_cmp(&y.dt))
         .map(|r| (r.storage, r.loss));
     let mut csv = String::from(
-        "dt_over_bound,dt,outcome,steps,seconds,G_storage,G_loss,G_storage_fourier,G_loss_fourier,rel_dev_storage,rel_dev_loss,energy_imbalance,max_overlap,mean_overlap\n",
+        "dt_over_bound,dt,network_guard,outcome,steps,seconds,G_storage,G_loss,G_storage_fourier,G_loss_fourier,rel_dev_storage,rel_dev_loss,energy_imbalance,max_overlap,mean_overlap\n",
     );
     let mut md = format!(
-        "Δt scan: N = {}, P = 1e-3, μ = 1, γ0 = {}, f = {}, {} + {} cycles; stability bound Δt_max = {bound:.6}\n\n| Δt/Δt_max | Δt | outcome | steps | s | G′ | G″ | ΔG′/G′ | ΔG″/G″ | energy imbalance | max δ | mean δ |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "Δt scan: N = {}, P = 1e-3, μ = 1, γ0 = {}, f = {}, {} + {} cycles; stability bound Δt_max = {bound:.6}, network bound {network:.4} (runs below it pass the guard; the runs here are made without it)\n\n| Δt/Δt_max | Δt | network guard | outcome (unguarded) | steps | s | G′ | G″ | ΔG′/G′ | ΔG″/G″ | energy imbalance | max δ | mean δ |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         base.n_grains(),
         a.amplitude,
         a.frequency,
@@ -460,9 +478,10 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
         });
         let _ = writeln!(
             csv,
-            "{},{},\"{}\",{},{:.3},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},\"{}\",{},{:.3},{},{},{},{},{},{},{},{},{}",
             r.ratio,
             r.dt,
+            r.guard,
             r.outcome.replace('"', "'"),
             r.steps,
             r.seconds,
@@ -478,9 +497,10 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
         );
         let _ = writeln!(
             md,
-            "| {} | {:.5} | {} | {} | {:.1} | {:.5e} | {:.5e} | {:+.2e} | {:+.2e} | {:+.2e} | {:.2e} | {:.2e} |",
+            "| {} | {:.5} | {} | {} | {} | {:.1} | {:.5e} | {:.5e} | {:+.2e} | {:+.2e} | {:+.2e} | {:.2e} | {:.2e} |",
             r.ratio,
             r.dt,
+            r.guard,
             r.outcome,
             r.steps,
             r.seconds,

@@ -135,6 +135,7 @@ fn summary(
         "coupled_stress_max_normalised": coupled,
         "energy_imbalance": r.energy.map(|e| e.relative_imbalance),
         "wall_work_check": wall_work_check(r),
+        "overlap": overlap_stats(world, r, pressure),
         "energy": r.energy,
         "fabric_fit": fabric,
         "cycles_completed": r.cycles.len(),
@@ -142,6 +143,43 @@ fn summary(
         "wall_seconds": info.wall_seconds,
         "grain_steps_per_second": if info.wall_seconds > 0.0 { grain_steps / info.wall_seconds } else { 0.0 },
         "preparation": prep,
+    })
+}
+
+/// Grain–grain overlaps at the end of the run against the mean the wall
+/// pressure implies: for contacts at rest the virial gives
+/// Σ k_n δ |r| = 2 A P, so ⟨δ⟩ ≈ 2 A P̂ / (N_c ⟨|r|⟩) (tangential forces and
+/// the wall layer neglected).
+fn overlap_stats(world: &World, r: &RheometerReport, pressure: Option<f64>) -> serde_json::Value {
+    let n = world.n_grains();
+    let (mut count, mut sum, mut max, mut dist) = (0usize, 0.0, 0.0f64, 0.0);
+    for c in crate::sim::observe::contacts(world).filter(|c| c.j < n) {
+        count += 1;
+        sum += c.force.overlap;
+        max = max.max(c.force.overlap);
+        dist += c.rij.length();
+    }
+    if count == 0 {
+        return json!(null);
+    }
+    let mean = sum / count as f64;
+    let expected = match (pressure, r.samples.last()) {
+        (Some(p), Some(s)) => {
+            let area = world.lx * s.height;
+            Some(
+                2.0 * area * p
+                    / world.params.material.normal_stiffness
+                    / (count as f64 * dist / count as f64),
+            )
+        }
+        _ => None,
+    };
+    json!({
+        "contacts": count,
+        "mean": mean,
+        "max": max,
+        "expected_mean": expected,
+        "mean_over_expected": expected.map(|e| mean / e),
     })
 }
 

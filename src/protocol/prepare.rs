@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::rng::Rng;
 use crate::sim::error::{ParamError, SimError};
-use crate::sim::grains::GrainSpec;
+use crate::sim::grains::{GrainSpec, mass_of_diameter};
 use crate::sim::observe;
 use crate::sim::params::{SimParams, in_range, positive};
 use crate::sim::walls::WallControl;
@@ -387,6 +387,18 @@ pub fn random_placement(
     Ok((world, finals_sorted))
 }
 
+/// The stick-mode Δt check for the packing the growth will end with (the
+/// growth's small grains are exempt: their chatter is bounded and gone once
+/// they are full size).
+fn check_final_stick_dt(sim: &SimParams, finals: &[f64]) -> Result<(), ParamError> {
+    let mut masses: Vec<f64> = finals.iter().map(|&d| mass_of_diameter(d)).collect();
+    masses.sort_by(f64::total_cmp);
+    if let [a, b, ..] = masses[..] {
+        crate::sim::world::check_stick_dt(sim, a * b / (a + b))?;
+    }
+    Ok(())
+}
+
 /// Runs the whole protocol. `sim.material.friction_coeff` is the friction of
 /// the final packing. `progress` sees every relaxation check and window.
 pub fn prepare(
@@ -408,6 +420,7 @@ pub fn prepare_until(
     let stopped = || stop.load(Ordering::Relaxed);
     let mut rng = Rng::seed_from_u64(prep.seed);
     let (mut world, finals) = random_placement(prep, sim, &mut rng)?;
+    check_final_stick_dt(sim, &finals)?;
     let n = prep.grains as f64;
     let mu = sim.material.friction_coeff;
     let stages = prep.stages();

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::fabric::{Fabric, FabricHistogram};
 use super::moduli::{CycleModuli, cycle_moduli, mean_and_spread};
-use super::shear::start_shear;
+use super::shear::{start_shear, start_shear_unguarded};
 use crate::sim::error::{ParamError, SimError};
 use crate::sim::observe::{self, StressContacts};
 use crate::sim::params::{in_range, positive};
@@ -40,6 +40,10 @@ pub struct RheometerParams {
     pub stress_contacts: StressContacts,
     /// Keep the energy books over the measured cycles (true).
     pub energy_budget: bool,
+    /// Skip the contact network's Δt check (false; only the Δt scan of
+    /// `bench stability` sets it, to show what the check prevents).
+    #[serde(skip)]
+    pub unguarded_dt: bool,
 }
 
 impl Default for RheometerParams {
@@ -54,6 +58,7 @@ impl Default for RheometerParams {
             fabric_bins: 36,
             stress_contacts: StressContacts::GrainGrain,
             energy_budget: true,
+            unguarded_dt: false,
         }
     }
 }
@@ -290,7 +295,35 @@ pub struct RheometerReport {
     pub complete: bool,
 }
 
+/// Largest |relative imbalance| of the energy books before a measurement's
+/// results count as unreliable. In the Δt scan (`bench stability`) the books
+/// close to < 1e-3 up to 0.1 of the stability bound and miss by ~100 % from
+/// 0.2 on, where the moduli are wrong without any blow-up; flowing states at
+/// γ0 ≥ 1 miss by 4–5 % at the default Δt.
+pub const ENERGY_IMBALANCE_LIMIT: f64 = 0.1;
+
 impl RheometerReport {
+    /// Refuses the results when the energy books kept over the measured
+    /// cycles do not close to [`ENERGY_IMBALANCE_LIMIT`]: Δt does not
+    /// resolve the contacts of this packing.
+    pub fn check_energy_books(&self, dt: f64) -> Result<(), ParamError> {
+        let Some(e) = &self.energy else {
+            return Ok(());
+        };
+        if e.relative_imbalance.abs() > ENERGY_IMBALANCE_LIMIT || !e.relative_imbalance.is_finite()
+        {
+            return Err(ParamError::new(
+                "numerics.dt",
+                format!(
+                    "the energy books of the measured cycles miss by {:.1} % (at most {:.0} %): dt = {dt} does not resolve this packing's contacts, so the moduli are unreliable; reduce dt",
+                    100.0 * e.relative_imbalance.abs(),
+                    100.0 * ENERGY_IMBALANCE_LIMIT
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Measured cycles' moduli.
     pub fn measured(&self) -> impl Iterator<Item = &CycleReport> {
         self.cycles.iter().filter(|c| c.measured)
@@ -366,7 +399,11 @@ pub fn measure(
         complete: false,
     };
     params.validate(dt)?;
-    start_shear(world, params.strain_amplitude, params.frequency)?;
+    if params.unguarded_dt {
+        start_shear_unguarded(world, params.strain_amplitude, params.frequency)?;
+    } else {
+        start_shear(world, params.strain_amplitude, params.frequency)?;
+    }
     let fail = |report: RheometerReport, error: SimError| MeasureError::Sim {
         report: Box::new(report),
         error,

@@ -319,3 +319,47 @@ pub fn network_per_grain(world: &World) -> (Network, Vec<u32>, Vec<bool>) {
     let rattler = alive.iter().map(|a| !a).collect();
     (net, contacts_per_grain, rattler)
 }
+
+/// The Δt bound of the contact network: for each grain, the oscillator
+/// bound of its tangential mode (inverse mass 3/m, translation plus
+/// rotation) and of its normal mode against all z_i of its contacts at
+/// once, k and ξ summed over them. A grain with many contacts is z_i times
+/// stiffer and more damped than the single contact of
+/// [`super::params::stable_dt_bound`]; above this bound its explicit damping
+/// overshoots, and the moduli and the energy books go wrong without a
+/// blow-up. Measured (`bench stability`, 400 grains at P̂ = 1e-3): books
+/// closed at Δt = 0.065 and missed by 92 % at 0.073; this estimate is 0.064
+/// there (a 0.7 d0 grain with 5 contacts). Returns (bound, grain, contacts).
+pub fn network_dt_bound(world: &World) -> (f64, usize, usize) {
+    let n = world.n_grains();
+    let mut z = vec![0usize; n];
+    for c in contacts(world) {
+        z[c.i] += 1;
+        if c.j < n {
+            z[c.j] += 1;
+        }
+    }
+    let m = &world.params.material;
+    let frictional = !m.is_frictionless();
+    let mut best = (f64::INFINITY, 0, 0);
+    for (i, &zi) in z.iter().enumerate() {
+        if zi == 0 || !world.grains.is_mobile(i) {
+            continue;
+        }
+        let per_mass = zi as f64 / world.grains.mass(i);
+        let mut bound = super::params::oscillator_dt_bound(
+            m.normal_stiffness * per_mass,
+            m.normal_damping * per_mass,
+        );
+        if frictional {
+            bound = bound.min(super::params::oscillator_dt_bound(
+                3.0 * m.tangential_stiffness * per_mass,
+                3.0 * m.tangential_damping * per_mass,
+            ));
+        }
+        if bound < best.0 {
+            best = (bound, i, zi);
+        }
+    }
+    best
+}

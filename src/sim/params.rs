@@ -194,7 +194,7 @@ pub fn tangential_dt_bound(material: &Material, min_reduced_mass: f64) -> f64 {
 }
 
 /// Positive root Δt of (k/m) Δt² + 2 (ξ/m) Δt = 4.
-fn oscillator_dt_bound(stiffness_per_mass: f64, damping_per_mass: f64) -> f64 {
+pub(crate) fn oscillator_dt_bound(stiffness_per_mass: f64, damping_per_mass: f64) -> f64 {
     if stiffness_per_mass <= 0.0 {
         return if damping_per_mass > 0.0 {
             2.0 / damping_per_mass
@@ -234,8 +234,22 @@ pub(crate) fn in_range(field: &'static str, v: f64, lo: f64, hi: f64) -> Result<
     } else {
         Err(ParamError::new(
             field,
-            format!("must be in [{lo}, {hi}] (got {v})"),
+            format!(
+                "must be in [{}, {}] (got {})",
+                short(lo),
+                short(hi),
+                short(v)
+            ),
         ))
+    }
+}
+
+/// A number as a person writes it: 1e-8, not 0.00000001.
+fn short(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && (v.abs() < 1e-3 || v.abs() >= 1e6) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
     }
 }
 

@@ -115,24 +115,50 @@ impl PartialEq for World {
 /// that bound. Up to μ ≈ 4 the Coulomb cap keeps the stick chatter bounded.
 pub const TANGENTIAL_DT_FRICTION: f64 = 4.5;
 
-/// Refuses Δt above the tangential stick bound when μ is large enough for
-/// the chatter to blow up.
-fn check_tangential_dt(params: &SimParams, min_reduced_mass: f64) -> Result<(), ParamError> {
-    let mu = params.material.friction_coeff;
-    if mu < TANGENTIAL_DT_FRICTION {
-        return Ok(());
-    }
+/// Refuses Δt at or above the tangential stick bound of the lightest pair
+/// (reduced mass `min_reduced_mass`); `when` says which rule asked.
+fn tangential_dt_check(
+    params: &SimParams,
+    min_reduced_mass: f64,
+    when: &str,
+) -> Result<(), ParamError> {
     let bound = tangential_dt_bound(&params.material, min_reduced_mass);
     if params.numerics.dt >= bound {
         return Err(ParamError::new(
             "numerics.dt",
             format!(
-                "must be below {bound:.4}, the tangential stick bound of the lightest pair, when friction_coeff >= {TANGENTIAL_DT_FRICTION} (got dt = {}, friction_coeff = {mu})",
-                params.numerics.dt
+                "must be below {bound:.4}, the tangential stick bound of the lightest pair, {when} (got dt = {}, tangential_stiffness = {}, friction_coeff = {})",
+                params.numerics.dt,
+                params.material.tangential_stiffness,
+                params.material.friction_coeff
             ),
         ));
     }
     Ok(())
+}
+
+/// Refuses Δt above the tangential stick bound when μ is large enough for
+/// the chatter to blow up.
+fn check_tangential_dt(params: &SimParams, min_reduced_mass: f64) -> Result<(), ParamError> {
+    if params.material.friction_coeff < TANGENTIAL_DT_FRICTION {
+        return Ok(());
+    }
+    tangential_dt_check(
+        params,
+        min_reduced_mass,
+        &format!("when friction_coeff >= {TANGENTIAL_DT_FRICTION}"),
+    )
+}
+
+/// Refuses, for any friction, a Δt above the tangential stick bound of the
+/// lightest pair of full-size grains (the preparation checks its final
+/// sizes; its growth's small grains are exempt). It binds only for stiff
+/// tangential springs: k_t = 100 k_n gives 0.048, k_t = 10 k_n 0.107.
+pub fn check_stick_dt(params: &SimParams, min_reduced_mass: f64) -> Result<(), ParamError> {
+    if params.material.is_frictionless() {
+        return Ok(());
+    }
+    tangential_dt_check(params, min_reduced_mass, "of full-size grains")
 }
 
 fn escaped(step: u64, grain: usize, y: f64, walls: Option<&Walls>) -> SimError {
