@@ -174,3 +174,119 @@ fn ctrl_c_during_the_preparation_stops_it_at_once() {
     );
     assert!(err.contains("interrupted"), "{err}");
 }
+
+#[test]
+fn a_preset_sets_n_f_and_cycles_and_explicit_flags_override_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let params = |extra: &[&str]| {
+        let out = dir.path().join("out");
+        let st = granrheo()
+            .args(["run", "--quiet", "--samples-per-cycle", "40", "--out"])
+            .arg(&out)
+            .args(extra)
+            .status()
+            .unwrap();
+        assert!(st.success(), "{extra:?}");
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        s["params"].clone()
+    };
+    // The quick preset's N = 4000 is overridden to keep the test small; its
+    // f and 1 + 2 cycles stay.
+    let p = params(&["--preset", "quick", "--grains", "64"]);
+    assert_eq!(p["grains"], 64);
+    assert_eq!(p["frequency"], 1e-3);
+    assert_eq!(p["warmup_cycles"], 1);
+    assert_eq!(p["cycles"], 2);
+    let p = params(&[
+        "--preset",
+        "standard",
+        "--grains",
+        "64",
+        "--frequency",
+        "1e-2",
+        "--warmup-cycles",
+        "1",
+        "--cycles",
+        "1",
+    ]);
+    assert_eq!(p["frequency"], 1e-2);
+    assert_eq!(
+        (p["warmup_cycles"].clone(), p["cycles"].clone()),
+        (1.into(), 1.into())
+    );
+    let st = granrheo()
+        .args(["run", "--preset", "fastest"])
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    assert!(!st.status.success());
+    assert!(String::from_utf8_lossy(&st.stderr).contains("--preset"));
+}
+
+#[test]
+fn bench_accuracy_computes_tables_and_reuses_its_cache() {
+    // A miniature of the benchmark (N = 64 reference, 2 + 2 cycles, two
+    // seeds, one state point): the table, the CSV, the plot, and a rerun
+    // that computes nothing.
+    let dir = tempfile::tempdir().unwrap();
+    let run = || {
+        granrheo()
+            .args([
+                "bench",
+                "accuracy",
+                "--reference-grains",
+                "64",
+                "--reference-frequency",
+                "1e-2",
+                "--reference-warmup",
+                "2",
+                "--reference-cycles",
+                "2",
+                "--seeds",
+                "2",
+                "--points",
+                "1",
+                "--samples-per-cycle",
+                "40",
+                "--quiet",
+                "--out",
+            ])
+            .arg(dir.path())
+            .output()
+            .unwrap()
+    };
+    let first = run();
+    let err = String::from_utf8_lossy(&first.stderr).into_owned();
+    assert!(first.status.success(), "{err}");
+    assert!(err.contains("0 cached"), "{err}");
+    let md = std::fs::read_to_string(dir.path().join("accuracy.md")).unwrap();
+    assert!(md.contains("| seed (reference) |"), "{md}");
+    assert!(md.contains("cycles 1+2"), "{md}");
+    let csv = std::fs::read_to_string(dir.path().join("accuracy.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let err_col = header.iter().position(|h| *h == "err_storage").unwrap();
+    // The reference's own error is exactly zero.
+    for line in csv.lines().skip(1) {
+        let cols: Vec<&str> = line.split(',').collect();
+        if line.contains("seed (reference)") {
+            assert_eq!(cols[err_col].parse::<f64>().unwrap(), 0.0);
+        }
+    }
+    assert!(dir.path().join("pareto.png").exists());
+    assert!(dir.path().join("pareto.svg").exists());
+    let second = run();
+    let err = String::from_utf8_lossy(&second.stderr).into_owned();
+    assert!(second.status.success(), "{err}");
+    // Only the runs the preparation refuses (N = 4 < 12) are recomputed.
+    assert!(
+        err.contains("to compute") && !err.contains("0 cached"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("accuracy.md")).unwrap(),
+        md,
+        "a rerun from the cache gives the same table"
+    );
+}

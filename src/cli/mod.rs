@@ -1,6 +1,7 @@
 //! The command line: `prepare`, `run`, `record`, `serve`, `view`, `sweep`, `plot`, `bench`.
 //! Parsing and output only; the work is done by `protocol`, `stream` and the front ends.
 
+mod accuracy;
 mod bench;
 mod output;
 mod plot;

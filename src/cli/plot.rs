@@ -139,21 +139,21 @@ const COLORS: [RGBColor; 8] = [
 ];
 
 /// One plotted series.
-struct Series {
-    name: String,
-    points: Vec<(f64, f64)>,
-    line: bool,
-    marks: bool,
+pub(crate) struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+    pub line: bool,
+    pub marks: bool,
 }
 
 /// A figure: axes in log10 when asked (ticks printed as powers of ten).
-struct Figure<'a> {
-    title: &'a str,
-    x_label: &'a str,
-    y_label: &'a str,
-    log_x: bool,
-    log_y: bool,
-    square: bool,
+pub(crate) struct Figure<'a> {
+    pub title: &'a str,
+    pub x_label: &'a str,
+    pub y_label: &'a str,
+    pub log_x: bool,
+    pub log_y: bool,
+    pub square: bool,
 }
 
 fn draw<DB: DrawingBackend>(
@@ -262,8 +262,22 @@ where
     Ok(())
 }
 
+/// Makes the bundled font the figures' "sans-serif" (no system fonts are
+/// assumed); registering again is harmless.
+fn register_font() -> anyhow::Result<()> {
+    static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+        .map_err(|_| anyhow::anyhow!("the bundled font is unreadable"))
+}
+
 /// Writes `name.png` and `name.svg`.
-fn figure(out: &Path, name: &str, fig: &Figure, series: &[Series]) -> anyhow::Result<()> {
+pub(crate) fn figure(
+    out: &Path,
+    name: &str,
+    fig: &Figure,
+    series: &[Series],
+) -> anyhow::Result<()> {
+    register_font()?;
     let size = if fig.square { (900, 900) } else { (1200, 850) };
     let png = out.join(format!("{name}.png"));
     draw(
@@ -306,9 +320,7 @@ fn column(header: &[String], name: &str) -> anyhow::Result<usize> {
 }
 
 pub fn run(a: PlotArgs) -> anyhow::Result<()> {
-    static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
-    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
-        .map_err(|_| anyhow::anyhow!("the bundled font is unreadable"))?;
+    register_font()?;
     let rows = read_rows(&a.dir)?;
     let out = a.out.clone().unwrap_or_else(|| a.dir.join("figures"));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;

@@ -13,6 +13,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use crate::protocol::checkpoint;
 use crate::protocol::dump::dump;
 use crate::protocol::prepare::PrepareReport;
+use crate::protocol::preset::Preset;
 use crate::protocol::rheometer::{MeasureError, RheometerEvent, RheometerParams, measure};
 use crate::protocol::scene::{PackingSection, Scene};
 use crate::sim::observe;
@@ -27,6 +28,12 @@ use super::output;
 /// they override the scene.
 #[derive(Clone, Debug, Default, Args)]
 pub struct StatePointArgs {
+    /// Accuracy preset (N, f, warm-up and measured cycles; explicit flags
+    /// override it): quick (8 s per state point, G′ within 1–11 %, G″
+    /// unreliable), standard (4 min, G′ ≤ 4 %, G″ ≤ 9 %), seed (9 min, the
+    /// seed paper's settings). Measured by `granrheo bench accuracy`.
+    #[arg(long, value_enum)]
+    pub preset: Option<PresetArg>,
     /// Wall pressure P̂ (and the preparation's).
     #[arg(long, allow_hyphen_values = true)]
     pub pressure: Option<f64>,
@@ -45,6 +52,27 @@ pub struct StatePointArgs {
     /// Seed of a generated packing.
     #[arg(long)]
     pub seed: Option<u64>,
+}
+
+/// A preset as a flag value.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PresetArg {
+    /// f = 1e-3, 1 + 2 cycles, N = 4000.
+    Quick,
+    /// f = 1e-4, 5 + 5 cycles, N = 4000.
+    Standard,
+    /// f = 1e-4, 10 + 10 cycles, N = 4000.
+    Seed,
+}
+
+impl From<PresetArg> for Preset {
+    fn from(p: PresetArg) -> Self {
+        match p {
+            PresetArg::Quick => Preset::Quick,
+            PresetArg::Standard => Preset::Standard,
+            PresetArg::Seed => Preset::Seed,
+        }
+    }
 }
 
 /// Flags of `run`. Flags override the scene.
@@ -231,6 +259,9 @@ impl<'a> Feed<'a> {
 
 /// The state point's flags override the scene's values.
 pub(crate) fn apply_state_point(scene: &mut Scene, a: &StatePointArgs) {
+    if let Some(p) = a.preset {
+        apply_preset(scene, p.into());
+    }
     if let Some(mu) = a.friction {
         scene.material.friction_coeff = mu;
     }
@@ -259,6 +290,21 @@ pub(crate) fn apply_state_point(scene: &mut Scene, a: &StatePointArgs) {
             r.frequency = f;
         }
     }
+}
+
+/// A preset's N (for a generated packing), f and cycles, over the scene's.
+fn apply_preset(scene: &mut Scene, preset: Preset) {
+    let s = preset.settings();
+    if scene.grains.is_empty() {
+        scene
+            .packing
+            .get_or_insert_with(PackingSection::default)
+            .grains = s.grains;
+    }
+    let r = scene.rheometer.get_or_insert_with(RheometerParams::default);
+    r.frequency = s.frequency;
+    r.warmup_cycles = s.warmup_cycles;
+    r.cycles = s.cycles;
 }
 
 /// `run`'s flags override the scene's values.
@@ -312,6 +358,15 @@ fn measurement_world(
         }
         if let Some(p) = a.point.pressure {
             world.set_wall_control(WallControl::Pressure(p))?;
+        }
+        if let Some(p) = a.point.preset {
+            let n = Preset::from(p).settings().grains;
+            if n != world.n_grains() && !a.quiet {
+                eprintln!(
+                    "note: the packing has {} grains; the preset's N = {n} applies to generated packings only",
+                    world.n_grains()
+                );
+            }
         }
         return Ok((world, report, format!("checkpoint {}", path.display())));
     }
@@ -475,6 +530,9 @@ fn rheometer(
         report.cycles.len(),
         a.out.display()
     );
+    report
+        .check_energy_books(world.params.numerics.dt)
+        .with_context(|| format!("results written to {} but unreliable", a.out.display()))?;
     Ok(())
 }
 

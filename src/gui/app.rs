@@ -13,6 +13,7 @@ use eframe::egui::{self, Color32, Key, RichText};
 use super::history::History;
 use super::plots::{self, PlotState, Series};
 use super::view::{self, ColorMode, ViewState};
+use crate::protocol::preset::Preset;
 use crate::stream::live::range;
 use crate::stream::{Command, Frame, FrameRequest, RunState, RunnerConfig, SimHandle, Sink};
 
@@ -497,6 +498,25 @@ impl GranrheoApp {
                 seed: e.seed,
             });
         }
+        // A preset sets N and f (its cycles matter to `granrheo run`; here
+        // every cycle is shown).
+        egui::ComboBox::from_label("preset")
+            .selected_text("accuracy preset…")
+            .show_ui(ui, |ui| {
+                for p in Preset::ALL {
+                    let label = format!("{}: {}", p.name(), p.summary());
+                    if ui.selectable_label(false, label).clicked() {
+                        let s = p.settings();
+                        e.grains = s.grains;
+                        e.frequency = s.frequency;
+                        cmds.push(Command::SetFrequency(s.frequency));
+                        cmds.push(Command::Reset {
+                            grains: s.grains,
+                            seed: e.seed,
+                        });
+                    }
+                }
+            });
         egui::ComboBox::from_label("scene")
             .selected_text("load a scene…")
             .show_ui(ui, |ui| {

@@ -8,6 +8,7 @@ pub mod fabric;
 pub mod fits;
 pub mod moduli;
 pub mod prepare;
+pub mod preset;
 pub mod rheometer;
 pub mod rng;
 pub mod scene;
