@@ -248,3 +248,28 @@ fn the_record_button_writes_a_recording_that_verifies() {
         .unwrap_or_else(|e| panic!("{rerun:?} not found ({e}); scripts/test.sh installs it"));
     assert!(ok.success(), "rerun rrd verify");
 }
+
+#[test]
+fn a_preset_from_the_menu_sets_f_and_rebuilds_with_its_n() {
+    let mut h = harness(small());
+    until(&mut h, "the first frame", |a| {
+        a.frame().positions.len() == 200
+    });
+    h.get_by_label("preset").click();
+    for _ in 0..3 {
+        h.step();
+    }
+    h.get_by_label_contains("quick:").click();
+    // f is echoed at once; the 4000-grain packing is then being prepared
+    // (not waited for: that takes ~17 s on one core).
+    until(&mut h, "f = 1e-3 in use and N = 4000 preparing", |a| {
+        let f_ok = a
+            .history
+            .controls
+            .as_ref()
+            .is_some_and(|c| c.frequency == 1e-3);
+        let preparing = a.history.grains == 4000
+            || matches!(&a.history.state, Some(granrheo::stream::RunState::Preparing(m)) if m.contains("4000 grains"));
+        f_ok && preparing
+    });
+}

@@ -63,11 +63,14 @@ impl Preset {
         }
     }
 
-    /// One line on its measured cost and error, for menus and help.
+    /// One line on its measured cost and error, for menus and help (plain
+    /// ASCII: the viewer's default font has no primes).
     pub fn summary(self) -> &'static str {
         match self {
-            Preset::Quick => "8 s/point, G′ within 1–11 %, G″ unreliable",
-            Preset::Standard => "4 min/point, G′ ≤ 4 %, G″ ≤ 9 % (within the seed-to-seed spread)",
+            Preset::Quick => "8 s/point, G' within 1-11 %, G'' unreliable",
+            Preset::Standard => {
+                "4 min/point, G' within 4 %, G'' within 9 % (inside the seed-to-seed spread)"
+            }
             Preset::Seed => "9 min/point, the seed paper's settings",
         }
     }
