@@ -20,6 +20,8 @@ pub fn run_native(
     window_size: [f32; 2],
     renderer: eframe::Renderer,
 ) -> anyhow::Result<()> {
+    keep_freed_memory();
+    give_the_rasteriser_the_free_cores(config.threads);
     let options = eframe::NativeOptions {
         viewport: eframe::egui::ViewportBuilder::default()
             .with_inner_size(window_size)
@@ -44,4 +46,44 @@ pub fn run_native(
             "the window could not be opened (no display? try `xvfb-run -a granrheo view …`): {e}"
         )
     })
+}
+
+/// Keeps large freed blocks in the heap. By default glibc serves blocks
+/// above its mmap threshold with fresh mappings and returns them on free, so
+/// the software renderer's per-frame vertex and upload buffers came back as
+/// zeroed pages every frame: page faults were in 42 % of the UI thread's
+/// samples under `perf`, and keeping the memory took the N = 4000 window at
+/// 1500×900 from 29.9 to 36.5 fps (same as `MALLOC_MMAP_THRESHOLD_` and
+/// `MALLOC_TRIM_THRESHOLD_` in the environment).
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[allow(unsafe_code)]
+fn keep_freed_memory() {
+    // SAFETY: mallopt only changes the allocator's tuning parameters (it
+    // takes the arena lock itself); no memory is touched.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 256 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn keep_freed_memory() {}
+
+/// Mesa's software rasteriser (llvmpipe, on machines without a GPU) starts
+/// one thread per core by default and then competes with the simulation:
+/// on 2 cores, N = 4000, 41.7 fps but the simulation at 75 % of its headless
+/// rate, against 35.6–36.4 fps and 92–93 % with one rasteriser thread. So,
+/// unless the user set it, `LP_NUM_THREADS` is the cores the simulation
+/// does not use (at least 1). GPU drivers ignore it.
+#[allow(unsafe_code)]
+fn give_the_rasteriser_the_free_cores(sim_threads: usize) {
+    if std::env::var_os("LP_NUM_THREADS").is_some() {
+        return;
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let sim = if sim_threads == 0 { cores } else { sim_threads };
+    let free = cores.saturating_sub(sim).max(1);
+    // SAFETY: called before the window, the renderer and the simulation
+    // thread exist; no other thread of ours reads the environment here.
+    unsafe { std::env::set_var("LP_NUM_THREADS", free.to_string()) };
 }
