@@ -262,6 +262,7 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
     assert!(first.status.success(), "{err}");
     assert!(err.contains("0 cached"), "{err}");
     let md = std::fs::read_to_string(dir.path().join("accuracy.md")).unwrap();
+    let csv_first = std::fs::read_to_string(dir.path().join("accuracy.csv")).unwrap();
     assert!(md.contains("| seed (reference) |"), "{md}");
     assert!(md.contains("cycles 1+2"), "{md}");
     let csv = std::fs::read_to_string(dir.path().join("accuracy.csv")).unwrap();
@@ -288,5 +289,10 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
         std::fs::read_to_string(dir.path().join("accuracy.md")).unwrap(),
         md,
         "a rerun from the cache gives the same table"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("accuracy.csv")).unwrap(),
+        csv_first,
+        "and the same CSV, to the last digit"
     );
 }

@@ -1,0 +1,270 @@
+//! The tables, the CSV and the Pareto plot of `bench accuracy`.
+
+use std::fmt::Write as _;
+
+use super::super::plot::{Figure, Series, figure};
+use super::{AccuracyArgs, PointTable, Row, pareto};
+
+/// Seconds with the digits that mean something.
+fn seconds(s: f64) -> String {
+    if !s.is_finite() {
+        "–".into()
+    } else if s < 10.0 {
+        format!("{s:.2}")
+    } else {
+        format!("{s:.0}")
+    }
+}
+
+/// One setting over all points: its mean cost per run and its worst error.
+struct Overall {
+    name: String,
+    seconds: f64,
+    grain_steps: f64,
+    error: f64,
+    /// Worst error of G′ alone (both definitions) over the points.
+    storage_error: f64,
+    /// Worst error over the points divided by that point's noise floor.
+    error_over_floor: f64,
+}
+
+fn overall(tables: &[PointTable]) -> Vec<Overall> {
+    let Some(first) = tables.first() else {
+        return Vec::new();
+    };
+    (0..first.rows.len())
+        .map(|i| {
+            let rows: Vec<&Row> = tables.iter().map(|t| &t.rows[i]).collect();
+            let n = rows.len() as f64;
+            let ok = rows.iter().all(|r| r.outcome == "ok");
+            let nan_unless = |v: f64| if ok { v } else { f64::NAN };
+            Overall {
+                name: rows[0].setting.name.clone(),
+                seconds: nan_unless(rows.iter().map(|r| r.seconds).sum::<f64>() / n),
+                grain_steps: rows[0].grain_steps,
+                error: nan_unless(rows.iter().map(|r| r.error()).fold(0.0, f64::max)),
+                storage_error: nan_unless(
+                    rows.iter()
+                        .map(|r| r.errors[0].max(r.errors[2]))
+                        .fold(0.0, f64::max),
+                ),
+                error_over_floor: nan_unless(
+                    tables
+                        .iter()
+                        .map(|t| t.rows[i].error() / t.floor[0].max(t.floor[1]))
+                        .fold(0.0, f64::max),
+                ),
+            }
+        })
+        .collect()
+}
+
+pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::Result<()> {
+    let mut csv = String::from(
+        "gamma0_over_P,strain_amplitude,setting,grains,frequency,dt,skin,warmup_cycles,cycles,seeds,grain_steps,seconds,G_storage,G_loss,G_storage_fourier,G_loss_fourier,err_storage,err_loss,err_storage_fourier,err_loss_fourier,floor_storage,floor_loss,floor_storage_fourier,floor_loss_fourier,pareto,outcome\n",
+    );
+    let mut md = format!(
+        "# Run time against error\n\nP̂ = {}, μ = {}; reference: N = {}, f = {}, Δt = {}, {} + {} cycles, M = {}, seeds 1–{}. \
+         Errors are |Δ|/|G_ref| against the reference on the same seeds; the noise floor is the reference's \
+         seed-to-seed spread (sd/|mean|). Seconds: one thread per run, two runs sharing the two cores, mean per seed. \
+         Settings with fewer cycles are read off the first w + m cycles of the same runs. Δt ×1.5 and ×2 are run \
+         without the contact network's Δt guard, which refuses them in `run` (bound 0.064 for these packings).\n",
+        a.pressure,
+        a.friction,
+        a.reference_grains,
+        a.reference_frequency,
+        a.reference_dt,
+        a.reference_warmup,
+        a.reference_cycles,
+        a.samples_per_cycle,
+        a.seeds
+    );
+    let mut series = Vec::new();
+    for t in tables {
+        let points: Vec<(f64, f64)> = t.rows.iter().map(|r| (r.seconds, r.error())).collect();
+        let front = pareto(&points);
+        let _ = write!(
+            md,
+            "\n## γ0/P̂ = {} (γ0 = {:e})\n\nReference G′ = {:.5e}, G″ = {:.5e}, G′₁ = {:.5e}, G″₁ = {:.5e}; \
+             noise floor G′ {:.1e}, G″ {:.1e}, G′₁ {:.1e}, G″₁ {:.1e}.\n\n\
+             | setting | N | f | Δt | skin | cycles | seeds | grain-steps | s | G′ | G″ | ΔG′/G′ | ΔG″/G″ | ΔG′₁/G′₁ | ΔG″₁/G″₁ | front |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            t.ratio,
+            t.ratio * a.pressure,
+            t.reference[0],
+            t.reference[1],
+            t.reference[2],
+            t.reference[3],
+            t.floor[0],
+            t.floor[1],
+            t.floor[2],
+            t.floor[3]
+        );
+        for (i, r) in t.rows.iter().enumerate() {
+            let s = &r.setting;
+            let on_front = front.contains(&i);
+            let _ = writeln!(
+                csv,
+                "{},{},\"{}\",{},{},{},{},{},{},{},{:.4e},{:.2},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
+                t.ratio,
+                t.ratio * a.pressure,
+                s.name,
+                s.numerics.grains,
+                s.numerics.frequency,
+                s.numerics.dt,
+                s.numerics.skin,
+                s.warmup,
+                s.cycles,
+                s.seeds.len(),
+                r.grain_steps,
+                r.seconds,
+                r.moduli[0],
+                r.moduli[1],
+                r.moduli[2],
+                r.moduli[3],
+                r.errors[0],
+                r.errors[1],
+                r.errors[2],
+                r.errors[3],
+                t.floor[0],
+                t.floor[1],
+                t.floor[2],
+                t.floor[3],
+                on_front,
+                r.outcome.replace('"', "'")
+            );
+            if r.outcome == "ok" {
+                let _ = writeln!(
+                    md,
+                    "| {} | {} | {:e} | {:.4} | {} | {}+{} | {} | {:.2e} | {} | {:.4e} | {:.4e} | {:.1e} | {:.1e} | {:.1e} | {:.1e} | {} |",
+                    s.name,
+                    s.numerics.grains,
+                    s.numerics.frequency,
+                    s.numerics.dt,
+                    s.numerics.skin,
+                    s.warmup,
+                    s.cycles,
+                    s.seeds.len(),
+                    r.grain_steps,
+                    seconds(r.seconds),
+                    r.moduli[0],
+                    r.moduli[1],
+                    r.errors[0],
+                    r.errors[1],
+                    r.errors[2],
+                    r.errors[3],
+                    if on_front { "●" } else { "" }
+                );
+            } else {
+                let _ = writeln!(
+                    md,
+                    "| {} | {} | {:e} | {:.4} | {} | {}+{} | {} | {:.2e} | – | – | – | – | – | – | – | {} |",
+                    s.name,
+                    s.numerics.grains,
+                    s.numerics.frequency,
+                    s.numerics.dt,
+                    s.numerics.skin,
+                    s.warmup,
+                    s.cycles,
+                    s.seeds.len(),
+                    r.grain_steps,
+                    r.outcome
+                );
+            }
+        }
+        series.push(Series {
+            name: format!("γ0/P = {}", t.ratio),
+            points,
+            line: false,
+            marks: true,
+        });
+    }
+    let all = overall(tables);
+    let points: Vec<(f64, f64)> = all.iter().map(|o| (o.seconds, o.error)).collect();
+    let front = pareto(&points);
+    let storage_points: Vec<(f64, f64)> =
+        all.iter().map(|o| (o.seconds, o.storage_error)).collect();
+    let storage_front = pareto(&storage_points);
+    let _ = write!(
+        md,
+        "\n## All points: mean seconds per run, worst error over the points\n\n\
+         Two fronts: on the worse of G′ and G″ (●), and on G′ alone (○).\n\n\
+         | setting | grain-steps | s | max(ΔG′/G′, ΔG″/G″) | over the noise floor | max ΔG′/G′ (both definitions) | front |\n|---|---|---|---|---|---|---|\n"
+    );
+    for (i, o) in all.iter().enumerate() {
+        let _ = writeln!(
+            md,
+            "| {} | {:.2e} | {} | {:.1e} | {:.2} | {:.1e} | {}{} |",
+            o.name,
+            o.grain_steps,
+            seconds(o.seconds),
+            o.error,
+            o.error_over_floor,
+            o.storage_error,
+            if front.contains(&i) { "●" } else { "" },
+            if storage_front.contains(&i) {
+                "○"
+            } else {
+                ""
+            }
+        );
+    }
+    std::fs::create_dir_all(&a.out)?;
+    std::fs::write(a.out.join("accuracy.csv"), csv)?;
+    std::fs::write(a.out.join("accuracy.md"), &md)?;
+    series.push(Series {
+        name: "front: max(ΔG′/G′, ΔG″/G″), worst point".into(),
+        points: front.iter().map(|&i| points[i]).collect(),
+        line: true,
+        marks: true,
+    });
+    series.push(Series {
+        name: "front: ΔG′/G′ only, worst point".into(),
+        points: storage_front.iter().map(|&i| storage_points[i]).collect(),
+        line: true,
+        marks: true,
+    });
+    let floor = tables
+        .iter()
+        .map(|t| t.floor[0].max(t.floor[1]))
+        .filter(|f| f.is_finite())
+        .fold(f64::NAN, f64::max);
+    let xs: Vec<f64> = points
+        .iter()
+        .map(|p| p.0)
+        .filter(|x| x.is_finite())
+        .collect();
+    if floor.is_finite() && !xs.is_empty() {
+        let (lo, hi) = xs
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(l, h), &x| (l.min(x), h.max(x)));
+        series.push(Series {
+            name: "noise floor (largest)".into(),
+            points: vec![(lo, floor), (hi, floor)],
+            line: true,
+            marks: false,
+        });
+    }
+    let has_data = series.iter().any(|s| {
+        s.points
+            .iter()
+            .any(|&(x, y)| x > 0.0 && y > 0.0 && x.is_finite() && y.is_finite())
+    });
+    if has_data {
+        figure(
+            &a.out,
+            "pareto",
+            &Figure {
+                title: "run time against error",
+                x_label: "seconds per run (one thread)",
+                y_label: "max(|ΔG′|/G′, |ΔG″|/G″)",
+                log_x: true,
+                log_y: true,
+                square: false,
+            },
+            &series,
+        )?;
+    }
+    print!("{md}");
+    Ok(())
+}
