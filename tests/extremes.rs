@@ -155,26 +155,22 @@ fn stiff_tangential_springs_run_or_are_refused_by_the_stick_bound() {
         .unwrap();
         path
     };
+    // `run --scene` of the scene with k_t, results in `out`.
+    let run = |kt: f64, out: &Path| {
+        let p = scene(kt);
+        granrheo(&[
+            "run",
+            "--scene",
+            p.to_str().unwrap(),
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
     let out = dir.path().join("kt10");
-    let p = scene(10.0);
-    let (code, err) = granrheo(&[
-        "run",
-        "--scene",
-        p.to_str().unwrap(),
-        "--quiet",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, err) = run(10.0, &out);
     assert_runs_correctly(&out, code, &err, "k_t = 10 k_n");
-    let p = scene(100.0);
-    let (code, err) = granrheo(&[
-        "run",
-        "--scene",
-        p.to_str().unwrap(),
-        "--quiet",
-        "--out",
-        dir.path().join("bad").to_str().unwrap(),
-    ]);
+    let (code, err) = run(100.0, &dir.path().join("bad"));
     assert_refused(code, &err, "numerics.dt", "k_t = 100 k_n");
     assert!(err.contains("tangential stick bound"), "{err}");
 }

@@ -166,11 +166,8 @@ fn overlap_stats(world: &World, r: &RheometerReport, pressure: Option<f64>) -> s
     let expected = match (pressure, r.samples.last()) {
         (Some(p), Some(s)) => {
             let area = world.lx * s.height;
-            Some(
-                2.0 * area * p
-                    / world.params.material.normal_stiffness
-                    / (count as f64 * dist / count as f64),
-            )
+            // N_c ⟨|r|⟩ is the summed contact distance.
+            Some(2.0 * area * p / world.params.material.normal_stiffness / dist)
         }
         _ => None,
     };

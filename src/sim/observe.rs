@@ -331,14 +331,7 @@ pub fn network_per_grain(world: &World) -> (Network, Vec<u32>, Vec<bool>) {
 /// closed at Δt = 0.065 and missed by 92 % at 0.073; this estimate is 0.064
 /// there (a 0.7 d0 grain with 5 contacts). Returns (bound, grain, contacts).
 pub fn network_dt_bound(world: &World) -> (f64, usize, usize) {
-    let n = world.n_grains();
-    let mut z = vec![0usize; n];
-    for c in contacts(world) {
-        z[c.i] += 1;
-        if c.j < n {
-            z[c.j] += 1;
-        }
-    }
+    let (_, z, _) = network_per_grain(world);
     let m = &world.params.material;
     let frictional = !m.is_frictionless();
     let mut best = (f64::INFINITY, 0, 0);
@@ -346,7 +339,7 @@ pub fn network_dt_bound(world: &World) -> (f64, usize, usize) {
         if zi == 0 || !world.grains.is_mobile(i) {
             continue;
         }
-        let per_mass = zi as f64 / world.grains.mass(i);
+        let per_mass = f64::from(zi) / world.grains.mass(i);
         let mut bound = super::params::oscillator_dt_bound(
             m.normal_stiffness * per_mass,
             m.normal_damping * per_mass,
@@ -358,7 +351,7 @@ pub fn network_dt_bound(world: &World) -> (f64, usize, usize) {
             ));
         }
         if bound < best.0 {
-            best = (bound, i, zi);
+            best = (bound, i, zi as usize);
         }
     }
     best

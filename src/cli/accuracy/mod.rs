@@ -88,6 +88,13 @@ struct Numerics {
     skin: f64,
 }
 
+impl Numerics {
+    /// The cost of `cycles` cycles.
+    fn grain_steps(&self, cycles: u32) -> f64 {
+        self.grains as f64 * f64::from(cycles) / (self.frequency * self.dt)
+    }
+}
+
 /// One integration: a state point, numerics and a seed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct RunKey {
@@ -119,8 +126,7 @@ impl RunKey {
     }
 
     fn grain_steps(&self) -> f64 {
-        let n = &self.numerics;
-        n.grains as f64 * f64::from(self.cycles) / (n.frequency * n.dt)
+        self.numerics.grain_steps(self.cycles)
     }
 }
 
@@ -702,8 +708,7 @@ fn table(a: &AccuracyArgs, settings: &[Setting], results: &[RunResult]) -> Vec<P
                 }
                 outcome = "ok".into();
             }
-            let grain_steps = s.numerics.grains as f64 * f64::from(s.warmup + s.cycles)
-                / (s.numerics.frequency * s.numerics.dt);
+            let grain_steps = s.numerics.grain_steps(s.warmup + s.cycles);
             rows.push(Row {
                 setting: s.clone(),
                 seconds: if seconds.is_empty() {
