@@ -104,15 +104,20 @@ pub fn evaluate<const FRICTION: bool>(
     history: f64,
 ) -> Option<ContactForce> {
     let dij = 0.5 * (s.di + s.dj);
-    let r2 = s.rij.length_squared();
+    let rij = s.rij;
+    let r2 = rij.x.mul_add(rij.x, rij.y * rij.y);
     if r2 >= dij * dij {
         return None;
     }
+    // The kernels are bound by this chain's latency: the square root and the
+    // division run side by side (1/r = r/r²), the projections on rij while
+    // they do, and products and sums are fused.
     let r = r2.sqrt();
-    let n = s.rij * (1.0 / r);
+    let inv_r = r * (1.0 / r2);
+    let n = rij * inv_r;
     let overlap = dij - r;
-    let un = s.dv.dot(n);
-    let raw_normal = law.kn * overlap - law.xi_n * un;
+    let un = s.dv.x.mul_add(rij.x, s.dv.y * rij.y) * inv_r;
+    let raw_normal = law.kn.mul_add(overlap, -(law.xi_n * un));
     let normal = if law.clamp {
         raw_normal.max(0.0)
     } else {
@@ -126,21 +131,25 @@ pub fn evaluate<const FRICTION: bool>(
         ..ContactForce::default()
     };
     if FRICTION {
-        let t = DVec2::new(-n.y, n.x);
-        let ut = s.dv.dot(t) - 0.5 * (s.di * s.wi + s.dj * s.wj);
-        let spring = history + ut * law.dt;
-        let trial = -(law.kt * spring + law.xi_t * ut);
+        // t = ẑ × n.
+        let dv_t = s.dv.y.mul_add(rij.x, -(s.dv.x * rij.y)) * inv_r;
+        let ut = dv_t - 0.5 * s.di.mul_add(s.wi, s.dj * s.wj);
+        let spring = ut.mul_add(law.dt, history);
+        let trial = -law.kt.mul_add(spring, law.xi_t * ut);
         let limit = law.mu * normal.abs();
         // Slip: the force is μ|f_n| sign(F) and the history is rescaled so
         // that force and history agree, −(k_t s + ξ_t u_t) = μ|f_n| sign(F).
         let sliding = trial.abs() > limit;
         let slip = limit.copysign(trial);
-        let rescaled = -(slip + law.xi_t * ut) * law.inv_kt;
+        let rescaled = -law.xi_t.mul_add(ut, slip) * law.inv_kt;
         out.tangential = if sliding { slip } else { trial };
         out.history = if sliding { rescaled } else { spring };
         out.sliding = sliding;
         out.tangential_speed = ut;
-        out.force += t * out.tangential;
+        out.force = DVec2::new(
+            n.x.mul_add(normal, -(n.y * out.tangential)),
+            n.y.mul_add(normal, n.x * out.tangential),
+        );
     }
     Some(out)
 }

@@ -90,6 +90,21 @@ impl Partition {
                 self.deferred[j] = true;
             }
         }
+        // The pass reads its per-pair indices unchecked; this is what makes
+        // that sound (a violation is a bug in the list, not bad input).
+        assert!(
+            nl.pair_start.len() > n_grains
+                && nl.pair_start[n_grains] as usize == np
+                && (0..n_grains).all(|k| {
+                    let run = nl.pair_start[k] as usize..nl.pair_start[k + 1] as usize;
+                    run.start <= run.end
+                        && run.end <= np
+                        && nl.pairs[run]
+                            .iter()
+                            .all(|p| p.i as usize == k && p.i < p.j && (p.j as usize) < n)
+                }),
+            "pair list inconsistent with pair_start"
+        );
         self.deferred_grains.clear();
         self.deferred_grains.extend(
             (0..n_grains)
@@ -180,6 +195,26 @@ impl Scratch {
         w.iter_mut().for_each(|x| *x /= total);
         self.partition.build(nl, n_grains, n, chunks);
     }
+}
+
+/// `s[k]` without the bounds check, for the pass's per-pair reads: every
+/// index the pass uses is a pair end or chunk offset that
+/// [`Partition::build`] has checked against the array lengths.
+#[allow(unsafe_code)]
+#[inline(always)]
+fn at<T: Copy>(s: &[T], k: usize) -> T {
+    debug_assert!(k < s.len());
+    // SAFETY: k < s.len(), see above.
+    unsafe { *s.get_unchecked(k) }
+}
+
+/// `&mut s[k]` without the bounds check (as [`at`]).
+#[allow(unsafe_code)]
+#[inline(always)]
+fn at_mut<T>(s: &mut [T], k: usize) -> &mut T {
+    debug_assert!(k < s.len());
+    // SAFETY: k < s.len(), see `at`.
+    unsafe { s.get_unchecked_mut(k) }
 }
 
 /// Reads the kinematics of pair `p` from the arrays.
@@ -421,7 +456,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             if current != usize::MAX {
                 flush::<BUDGET>(
                     current - first,
-                    deferred[current],
+                    at(deferred, current),
                     (&mut *force, &mut *torque, &mut *i_force, &mut *i_torque),
                     (acc_f, acc_t, acc_e),
                     &mut *dissipation,
@@ -432,21 +467,28 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             acc_t = 0.0;
             acc_e = [0.0; 4];
         }
+        // Indices: first <= i < end (the chunk's pairs), i < j < n, and a j
+        // that is not deferred lies in the chunk (checked by `Partition::build`).
         let li = i - first;
         let (pj, vj, wj) = if j < end {
             let lj = j - first;
-            (pos[lj], vel[lj], omega[lj])
+            (at(pos, lj), at(vel, lj), at(omega, lj))
         } else {
-            (inp.shadow_pos[j], inp.shadow_vel[j], inp.shadow_omega[j])
+            (
+                at(inp.shadow_pos, j),
+                at(inp.shadow_vel, j),
+                at(inp.shadow_omega, j),
+            )
         };
         let s = PairState {
-            rij: pos[li] - pj + p.image,
-            di: inp.diameter[i],
-            dj: inp.diameter[j],
-            dv: vel[li] - vj,
-            wi: omega[li],
+            rij: at(pos, li) - pj + p.image,
+            di: at(inp.diameter, i),
+            dj: at(inp.diameter, j),
+            dv: at(vel, li) - vj,
+            wi: at(omega, li),
             wj,
         };
+        let j_deferred = at(deferred, j);
         match evaluate::<FRICTION>(inp.law, &s, p.history) {
             Some(r) => {
                 too_deep |= r.overlap > half_limit * (s.di + s.dj);
@@ -470,15 +512,15 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
                     p.history = r.history;
                     acc_t -= 0.5 * s.di * r.tangential;
                 }
-                if deferred[j] {
+                if j_deferred {
                     *o = PairForce {
                         force: r.force,
                         tangential: r.tangential,
                     };
                 } else {
-                    force[j - first] -= r.force;
+                    *at_mut(force, j - first) -= r.force;
                     if FRICTION {
-                        torque[j - first] -= 0.5 * s.dj * r.tangential;
+                        *at_mut(torque, j - first) -= 0.5 * s.dj * r.tangential;
                     }
                 }
             }
@@ -490,7 +532,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
                     }
                     p.history = 0.0;
                 }
-                if deferred[j] {
+                if j_deferred {
                     *o = PairForce::default();
                 }
             }
