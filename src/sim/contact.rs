@@ -94,6 +94,13 @@ impl ContactForce {
     }
 }
 
+/// |r_ij|² exactly as the law's contact test forms it, for the observers
+/// that test contacts without the law.
+#[inline(always)]
+pub fn separation_squared(rij: DVec2) -> f64 {
+    rij.x.mul_add(rij.x, rij.y * rij.y)
+}
+
 /// Evaluates the law; `None` when the disks do not touch (the caller then
 /// forgets the history). `FRICTION = false` is the μ = 0 kernel: no history,
 /// no tangential force.
@@ -105,7 +112,7 @@ pub fn evaluate<const FRICTION: bool>(
 ) -> Option<ContactForce> {
     let dij = 0.5 * (s.di + s.dj);
     let rij = s.rij;
-    let r2 = rij.x.mul_add(rij.x, rij.y * rij.y);
+    let r2 = separation_squared(rij);
     if r2 >= dij * dij {
         return None;
     }
@@ -241,5 +248,77 @@ mod tests {
         let c = evaluate::<false>(&law(0.0), &s, 0.0).unwrap();
         assert_eq!(c.tangential, 0.0);
         assert_eq!(c.force.x, 0.0);
+    }
+
+    /// The law as the spec writes it, without fused operations, for
+    /// comparison.
+    fn textbook(law: &ContactLaw, s: &PairState, history: f64) -> Option<ContactForce> {
+        let dij = 0.5 * (s.di + s.dj);
+        let r = s.rij.length();
+        if r >= dij {
+            return None;
+        }
+        let n = s.rij / r;
+        let t = DVec2::new(-n.y, n.x);
+        let un = s.dv.dot(n);
+        let raw = law.kn * (dij - r) - law.xi_n * un;
+        let normal = if law.clamp { raw.max(0.0) } else { raw };
+        let ut = s.dv.dot(t) - 0.5 * (s.di * s.wi + s.dj * s.wj);
+        let spring = history + ut * law.dt;
+        let trial = -(law.kt * spring + law.xi_t * ut);
+        let (tangential, history) = if trial.abs() > law.mu * normal.abs() {
+            let slip = law.mu * normal.abs() * trial.signum();
+            (slip, -(slip + law.xi_t * ut) / law.kt)
+        } else {
+            (trial, spring)
+        };
+        Some(ContactForce {
+            force: n * normal + t * tangential,
+            normal,
+            tangential,
+            history,
+            ..ContactForce::default()
+        })
+    }
+
+    #[test]
+    fn fused_law_agrees_with_the_textbook_formulas() {
+        let l = law(0.5);
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut uniform = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut touching = 0;
+        for _ in 0..100_000 {
+            let s = PairState {
+                rij: DVec2::new(uniform(), uniform()) * 2.0,
+                di: 0.85 + 0.3 * uniform(),
+                dj: 0.85 + 0.3 * uniform(),
+                dv: DVec2::new(uniform(), uniform()) * 0.01,
+                wi: 0.01 * uniform(),
+                wj: 0.01 * uniform(),
+            };
+            let h = 0.01 * uniform();
+            match (textbook(&l, &s, h), evaluate::<true>(&l, &s, h)) {
+                (Some(a), Some(b)) => {
+                    touching += 1;
+                    // Relative to the terms' size: δ = d_ij − r, k_n δ − ξ_n u_n
+                    // and k_t s + ξ_t u_t cancel, and rounding differs there.
+                    let un = (l.xi_n * b.normal_speed).abs();
+                    let ut = (l.xi_t * b.tangential_speed).abs();
+                    let spring = l.kt * (h.abs() + (b.tangential_speed * l.dt).abs());
+                    let scale = l.kn * 0.5 * (s.di + s.dj) + un + ut + spring;
+                    assert!((a.force - b.force).length() < 1e-14 * scale, "{a:?} {b:?}");
+                    assert!((a.tangential - b.tangential).abs() < 1e-14 * scale);
+                    assert!((a.history - b.history).abs() * l.kt < 1e-14 * scale);
+                }
+                (None, None) => {}
+                (a, b) => panic!("contact test differs: {a:?} vs {b:?}"),
+            }
+        }
+        assert!(touching > 10_000, "{touching} touching cases");
     }
 }

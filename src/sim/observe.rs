@@ -4,7 +4,7 @@
 
 use glam::DVec2;
 
-use super::contact::{ContactForce, evaluate};
+use super::contact::{ContactForce, evaluate, separation_squared};
 use super::forces::pair_state;
 use super::walls::{BOTTOM, TOP};
 use super::world::World;
@@ -59,7 +59,7 @@ fn overlaps(world: &World) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
     world.neighbors.pairs.iter().filter_map(move |p| {
         let (i, j) = (p.i as usize, p.j as usize);
         let dij = 0.5 * (g.diameter[i] + g.diameter[j]);
-        let r2 = (g.pos[i] - g.pos[j] + p.image).length_squared();
+        let r2 = separation_squared(g.pos[i] - g.pos[j] + p.image);
         (r2 < dij * dij).then(|| (i, j, dij - r2.sqrt()))
     })
 }

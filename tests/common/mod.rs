@@ -56,13 +56,17 @@ pub fn periodic_world(
 }
 
 /// One prepared packing (N = 200, P̂ = 1e-3, μ = 1) shared by the tests of
-/// a binary.
+/// a binary. `GRANRHEO_TEST_SEED` prepares it from another seed (default 3),
+/// to check that a statistical test holds for other realizations too.
 pub fn small_packing() -> &'static Prepared {
     static CELL: OnceLock<Prepared> = OnceLock::new();
     CELL.get_or_init(|| {
         let prep = PrepareParams {
             grains: 200,
-            seed: 3,
+            seed: std::env::var("GRANRHEO_TEST_SEED")
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(3),
             pressure: 1e-3,
             ..PrepareParams::default()
         };
