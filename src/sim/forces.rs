@@ -135,6 +135,8 @@ pub struct Scratch {
     pub shadow_vel: Vec<DVec2>,
     /// Pre-step copy of the deferred disks' angular velocities.
     pub shadow_omega: Vec<f64>,
+    /// Pre-step copy of the deferred disks' angles.
+    pub shadow_angle: Vec<f64>,
     /// The current chunking.
     pub partition: Partition,
     /// Per chunk, Σ over recent steps of the time from the start of the pass
@@ -155,6 +157,7 @@ impl Clone for Scratch {
             shadow_pos: self.shadow_pos.clone(),
             shadow_vel: self.shadow_vel.clone(),
             shadow_omega: self.shadow_omega.clone(),
+            shadow_angle: self.shadow_angle.clone(),
             partition: self.partition.clone(),
             chunk_end_nanos: Vec::new(),
             steps_since_balance: 0,
@@ -548,14 +551,22 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         );
     }
 
-    // Every non-deferred grain of the chunk is complete now.
+    // Every non-deferred grain of the chunk is complete now. The deferred ones
+    // are advanced too, with their partial sums, so that the loop has no
+    // branch and vectorises; the serial pass redoes them from the pre-step
+    // copy, and only the others may flag a move here.
+    let len = pos.len();
+    let (vel, angle, omega) = (&mut vel[..len], &mut angle[..len], &mut omega[..len]);
+    let (force, torque) = (&force[..len], &torque[..len]);
+    let range = first..first + len;
+    let (inv_mass, inv_inertia) = (
+        &inp.inv_mass[range.clone()],
+        &inp.inv_inertia[range.clone()],
+    );
+    let (ref_pos, deferred) = (&inp.ref_pos[range.clone()], &deferred[range]);
     let mut moved = false;
-    for k in 0..pos.len() {
-        let g = first + k;
-        if deferred[g] {
-            continue;
-        }
-        moved |= advance_one::<FRICTION>(
+    for k in 0..len {
+        let m = advance_one::<FRICTION>(
             inp.dt,
             inp.half_skin2,
             &mut pos[k],
@@ -564,10 +575,11 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             &mut omega[k],
             force[k],
             torque[k],
-            inp.inv_mass[g],
-            inp.inv_inertia[g],
-            inp.ref_pos[g],
+            inv_mass[k],
+            inv_inertia[k],
+            ref_pos[k],
         );
+        moved |= m & !deferred[k];
     }
     StepFlags { moved, too_deep }
 }
@@ -636,6 +648,7 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     scratch.shadow_pos.resize(n, DVec2::ZERO);
     scratch.shadow_vel.resize(n, DVec2::ZERO);
     scratch.shadow_omega.resize(n, 0.0);
+    scratch.shadow_angle.resize(n, 0.0);
     // The pass sees deferred disks of other chunks (and the walls) only
     // through this pre-step copy.
     let deferred = scratch
@@ -647,6 +660,7 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         scratch.shadow_pos[k] = g.pos[k];
         scratch.shadow_vel[k] = g.vel[k];
         scratch.shadow_omega[k] = g.omega[k];
+        scratch.shadow_angle[k] = g.angle[k];
     }
 
     let mut flags = StepFlags::default();
@@ -700,6 +714,11 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         let (f, t) = gather_deferred::<FRICTION>(nl, scratch, k, g.diameter[k]);
         g.force[k] = f;
         g.torque[k] = t;
+        // Undo the pass's advance with the partial sums.
+        g.pos[k] = scratch.shadow_pos[k];
+        g.vel[k] = scratch.shadow_vel[k];
+        g.omega[k] = scratch.shadow_omega[k];
+        g.angle[k] = scratch.shadow_angle[k];
         flags.moved |= advance_one::<FRICTION>(
             dt,
             half_skin2,
