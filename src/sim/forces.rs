@@ -32,6 +32,7 @@ use glam::DVec2;
 use super::contact::{ContactLaw, PairState, evaluate};
 use super::grains::Grains;
 use super::neighbors::{NeighborList, Pair};
+use super::team::Team;
 
 /// What a deferred j needs of a pair's force.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -144,6 +145,8 @@ pub struct Scratch {
     pub chunk_end_nanos: Vec<AtomicU64>,
     /// Steps since the last rebalance.
     pub steps_since_balance: u32,
+    /// Helper threads for the chunks (made on first parallel use).
+    pub team: Option<Team>,
 }
 
 impl Clone for Scratch {
@@ -161,6 +164,7 @@ impl Clone for Scratch {
             partition: self.partition.clone(),
             chunk_end_nanos: Vec::new(),
             steps_since_balance: 0,
+            team: None,
         }
     }
 }
@@ -401,6 +405,57 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
     x | y
 }
 
+/// Most chunks run on a [`Team`] (beyond, or beyond the cores, rayon's join).
+const MAX_TEAM_CHUNKS: usize = 8;
+
+/// The machine's cores (asked once: the query reads files on Linux).
+fn cores() -> usize {
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// Runs the pass with chunk 0 on this thread and chunk c on helper c.
+fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
+    team: &Team,
+    inp: &PassInputs,
+    chunks: usize,
+    chunk: PassChunk,
+) -> StepFlags {
+    use std::sync::Mutex;
+    let pieces: [Mutex<Option<PassChunk>>; MAX_TEAM_CHUNKS] = Default::default();
+    let flags: [Mutex<StepFlags>; MAX_TEAM_CHUNKS] = Default::default();
+    let mut rest = chunk;
+    for (c, piece) in pieces.iter().enumerate().take(chunks).skip(1) {
+        let (a, b) = rest.split(inp.bounds[c], inp.pair_start);
+        *piece_of(&pieces[c - 1]) = Some(a);
+        rest = b;
+        if c + 1 == chunks {
+            *piece_of(piece) = Some(rest);
+            break;
+        }
+    }
+    team.run(&|c| {
+        if let Some(piece) = piece_of(&pieces[c]).take() {
+            let f = pass_one::<FRICTION, BUDGET>(inp, piece);
+            if let Some(t) = inp.chunk_end_nanos.get(c) {
+                t.fetch_add(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
+            }
+            *flags[c].lock().unwrap_or_else(|e| e.into_inner()) = f;
+        }
+    });
+    flags[..chunks]
+        .iter()
+        .map(|f| *f.lock().unwrap_or_else(|e| e.into_inner()))
+        .fold(StepFlags::default(), |a, b| a | b)
+}
+
+/// The lock of a piece (a poisoned lock still holds its piece).
+fn piece_of<'m, 'a>(
+    m: &'m std::sync::Mutex<Option<PassChunk<'a>>>,
+) -> std::sync::MutexGuard<'m, Option<PassChunk<'a>>> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// Books the i-side sums of chunk-local grain k: added to its force and
 /// torque when every contribution to k is known here, else kept for the
 /// deferred gather.
@@ -631,6 +686,13 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     } else if chunks > 1 && scratch.steps_since_balance >= BALANCE_INTERVAL {
         scratch.rebalance(nl, ng, n);
     }
+    if chunks > 1
+        && chunks <= MAX_TEAM_CHUNKS.min(cores())
+        && scratch.team.as_ref().map(Team::helpers) != Some(chunks - 1)
+    {
+        // Without threads to spare, the pass falls back on rayon's join.
+        scratch.team = Team::new(chunks - 1);
+    }
     if scratch.chunk_end_nanos.len() != chunks {
         scratch.chunk_end_nanos = (0..chunks).map(|_| AtomicU64::new(0)).collect();
         scratch.steps_since_balance = 0;
@@ -705,7 +767,12 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             pairs: &mut nl.pairs,
             out: &mut scratch.pair_force,
         };
-        flags = pass_chunks::<FRICTION, BUDGET>(&inp, 0, chunks, chunk);
+        flags = match &scratch.team {
+            Some(team) if team.helpers() + 1 == chunks => {
+                pass_on_team::<FRICTION, BUDGET>(team, &inp, chunks, chunk)
+            }
+            _ => pass_chunks::<FRICTION, BUDGET>(&inp, 0, chunks, chunk),
+        };
     }
 
     // Deferred grains, then the wall disks (moved by the walls, not here).

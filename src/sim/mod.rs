@@ -1,6 +1,6 @@
 //! The engine: a pure 2D discrete-element model of frictional disks between
 //! rough, pressure-controlled walls (spec: Units to Integrator). No files, no
-//! threads of its own (rayon inside `World::step` only), no UI.
+//! threads but the parallel pass's (`team`, or rayon), no UI.
 
 pub mod contact;
 pub mod error;
@@ -9,6 +9,7 @@ pub mod grains;
 pub mod neighbors;
 pub mod observe;
 pub mod params;
+pub mod team;
 pub mod walls;
 pub mod world;
 

@@ -1,0 +1,254 @@
+//! The threads of the parallel pass: the stepping thread and `C − 1` helper
+//! threads that wait for work by spinning, so that handing a chunk over costs
+//! well under a microsecond instead of a fork-join's wake-up.
+//!
+//! A step's pass is short (tens of µs); between two passes the helpers would
+//! go to sleep in a work-stealing pool, and waking a sleeping thread on a
+//! virtual machine takes 10–50 µs, which is where two threads lost most of
+//! their speed-up. Helpers here spin for a while after each job and only
+//! then park, so a run that steps continuously never sleeps, and an idle one
+//! costs no CPU.
+
+use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::{self, JoinHandle, Thread};
+use std::time::{Duration, Instant};
+
+/// How long an idle helper spins before it parks.
+const SPIN_BEFORE_PARK: Duration = Duration::from_micros(500);
+
+/// One job: called once with the helper's index (1..C).
+type Job<'a> = dyn Fn(usize) + Sync + 'a;
+
+/// The state the stepping thread shares with its helpers.
+struct Shared {
+    /// Bumped by the stepping thread to post a job.
+    epoch: AtomicU64,
+    /// Helpers done with the current job.
+    finished: AtomicUsize,
+    /// The current job: a pointer to a `&Job` on the stepping thread's stack,
+    /// valid until `finished` reaches the helper count.
+    job: AtomicPtr<()>,
+    /// A helper's job panicked.
+    panicked: AtomicBool,
+    /// Set to stop the helpers.
+    quit: AtomicBool,
+    /// Helpers that are (about to be) parked.
+    parked: AtomicUsize,
+}
+
+/// The helper threads of one world.
+pub struct Team {
+    shared: Arc<Shared>,
+    helpers: Vec<(JoinHandle<()>, Thread)>,
+    /// Serialises `run` (a world steps from one thread at a time anyway).
+    lock: Mutex<()>,
+}
+
+impl std::fmt::Debug for Team {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Team({} helpers)", self.helpers.len())
+    }
+}
+
+impl Team {
+    /// A team with `helpers` helper threads, or `None` when a thread cannot
+    /// be started (the caller then uses the work-stealing pool).
+    pub fn new(helpers: usize) -> Option<Self> {
+        let shared = Arc::new(Shared {
+            epoch: AtomicU64::new(0),
+            finished: AtomicUsize::new(0),
+            job: AtomicPtr::new(std::ptr::null_mut()),
+            panicked: AtomicBool::new(false),
+            quit: AtomicBool::new(false),
+            parked: AtomicUsize::new(0),
+        });
+        let mut team = Self {
+            shared,
+            helpers: Vec::with_capacity(helpers),
+            lock: Mutex::new(()),
+        };
+        for index in 1..=helpers {
+            let shared = team.shared.clone();
+            // No job is posted before the team exists.
+            let handle = thread::Builder::new()
+                .name(format!("granrheo-helper-{index}"))
+                .spawn(move || helper_loop(&shared, index, 0))
+                .ok()?;
+            let t = handle.thread().clone();
+            team.helpers.push((handle, t));
+        }
+        Some(team)
+    }
+
+    /// Helper threads.
+    pub fn helpers(&self) -> usize {
+        self.helpers.len()
+    }
+
+    /// Runs `job(0)` here and `job(h)` on helper h = 1..C, and returns when
+    /// all are done. A panic in a helper's part is re-raised here.
+    pub fn run(&self, job: &Job<'_>) {
+        let _serial = self.lock.lock().unwrap_or_else(|e| e.into_inner());
+        let shared = &*self.shared;
+        let job_ref: &Job<'_> = job;
+        shared.finished.store(0, Ordering::Relaxed);
+        shared
+            .job
+            .store(&job_ref as *const &Job<'_> as *mut (), Ordering::Relaxed);
+        shared.epoch.fetch_add(1, Ordering::SeqCst);
+        if shared.parked.load(Ordering::SeqCst) > 0 {
+            for (_, t) in &self.helpers {
+                t.unpark();
+            }
+        }
+        // Whatever happens to our own part, `job` must outlive the helpers'
+        // use of it: wait for them before leaving, even when unwinding.
+        struct WaitForHelpers<'a>(&'a Shared, usize);
+        impl Drop for WaitForHelpers<'_> {
+            fn drop(&mut self) {
+                let mut wait = Backoff::new();
+                while self.0.finished.load(Ordering::Acquire) < self.1 {
+                    // Never parks: the helpers are working.
+                    wait.snooze();
+                }
+            }
+        }
+        let wait = WaitForHelpers(shared, self.helpers.len());
+        job(0);
+        drop(wait);
+        if shared.panicked.swap(false, Ordering::Relaxed) {
+            panic!("a helper thread of the parallel pass panicked");
+        }
+    }
+}
+
+impl Drop for Team {
+    fn drop(&mut self) {
+        self.shared.quit.store(true, Ordering::SeqCst);
+        self.shared.epoch.fetch_add(1, Ordering::SeqCst);
+        for (handle, t) in self.helpers.drain(..) {
+            t.unpark();
+            let _ = handle.join();
+        }
+    }
+}
+
+/// Waiting: a few µs of pure spinning, then spinning that yields the core
+/// to any other runnable thread (so that more busy threads than cores, as
+/// when several worlds step at once, share the cores instead of fighting
+/// for them), and after [`SPIN_BEFORE_PARK`] the advice to park.
+struct Backoff {
+    since: Instant,
+    rounds: u32,
+}
+
+impl Backoff {
+    fn new() -> Self {
+        Self {
+            since: Instant::now(),
+            rounds: 0,
+        }
+    }
+
+    /// Waits a little; true once it is time to park.
+    fn snooze(&mut self) -> bool {
+        self.rounds = self.rounds.saturating_add(1);
+        if self.rounds < 2000 {
+            std::hint::spin_loop();
+            false
+        } else {
+            thread::yield_now();
+            self.since.elapsed() > SPIN_BEFORE_PARK
+        }
+    }
+}
+
+/// A helper: runs part `index` of every job posted after epoch `seen`.
+fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
+    loop {
+        // Spin, then park, until the epoch moves.
+        let mut wait = Backoff::new();
+        let epoch = loop {
+            let e = shared.epoch.load(Ordering::Acquire);
+            if e != seen {
+                break e;
+            }
+            if wait.snooze() {
+                shared.parked.fetch_add(1, Ordering::SeqCst);
+                // Re-check after announcing: the poster bumps the epoch and
+                // then reads `parked`, so one of us sees the other.
+                if shared.epoch.load(Ordering::SeqCst) == seen {
+                    thread::park();
+                }
+                shared.parked.fetch_sub(1, Ordering::SeqCst);
+                wait = Backoff::new();
+            }
+        };
+        seen = epoch;
+        if shared.quit.load(Ordering::SeqCst) {
+            return;
+        }
+        let ptr = shared.job.load(Ordering::Acquire) as *const &Job<'static>;
+        // SAFETY: `Team::run` stored a pointer to a `&Job` that lives on its
+        // stack, then bumped the epoch (release; we read it with acquire), and
+        // does not return, even when unwinding, before `finished` counts
+        // every helper; so the reference and what it borrows are alive for
+        // the whole call below. The 'static is never relied on beyond it.
+        #[allow(unsafe_code)]
+        let job: &Job<'static> = unsafe { *ptr };
+        let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(index))).is_ok();
+        if !ok {
+            shared.panicked.store(true, Ordering::Relaxed);
+        }
+        shared.finished.fetch_add(1, Ordering::Release);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_part_runs_once_per_job_and_sees_the_callers_data() {
+        let team = Team::new(3).expect("threads");
+        for round in 0..2000u64 {
+            let hits: Vec<AtomicU64> = (0..4).map(|_| AtomicU64::new(0)).collect();
+            team.run(&|k| {
+                hits[k].fetch_add(round + 1, Ordering::Relaxed);
+            });
+            for h in &hits {
+                assert_eq!(h.load(Ordering::Relaxed), round + 1);
+            }
+        }
+    }
+
+    #[test]
+    fn parked_helpers_wake_for_the_next_job() {
+        let team = Team::new(1).expect("threads");
+        let n = AtomicU64::new(0);
+        team.run(&|_| {
+            n.fetch_add(1, Ordering::Relaxed);
+        });
+        thread::sleep(SPIN_BEFORE_PARK * 4);
+        team.run(&|_| {
+            n.fetch_add(1, Ordering::Relaxed);
+        });
+        assert_eq!(n.load(Ordering::Relaxed), 4);
+    }
+
+    #[test]
+    fn a_helper_panic_reaches_the_caller() {
+        let team = Team::new(1).expect("threads");
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            team.run(&|k| assert!(k == 0, "helper part fails"));
+        }));
+        assert!(r.is_err());
+        // And the team still works.
+        let n = AtomicU64::new(0);
+        team.run(&|_| {
+            n.fetch_add(1, Ordering::Relaxed);
+        });
+        assert_eq!(n.load(Ordering::Relaxed), 2);
+    }
+}
