@@ -111,7 +111,10 @@ fn fabric_distributions_are_normalised() {
 
 #[test]
 fn small_amplitudes_are_linear_elastic() {
-    // P̂ = 1e-3; γ0/P̂ = 0.05 and 0.1.
+    // P̂ = 1e-3; γ0/P̂ = 0.05 and 0.1. How far the linear regime reaches is
+    // a property of the packing at N = 200: this one is linear to 3 %; of
+    // the packings from seeds 1–16, 14 are, and two soften already (G′ −11 %
+    // and −14 % from γ0 = 5e-5 to 1e-4, `GRANRHEO_TEST_SEED=2` and 7).
     let a = run(5e-5, 1e-3, 0.05, 1, 2);
     let b = run(1e-4, 1e-3, 0.05, 1, 2);
     let (ga, sa) = a.stat(|c| c.moduli.storage);

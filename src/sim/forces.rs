@@ -9,15 +9,22 @@
 //! grain k is *deferred* when some pair (i, k) has i in another chunk; wall
 //! disks always are.
 //!
-//! - Pass (one parallel task per chunk): the chunk walks its pairs once.
-//!   i's share is summed in registers over its run of pairs; j's share is
-//!   scattered straight into j, or stored per pair when j is deferred. The
-//!   non-deferred grains of the chunk are then complete, and the same task
-//!   integrates them. Grains of other chunks are only ever seen when
-//!   deferred, and are read from a copy taken before the pass, so no task
-//!   reads what another writes.
+//! - Pass (one parallel task per chunk, on the stepping thread and the
+//!   helpers of a [`Team`]; rayon's join beyond the cores): the chunk walks
+//!   its pairs once. i's share is summed in registers over its run of pairs;
+//!   j's share is scattered straight into j, or stored per pair when j is
+//!   deferred. The non-deferred grains of the chunk are then complete, and
+//!   the same task integrates every grain of the chunk without a branch (the
+//!   deferred ones with partial sums, to be redone). Grains of other chunks
+//!   are only ever seen when deferred, and are read from a copy taken before
+//!   the pass, so no task reads what another writes.
 //! - Deferred grains (serial, few): the j-side sum from the stored pair forces
-//!   in pair order plus the i-side sum, then integration; wall disks last.
+//!   in pair order plus the i-side sum, then integration from the pre-step
+//!   copy; wall disks last.
+//!
+//! The per-pair reads of the pass skip the bounds checks: every index is a
+//! pair end or a chunk offset that `Partition::build` checks once per
+//! rebuild (this and `team` are the engine's only `unsafe`).
 //!
 //! The sums and their order do not depend on C, so neither do the bits; with
 //! C = 1 only the wall disks are deferred and no thread is involved.
