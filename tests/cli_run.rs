@@ -296,3 +296,39 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
         "and the same CSV, to the last digit"
     );
 }
+
+#[test]
+fn bench_throughput_times_two_thread_counts_on_one_world() {
+    let dir = tempfile::tempdir().unwrap();
+    let packing = dir.path().join("p.ckpt");
+    let out = granrheo()
+        .args(["bench", "throughput", "--grains", "200", "--steps", "400"])
+        .args(["--blocks", "2", "--threads", "1", "--compare-threads", "2"])
+        .arg("--packing")
+        .arg(&packing)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["threads"], 1);
+    assert_eq!(j["compare_threads"], 2);
+    assert_eq!(j["timed_blocks"], 2);
+    for key in ["ns_per_grain_step", "compare_ns_per_grain_step", "speedup_median"] {
+        let v = j[key].as_f64().unwrap_or(f64::NAN);
+        assert!(v.is_finite() && v > 0.0, "{key} = {v}");
+    }
+    let range = j["speedup_range"].as_array().unwrap();
+    assert!(range[0].as_f64() <= j["speedup_median"].as_f64());
+    assert!(j["speedup_median"].as_f64() <= range[1].as_f64());
+
+    let refused = granrheo()
+        .args(["bench", "throughput", "--grains", "200", "--steps", "10"])
+        .args(["--compare-threads", "5000"])
+        .arg("--packing")
+        .arg(&packing)
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("threads") && err.lines().count() == 1, "{err}");
+}

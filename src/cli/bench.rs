@@ -148,6 +148,11 @@ pub struct ThroughputArgs {
     /// Drive frequency f = Ω/2π.
     #[arg(long, allow_hyphen_values = true, default_value_t = 1e-4)]
     pub frequency: f64,
+    /// Also time this many threads, alternating blocks with `--threads` on
+    /// the same world, and report the speed-up block pair by block pair
+    /// (robust against the machine's drift, which separate runs are not).
+    #[arg(long)]
+    pub compare_threads: Option<usize>,
 }
 
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
@@ -202,32 +207,56 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         world.rebuild_neighbors()?;
     }
     start_shear(&mut world, a.amplitude, a.frequency)?;
-    let threads = if a.threads == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        a.threads
+    let resolve = |t: usize| {
+        if t == 0 {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            t
+        }
     };
+    let threads = resolve(a.threads);
+    let compare = a.compare_threads.map(resolve);
     // The machine's speed drifts (frequency, neighbours): time several
     // blocks and report the median block, plus the fastest.
     let blocks = a.blocks.max(1);
     let per_block = (a.steps / blocks).max(1);
-    let (mut secs, z, rebuilds) =
-        super::with_threads(threads, || -> anyhow::Result<(Vec<f64>, f64, u64)> {
-            world.run(1000)?;
-            let z = observe::mean_coordination(&world);
-            let r0 = world.neighbors.rebuilds;
-            let mut secs = Vec::with_capacity(blocks as usize);
-            for _ in 0..blocks {
-                let t0 = Instant::now();
-                world.run(per_block)?;
-                secs.push(t0.elapsed().as_secs_f64());
-            }
-            Ok((secs, z, world.neighbors.rebuilds - r0))
-        })??;
-    secs.sort_by(f64::total_cmp);
-    let median = secs[secs.len() / 2];
+    let pool = |t: usize| {
+        anyhow::ensure!(
+            t <= 1024,
+            "invalid --threads: must be in [0, 1024] (got {t})"
+        );
+        Ok(rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .thread_name(|k| format!("granrheo-worker-{k}"))
+            .build()?)
+    };
+    let main_pool = pool(threads)?;
+    let compare_pool = compare.map(pool).transpose()?;
+    main_pool.install(|| world.run(1000))?;
+    let z = observe::mean_coordination(&world);
+    let r0 = world.neighbors.rebuilds;
+    let (mut secs, mut compare_secs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..blocks {
+        let t0 = Instant::now();
+        main_pool.install(|| world.run(per_block))?;
+        let main = t0.elapsed().as_secs_f64();
+        secs.push(main);
+        if let Some(p) = &compare_pool {
+            let t0 = Instant::now();
+            p.install(|| world.run(per_block))?;
+            let other = t0.elapsed().as_secs_f64();
+            compare_secs.push(other);
+            ratios.push(main / other);
+        }
+    }
+    let rebuilds = world.neighbors.rebuilds - r0;
+    let median_of = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let median = median_of(&mut secs);
     let grain_steps = a.grains as f64 * per_block as f64;
-    let out = serde_json::json!({
+    let mut out = serde_json::json!({
         "grains": a.grains,
         "steps": per_block * blocks,
         "threads": threads,
@@ -240,6 +269,15 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         "neighbor_rebuilds": rebuilds,
         "timed_blocks": blocks,
     });
+    if let Some(t) = compare {
+        let m = median_of(&mut compare_secs);
+        out["compare_threads"] = t.into();
+        out["compare_ns_per_grain_step"] = (m * 1e9 / grain_steps).into();
+        out["compare_ns_per_grain_step_best"] = (compare_secs[0] * 1e9 / grain_steps).into();
+        // Time with `threads` over time with `compare_threads`, per block pair.
+        out["speedup_median"] = median_of(&mut ratios).into();
+        out["speedup_range"] = serde_json::json!([ratios[0], ratios[ratios.len() - 1]]);
+    }
     println!("{out}");
     Ok(())
 }

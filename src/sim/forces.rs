@@ -59,6 +59,13 @@ pub struct Partition {
     pub deferred: Vec<bool>,
     /// The deferred grains (walls excluded), ascending.
     pub deferred_grains: Vec<u32>,
+    /// Wall disks whose pairs all lie in one chunk (or that have none),
+    /// grouped by chunk: that chunk sums their forces inside its task.
+    pub homed_walls: Vec<u32>,
+    /// Chunk c's are `homed_walls[homed_bounds[c]..homed_bounds[c + 1]]`.
+    pub homed_bounds: Vec<usize>,
+    /// The wall disks summed after the pass (pairs in several chunks).
+    pub shared_walls: Vec<u32>,
     /// (rebuild count, chunks) this partition was made for.
     pub key: (u64, usize),
     /// Share of the pairs each chunk gets (sums to 1); tuned from measured
@@ -71,7 +78,9 @@ impl Partition {
     /// Splits the grains into `chunks` runs of about equal pair counts.
     pub fn build(&mut self, nl: &NeighborList, n_grains: usize, n: usize, chunks: usize) {
         let np = nl.pairs.len();
-        if self.weights.len() != chunks {
+        // One chunk needs no shares; keeping those of the last parallel
+        // chunking spares re-tuning them when the thread count comes back.
+        if chunks > 1 && self.weights.len() != chunks {
             self.weights.clear();
             self.weights.resize(chunks, 1.0 / chunks as f64);
         }
@@ -91,6 +100,7 @@ impl Partition {
         self.deferred.clear();
         self.deferred.resize(n, false);
         self.deferred[n_grains..].fill(true);
+        // 1 + the chunk of grain k (bounds[0] = 0 ≤ k).
         let chunk_of = |k: usize, bounds: &[usize]| bounds.partition_point(|&b| b <= k);
         for p in &nl.pairs {
             let (i, j) = (p.i as usize, p.j as usize);
@@ -119,6 +129,32 @@ impl Partition {
                 .filter(|&k| self.deferred[k])
                 .map(|k| k as u32),
         );
+        // A wall disk owns no pairs (i < j, walls last): its sum is the
+        // j side only, and a chunk holding all of it can form it in its task.
+        let home = |k: usize| {
+            let mut chunks = nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize]
+                .iter()
+                .map(|&e| chunk_of(nl.pairs[e as usize].i as usize, &self.bounds) - 1);
+            let first = chunks.next().unwrap_or(0);
+            chunks.all(|c| c == first).then_some(first)
+        };
+        self.homed_walls.clear();
+        self.homed_bounds.clear();
+        self.shared_walls.clear();
+        for c in 0..chunks {
+            self.homed_bounds.push(self.homed_walls.len());
+            self.homed_walls.extend(
+                (n_grains..n)
+                    .filter(|&k| home(k) == Some(c))
+                    .map(|k| k as u32),
+            );
+        }
+        self.homed_bounds.push(self.homed_walls.len());
+        self.shared_walls.extend(
+            (n_grains..n)
+                .filter(|&k| home(k).is_none())
+                .map(|k| k as u32),
+        );
         self.key = (nl.rebuilds, chunks);
     }
 }
@@ -137,6 +173,9 @@ pub struct Scratch {
     /// [normal dashpot, tangential (sticking), Coulomb sliding, spring
     /// energy forgotten when a contact opens] (budget runs only).
     pub dissipation: Vec<[f64; 4]>,
+    /// Per homed wall disk (see `Partition::homed_walls`): its force and
+    /// torque, formed by its chunk.
+    pub homed_force: Vec<(DVec2, f64)>,
     /// Pre-step copy of the deferred disks' positions (other entries unused).
     pub shadow_pos: Vec<DVec2>,
     /// Pre-step copy of the deferred disks' velocities.
@@ -164,6 +203,7 @@ impl Clone for Scratch {
             i_force: self.i_force.clone(),
             i_torque: self.i_torque.clone(),
             dissipation: self.dissipation.clone(),
+            homed_force: self.homed_force.clone(),
             shadow_pos: self.shadow_pos.clone(),
             shadow_vel: self.shadow_vel.clone(),
             shadow_omega: self.shadow_omega.clone(),
@@ -290,8 +330,16 @@ struct PassInputs<'a> {
     shadow_pos: &'a [DVec2],
     shadow_vel: &'a [DVec2],
     shadow_omega: &'a [f64],
+    /// Grains (the wall disks follow).
+    n_grains: usize,
+    wall_pos: &'a [DVec2],
+    wall_vel: &'a [DVec2],
+    wall_omega: &'a [f64],
     pair_start: &'a [u32],
+    j_start: &'a [u32],
+    j_pairs: &'a [u32],
     bounds: &'a [usize],
+    homed_bounds: &'a [usize],
     dt: f64,
     half_skin2: f64,
     /// Overlaps beyond this fraction of d_ij flag a blow-up.
@@ -303,6 +351,8 @@ struct PassInputs<'a> {
 
 /// The per-chunk mutable slices of the pass.
 struct PassChunk<'a> {
+    /// First chunk index.
+    chunk: usize,
     first: usize,
     pos: &'a mut [DVec2],
     vel: &'a mut [DVec2],
@@ -315,13 +365,19 @@ struct PassChunk<'a> {
     dissipation: &'a mut [[f64; 4]],
     pairs: &'a mut [Pair],
     out: &'a mut [PairForce],
+    homed: &'a [u32],
+    homed_out: &'a mut [(DVec2, f64)],
 }
 
 impl PassChunk<'_> {
     /// Splits off the grains from `at` (absolute index) and their pairs.
-    fn split(self, at: usize, pair_start: &[u32]) -> (Self, Self) {
+    fn split(self, at_chunk: usize, inp: &PassInputs) -> (Self, Self) {
+        let at = inp.bounds[at_chunk];
         let g = at - self.first;
-        let p = (pair_start[at] - pair_start[self.first]) as usize;
+        let p = (inp.pair_start[at] - inp.pair_start[self.first]) as usize;
+        let h = inp.homed_bounds[at_chunk] - inp.homed_bounds[self.chunk];
+        let (ha, hb) = self.homed.split_at(h);
+        let (hoa, hob) = self.homed_out.split_at_mut(h);
         let (pa, pb) = self.pos.split_at_mut(g);
         let (va, vb) = self.vel.split_at_mut(g);
         let (aa, ab) = self.angle.split_at_mut(g);
@@ -339,6 +395,9 @@ impl PassChunk<'_> {
         let (qa, qb) = self.pairs.split_at_mut(p);
         let (oa, ob) = self.out.split_at_mut(p);
         let a = Self {
+            chunk: self.chunk,
+            homed: ha,
+            homed_out: hoa,
             first: self.first,
             pos: pa,
             vel: va,
@@ -353,6 +412,9 @@ impl PassChunk<'_> {
             out: oa,
         };
         let b = Self {
+            chunk: at_chunk,
+            homed: hb,
+            homed_out: hob,
             first: at,
             pos: pb,
             vel: vb,
@@ -404,7 +466,7 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
         return flags;
     }
     let cm = (c0 + c1) / 2;
-    let (a, b) = chunk.split(inp.bounds[cm], inp.pair_start);
+    let (a, b) = chunk.split(cm, inp);
     let (x, y) = rayon::join(
         || pass_chunks::<FRICTION, BUDGET>(inp, c0, cm, a),
         || pass_chunks::<FRICTION, BUDGET>(inp, cm, c1, b),
@@ -433,7 +495,7 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
     let flags: [Mutex<StepFlags>; MAX_TEAM_CHUNKS] = Default::default();
     let mut rest = chunk;
     for (c, piece) in pieces.iter().enumerate().take(chunks).skip(1) {
-        let (a, b) = rest.split(inp.bounds[c], inp.pair_start);
+        let (a, b) = rest.split(c, inp);
         *piece_of(&pieces[c - 1]) = Some(a);
         rest = b;
         if c + 1 == chunks {
@@ -491,6 +553,7 @@ fn flush<const BUDGET: bool>(
 #[inline(never)]
 fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
     let PassChunk {
+        chunk: _,
         first,
         pos,
         vel,
@@ -503,6 +566,8 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         dissipation,
         pairs,
         out,
+        homed,
+        homed_out,
     } = c;
     let end = first + pos.len();
     force.fill(DVec2::ZERO);
@@ -538,6 +603,14 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         let (pj, vj, wj) = if j < end {
             let lj = j - first;
             (at(pos, lj), at(vel, lj), at(omega, lj))
+        } else if j >= inp.n_grains {
+            // Wall disks do not move in the pass: read in place.
+            let w = j - inp.n_grains;
+            (
+                at(inp.wall_pos, w),
+                at(inp.wall_vel, w),
+                at(inp.wall_omega, w),
+            )
         } else {
             (
                 at(inp.shadow_pos, j),
@@ -643,6 +716,13 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         );
         moved |= m & !deferred[k];
     }
+    // The wall disks whose pairs are all here.
+    let pair0 = inp.pair_start[first] as usize;
+    for (&k, sum) in homed.iter().zip(homed_out.iter_mut()) {
+        let k = k as usize;
+        let run = &inp.j_pairs[inp.j_start[k] as usize..inp.j_start[k + 1] as usize];
+        *sum = j_side_sum::<FRICTION>(run, |e| out[e - pair0], inp.diameter[k]);
+    }
     StepFlags { moved, too_deep }
 }
 
@@ -655,18 +735,31 @@ fn gather_deferred<const FRICTION: bool>(
     k: usize,
     diameter: f64,
 ) -> (DVec2, f64) {
+    let run = &nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize];
+    let (mut f, mut t) = j_side_sum::<FRICTION>(run, |e| s.pair_force[e], diameter);
+    if nl.pair_start[k + 1] > nl.pair_start[k] {
+        f += s.i_force[k];
+        t += s.i_torque[k];
+    }
+    (f, t)
+}
+
+/// Σ over the pairs (·, k) listed in `run`, in pair order from zero, of what
+/// j = k receives: the opposite force, and the torque of the tangential force.
+#[inline(always)]
+fn j_side_sum<const FRICTION: bool>(
+    run: &[u32],
+    pair_force: impl Fn(usize) -> PairForce,
+    diameter: f64,
+) -> (DVec2, f64) {
     let mut f = DVec2::ZERO;
     let mut t = 0.0;
-    for &e in &nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize] {
-        let pf = &s.pair_force[e as usize];
+    for &e in run {
+        let pf = pair_force(e as usize);
         f -= pf.force;
         if FRICTION {
             t -= 0.5 * diameter * pf.tangential;
         }
-    }
-    if nl.pair_start[k + 1] > nl.pair_start[k] {
-        f += s.i_force[k];
-        t += s.i_torque[k];
     }
     (f, t)
 }
@@ -714,18 +807,16 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         scratch.dissipation.clear();
         scratch.dissipation.resize(n, [0.0; 4]);
     }
+    let homed = scratch.partition.homed_walls.len();
+    scratch.homed_force.resize(homed, (DVec2::ZERO, 0.0));
     scratch.shadow_pos.resize(n, DVec2::ZERO);
     scratch.shadow_vel.resize(n, DVec2::ZERO);
     scratch.shadow_omega.resize(n, 0.0);
     scratch.shadow_angle.resize(n, 0.0);
-    // The pass sees deferred disks of other chunks (and the walls) only
-    // through this pre-step copy.
-    let deferred = scratch
-        .partition
-        .deferred_grains
-        .iter()
-        .map(|&k| k as usize);
-    for k in deferred.chain(ng..n) {
+    // The pass sees deferred grains of other chunks only through this
+    // pre-step copy.
+    for &k in &scratch.partition.deferred_grains {
+        let k = k as usize;
         scratch.shadow_pos[k] = g.pos[k];
         scratch.shadow_vel[k] = g.vel[k];
         scratch.shadow_omega[k] = g.omega[k];
@@ -734,6 +825,9 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
 
     let mut flags = StepFlags::default();
     if ng > 0 {
+        let (pos, wall_pos) = g.pos.split_at_mut(ng);
+        let (vel, wall_vel) = g.vel.split_at_mut(ng);
+        let (omega, wall_omega) = g.omega.split_at_mut(ng);
         let inp = PassInputs {
             law,
             diameter: &g.diameter,
@@ -744,8 +838,15 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             shadow_pos: &scratch.shadow_pos,
             shadow_vel: &scratch.shadow_vel,
             shadow_omega: &scratch.shadow_omega,
+            n_grains: ng,
+            wall_pos,
+            wall_vel,
+            wall_omega,
             pair_start: &nl.pair_start,
+            j_start: &nl.j_start,
+            j_pairs: &nl.j_pairs,
             bounds: &scratch.partition.bounds,
+            homed_bounds: &scratch.partition.homed_bounds,
             started: Instant::now(),
             chunk_end_nanos: if chunks > 1 {
                 &scratch.chunk_end_nanos
@@ -757,11 +858,12 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             max_overlap_fraction,
         };
         let chunk = PassChunk {
+            chunk: 0,
             first: 0,
-            pos: &mut g.pos[..ng],
-            vel: &mut g.vel[..ng],
+            pos,
+            vel,
             angle: &mut g.angle[..ng],
-            omega: &mut g.omega[..ng],
+            omega,
             force: &mut g.force[..ng],
             torque: &mut g.torque[..ng],
             i_force: &mut scratch.i_force[..ng],
@@ -773,6 +875,8 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             },
             pairs: &mut nl.pairs,
             out: &mut scratch.pair_force,
+            homed: &scratch.partition.homed_walls,
+            homed_out: &mut scratch.homed_force,
         };
         flags = match &scratch.team {
             Some(team) if team.helpers() + 1 == chunks => {
@@ -807,7 +911,13 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             nl.ref_pos[k],
         );
     }
-    for k in ng..n {
+    let homed = scratch.partition.homed_walls.iter();
+    for (&k, &(f, t)) in homed.zip(&scratch.homed_force) {
+        g.force[k as usize] = f;
+        g.torque[k as usize] = t;
+    }
+    for idx in 0..scratch.partition.shared_walls.len() {
+        let k = scratch.partition.shared_walls[idx] as usize;
         let (f, t) = gather_deferred::<FRICTION>(nl, scratch, k, g.diameter[k]);
         g.force[k] = f;
         g.torque[k] = t;
