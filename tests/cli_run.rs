@@ -308,12 +308,20 @@ fn bench_throughput_times_two_thread_counts_on_one_world() {
         .arg(&packing)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(j["threads"], 1);
     assert_eq!(j["compare_threads"], 2);
     assert_eq!(j["timed_blocks"], 2);
-    for key in ["ns_per_grain_step", "compare_ns_per_grain_step", "speedup_median"] {
+    for key in [
+        "ns_per_grain_step",
+        "compare_ns_per_grain_step",
+        "speedup_median",
+    ] {
         let v = j[key].as_f64().unwrap_or(f64::NAN);
         assert!(v.is_finite() && v > 0.0, "{key} = {v}");
     }
@@ -330,5 +338,8 @@ fn bench_throughput_times_two_thread_counts_on_one_world() {
         .unwrap();
     assert!(!refused.status.success());
     let err = String::from_utf8_lossy(&refused.stderr);
-    assert!(err.contains("threads") && err.lines().count() == 1, "{err}");
+    assert!(
+        err.contains("--compare-threads") && err.lines().count() == 1,
+        "{err}"
+    );
 }

@@ -220,18 +220,18 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
     // blocks and report the median block, plus the fastest.
     let blocks = a.blocks.max(1);
     let per_block = (a.steps / blocks).max(1);
-    let pool = |t: usize| {
+    let pool = |flag: &str, t: usize| {
         anyhow::ensure!(
             t <= 1024,
-            "invalid --threads: must be in [0, 1024] (got {t})"
+            "invalid --{flag}: must be in [0, 1024] (got {t})"
         );
         Ok(rayon::ThreadPoolBuilder::new()
             .num_threads(t)
             .thread_name(|k| format!("granrheo-worker-{k}"))
             .build()?)
     };
-    let main_pool = pool(threads)?;
-    let compare_pool = compare.map(pool).transpose()?;
+    let main_pool = pool("threads", threads)?;
+    let compare_pool = compare.map(|t| pool("compare-threads", t)).transpose()?;
     main_pool.install(|| world.run(1000))?;
     let z = observe::mean_coordination(&world);
     let r0 = world.neighbors.rebuilds;
