@@ -41,7 +41,9 @@ struct Shared {
 pub struct Team {
     shared: Arc<Shared>,
     helpers: Vec<(JoinHandle<()>, Thread)>,
-    /// Serialises `run` (a world steps from one thread at a time anyway).
+    /// Serialises `run`: two jobs posted at once would share the one job
+    /// slot. A world steps from one thread at a time, so this is never
+    /// contended; it keeps `run` sound for any caller.
     lock: Mutex<()>,
 }
 
