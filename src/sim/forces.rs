@@ -39,7 +39,7 @@ use glam::DVec2;
 use super::contact::{ContactLaw, PairState, evaluate};
 use super::grains::Grains;
 use super::neighbors::{NeighborList, Pair};
-use super::team::Team;
+use super::team::{Team, cores};
 
 /// What a deferred j needs of a pair's force.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -477,12 +477,6 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
 /// Most chunks run on a [`Team`] (beyond, or beyond the cores, rayon's join).
 const MAX_TEAM_CHUNKS: usize = 8;
 
-/// The machine's cores (asked once: the query reads files on Linux).
-fn cores() -> usize {
-    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
-    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-}
-
 /// Runs the pass with chunk 0 on this thread and chunk c on helper c.
 fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
     team: &Team,
@@ -790,7 +784,9 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         && chunks <= MAX_TEAM_CHUNKS.min(cores())
         && scratch.team.as_ref().map(Team::helpers) != Some(chunks - 1)
     {
-        // Without threads to spare, the pass falls back on rayon's join.
+        // Without cores to spare (other worlds hold them), the pass falls
+        // back on rayon's join; asking again costs one atomic operation.
+        scratch.team = None;
         scratch.team = Team::new(chunks - 1);
     }
     if scratch.chunk_end_nanos.len() != chunks {

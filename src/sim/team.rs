@@ -37,9 +37,32 @@ struct Shared {
     parked: AtomicUsize,
 }
 
+/// Helper threads alive in the process: at most one per spare core, so that
+/// several worlds stepping at once (a sweep preparing its packings in
+/// parallel) never have more spinning threads than cores; the others use
+/// rayon's join, which shares the pool's threads cooperatively.
+static HELPERS_ALIVE: AtomicUsize = AtomicUsize::new(0);
+
+/// The machine's cores (asked once: the query reads files on Linux).
+pub fn cores() -> usize {
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *CORES.get_or_init(|| thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// Takes `want` of the `limit` slots counted by `alive`, all or none.
+fn reserve(alive: &AtomicUsize, want: usize, limit: usize) -> bool {
+    alive
+        .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+            (n + want <= limit).then_some(n + want)
+        })
+        .is_ok()
+}
+
 /// The helper threads of one world.
 pub struct Team {
     shared: Arc<Shared>,
+    /// Slots of `HELPERS_ALIVE` this team holds.
+    reserved: usize,
     helpers: Vec<(JoinHandle<()>, Thread)>,
     /// Serialises `run`: two jobs posted at once would share the one job
     /// slot. A world steps from one thread at a time, so this is never
@@ -54,9 +77,19 @@ impl std::fmt::Debug for Team {
 }
 
 impl Team {
-    /// A team with `helpers` helper threads, or `None` when a thread cannot
-    /// be started (the caller then uses the work-stealing pool).
+    /// A team with `helpers` helper threads, or `None` when the process has
+    /// no spare cores left for them or a thread cannot be started (the
+    /// caller then uses the work-stealing pool). Allocates nothing when it
+    /// returns `None` for want of cores, so it may be asked every step.
     pub fn new(helpers: usize) -> Option<Self> {
+        Self::within(helpers, cores().saturating_sub(1))
+    }
+
+    /// As [`Team::new`], with at most `limit` helpers alive in the process.
+    fn within(helpers: usize, limit: usize) -> Option<Self> {
+        if !reserve(&HELPERS_ALIVE, helpers, limit) {
+            return None;
+        }
         let shared = Arc::new(Shared {
             epoch: AtomicU64::new(0),
             finished: AtomicUsize::new(0),
@@ -67,6 +100,7 @@ impl Team {
         });
         let mut team = Self {
             shared,
+            reserved: helpers,
             helpers: Vec::with_capacity(helpers),
             lock: Mutex::new(()),
         };
@@ -133,6 +167,7 @@ impl Drop for Team {
             t.unpark();
             let _ = handle.join();
         }
+        HELPERS_ALIVE.fetch_sub(self.reserved, Ordering::AcqRel);
     }
 }
 
@@ -212,8 +247,20 @@ mod tests {
     use super::*;
 
     #[test]
+    fn helpers_are_reserved_all_or_none_up_to_the_limit() {
+        let alive = AtomicUsize::new(0);
+        assert!(reserve(&alive, 1, 3));
+        assert!(reserve(&alive, 2, 3));
+        assert!(!reserve(&alive, 1, 3));
+        alive.fetch_sub(2, Ordering::AcqRel);
+        assert!(!reserve(&alive, 3, 3));
+        assert!(reserve(&alive, 2, 3));
+        assert_eq!(alive.load(Ordering::Relaxed), 3);
+    }
+
+    #[test]
     fn every_part_runs_once_per_job_and_sees_the_callers_data() {
-        let team = Team::new(3).expect("threads");
+        let team = Team::within(3, usize::MAX).expect("threads");
         for round in 0..2000u64 {
             let hits: Vec<AtomicU64> = (0..4).map(|_| AtomicU64::new(0)).collect();
             team.run(&|k| {
@@ -227,7 +274,7 @@ mod tests {
 
     #[test]
     fn parked_helpers_wake_for_the_next_job() {
-        let team = Team::new(1).expect("threads");
+        let team = Team::within(1, usize::MAX).expect("threads");
         let n = AtomicU64::new(0);
         team.run(&|_| {
             n.fetch_add(1, Ordering::Relaxed);
@@ -241,7 +288,7 @@ mod tests {
 
     #[test]
     fn a_helper_panic_reaches_the_caller() {
-        let team = Team::new(1).expect("threads");
+        let team = Team::within(1, usize::MAX).expect("threads");
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             team.run(&|k| assert!(k == 0, "helper part fails"));
         }));

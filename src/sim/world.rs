@@ -500,6 +500,13 @@ impl World {
         }
     }
 
+    /// Lets go of the parallel pass's helper threads (they come back at the
+    /// next parallel step): the process keeps one helper per spare core, so a
+    /// world that is done stepping should not hold them from the next.
+    pub fn release_threads(&mut self) {
+        self.scratch.team = None;
+    }
+
     /// Rebuilds the Verlet list now.
     pub fn rebuild_neighbors(&mut self) -> Result<(), SimError> {
         let geo = self.geometry();
