@@ -166,7 +166,7 @@ fn the_frictionless_kernel_leaves_rotation_and_history_alone() {
     let omega0 = w.grains.omega.clone();
     w.run(2000).unwrap();
     assert_eq!(w.grains.omega, omega0);
-    assert!(w.neighbors.pairs.iter().all(|p| p.history == 0.0));
+    assert!(w.neighbors().pairs.iter().all(|p| p.history == 0.0));
     assert!(w.grains.torque.iter().all(|&t| t == 0.0));
 }
 

@@ -30,7 +30,7 @@ fn sheared_frictional_packing_is_bitwise_identical_for_1_2_3_and_16_threads() {
     let sixteen = run_on(16, base.clone(), 3000);
     assert_eq!(one.state_hash(), sixteen.state_hash());
     assert!(
-        one.neighbors.rebuilds > base.neighbors.rebuilds,
+        one.neighbors().rebuilds > base.neighbors().rebuilds,
         "the run should cross neighbour rebuilds"
     );
     assert_eq!(one.state_hash(), two.state_hash());

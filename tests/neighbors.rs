@@ -33,7 +33,7 @@ fn touching_brute_force(w: &World) -> BTreeSet<(usize, usize)> {
 
 fn listed_within(w: &World, reach: f64) -> BTreeSet<(usize, usize)> {
     let g = &w.grains;
-    w.neighbors
+    w.neighbors()
         .pairs
         .iter()
         .filter(|p| {
@@ -49,7 +49,7 @@ fn check(w: &World) -> Result<(), TestCaseError> {
     let listed = listed_within(w, 0.0);
     prop_assert_eq!(&brute, &listed, "touching pairs differ from brute force");
     // The list is sorted, unique, i < j.
-    for win in w.neighbors.pairs.windows(2) {
+    for win in w.neighbors().pairs.windows(2) {
         prop_assert!((win[0].i, win[0].j) < (win[1].i, win[1].j));
     }
     Ok(())

@@ -39,12 +39,12 @@ fn stepping_a_sheared_packing_does_not_allocate() {
         w.parallel_min_pairs = 0;
         let (allocs, rebuilds) = common::on_threads(threads, || {
             w.run(5000).unwrap();
-            let r0 = w.neighbors.rebuilds;
+            let r0 = w.neighbors().rebuilds;
             let a0 = ALLOCATIONS.load(Ordering::Relaxed);
             w.run(5000).unwrap();
             (
                 ALLOCATIONS.load(Ordering::Relaxed) - a0,
-                w.neighbors.rebuilds - r0,
+                w.neighbors().rebuilds - r0,
             )
         });
         assert!(

@@ -207,31 +207,16 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         world.rebuild_neighbors()?;
     }
     start_shear(&mut world, a.amplitude, a.frequency)?;
-    let resolve = |t: usize| {
-        if t == 0 {
-            std::thread::available_parallelism().map_or(1, |n| n.get())
-        } else {
-            t
-        }
-    };
-    let threads = resolve(a.threads);
-    let compare = a.compare_threads.map(resolve);
+    let threads = super::resolve_threads(a.threads);
+    let compare = a.compare_threads.map(super::resolve_threads);
     // The machine's speed drifts (frequency, neighbours): time several
     // blocks and report the median block, plus the fastest.
     let blocks = a.blocks.max(1);
     let per_block = (a.steps / blocks).max(1);
-    let pool = |flag: &str, t: usize| {
-        anyhow::ensure!(
-            t <= 1024,
-            "invalid --{flag}: must be in [0, 1024] (got {t})"
-        );
-        Ok(rayon::ThreadPoolBuilder::new()
-            .num_threads(t)
-            .thread_name(|k| format!("granrheo-worker-{k}"))
-            .build()?)
-    };
-    let main_pool = pool("threads", threads)?;
-    let compare_pool = compare.map(|t| pool("compare-threads", t)).transpose()?;
+    let main_pool = super::thread_pool("threads", threads)?;
+    let compare_pool = compare
+        .map(|t| super::thread_pool("compare-threads", t))
+        .transpose()?;
     main_pool.install(|| world.run(1000))?;
     let z = observe::mean_coordination(&world);
     let r0 = world.neighbors.rebuilds;

@@ -74,14 +74,28 @@ pub(crate) fn with_threads<T: Send>(
     threads: usize,
     f: impl FnOnce() -> T + Send,
 ) -> anyhow::Result<T> {
+    Ok(thread_pool("threads", threads)?.install(f))
+}
+
+/// A rayon pool of `threads` workers (0 = all cores); `flag` names the
+/// command-line flag in the refusal of a count out of range.
+pub(crate) fn thread_pool(flag: &str, threads: usize) -> anyhow::Result<rayon::ThreadPool> {
     if threads > 1024 {
-        anyhow::bail!("invalid --threads: must be in [0, 1024] (got {threads})");
+        anyhow::bail!("invalid --{flag}: must be in [0, 1024] (got {threads})");
     }
-    let pool = rayon::ThreadPoolBuilder::new()
+    Ok(rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|k| format!("granrheo-worker-{k}"))
-        .build()?;
-    Ok(pool.install(f))
+        .build()?)
+}
+
+/// A thread-count flag's value: 0 means all cores.
+pub(crate) fn resolve_threads(threads: usize) -> usize {
+    if threads == 0 {
+        crate::sim::team::cores()
+    } else {
+        threads
+    }
 }
 
 /// A flag that Ctrl-C sets (the handler only sets it, so the work polls it

@@ -130,11 +130,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         .into_iter()
         .filter(|&k| !is_finished(&out, &points[k]))
         .collect();
-    let threads = if a.threads == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        a.threads
-    };
+    let threads = super::resolve_threads(a.threads);
     let stop = super::stop_on_ctrl_c();
     let bar = if a.quiet {
         ProgressBar::hidden()

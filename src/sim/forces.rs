@@ -20,11 +20,12 @@
 //!   the pass, so no task reads what another writes.
 //! - Deferred grains (serial, few): the j-side sum from the stored pair forces
 //!   in pair order plus the i-side sum, then integration from the pre-step
-//!   copy; wall disks last.
+//!   copy. A wall disk's sum (j side only) is formed by the chunk holding all
+//!   its pairs, inside that chunk's task; here only when they span chunks.
 //!
 //! The per-pair reads of the pass skip the bounds checks: every index is a
-//! pair end or a chunk offset that `Partition::build` checks once per
-//! rebuild (this and `team` are the engine's only `unsafe`).
+//! pair end that `check_pair_tables` checks whenever the list changes, or an
+//! offset into a chunk (this and `team` are the engine's only `unsafe`).
 //!
 //! The sums and their order do not depend on C, so neither do the bits; with
 //! C = 1 only the wall disks are deferred and no thread is involved.
@@ -66,8 +67,8 @@ pub struct Partition {
     pub homed_bounds: Vec<usize>,
     /// The wall disks summed after the pass (pairs in several chunks).
     pub shared_walls: Vec<u32>,
-    /// (rebuild count, chunks) this partition was made for.
-    pub key: (u64, usize),
+    /// (rebuild count, chunks, grains, disks) this partition was made for.
+    pub key: (u64, usize, usize, usize),
     /// Share of the pairs each chunk gets (sums to 1); tuned from measured
     /// chunk times so that the chunks finish together. Only the speed
     /// depends on it: the results are the same bits for any partition.
@@ -108,21 +109,6 @@ impl Partition {
                 self.deferred[j] = true;
             }
         }
-        // The pass reads its per-pair indices unchecked; this is what makes
-        // that sound (a violation is a bug in the list, not bad input).
-        assert!(
-            nl.pair_start.len() > n_grains
-                && nl.pair_start[n_grains] as usize == np
-                && (0..n_grains).all(|k| {
-                    let run = nl.pair_start[k] as usize..nl.pair_start[k + 1] as usize;
-                    run.start <= run.end
-                        && run.end <= np
-                        && nl.pairs[run]
-                            .iter()
-                            .all(|p| p.i as usize == k && p.i < p.j && (p.j as usize) < n)
-                }),
-            "pair list inconsistent with pair_start"
-        );
         self.deferred_grains.clear();
         self.deferred_grains.extend(
             (0..n_grains)
@@ -155,8 +141,31 @@ impl Partition {
                 .filter(|&k| home(k).is_none())
                 .map(|k| k as u32),
         );
-        self.key = (nl.rebuilds, chunks);
+        self.key = (nl.rebuilds, chunks, n_grains, n);
     }
+}
+
+/// What makes the pass's unchecked per-pair reads sound: the pairs of grain
+/// k are `pairs[pair_start[k]..pair_start[k + 1]]`, each (k, j) with
+/// k < j < n, and the wall disks (from `n_grains`) own none. Checked whenever
+/// the list, the chunk count or the disk counts change (the partition's key);
+/// the list can only change inside the crate, by a rebuild or a new world. A
+/// violation is a bug in the list, not bad input.
+fn check_pair_tables(nl: &NeighborList, n_grains: usize, n: usize) {
+    let np = nl.pairs.len();
+    assert!(
+        nl.pair_start.len() > n_grains
+            && nl.pair_start[n_grains] as usize == np
+            && (0..n_grains).all(|k| {
+                let run = nl.pair_start[k] as usize..nl.pair_start[k + 1] as usize;
+                run.start <= run.end
+                    && run.end <= np
+                    && nl.pairs[run]
+                        .iter()
+                        .all(|p| p.i as usize == k && p.i < p.j && (p.j as usize) < n)
+            }),
+        "pair list inconsistent with pair_start"
+    );
 }
 
 /// Buffers of the kernels, kept between steps so that the step loop does not
@@ -176,13 +185,14 @@ pub struct Scratch {
     /// Per homed wall disk (see `Partition::homed_walls`): its force and
     /// torque, formed by its chunk.
     pub homed_force: Vec<(DVec2, f64)>,
-    /// Pre-step copy of the deferred disks' positions (other entries unused).
+    /// Pre-step copy of the deferred grains' positions (other entries unused;
+    /// wall disks are read in place).
     pub shadow_pos: Vec<DVec2>,
-    /// Pre-step copy of the deferred disks' velocities.
+    /// Pre-step copy of the deferred grains' velocities.
     pub shadow_vel: Vec<DVec2>,
-    /// Pre-step copy of the deferred disks' angular velocities.
+    /// Pre-step copy of the deferred grains' angular velocities.
     pub shadow_omega: Vec<f64>,
-    /// Pre-step copy of the deferred disks' angles.
+    /// Pre-step copy of the deferred grains' angles.
     pub shadow_angle: Vec<f64>,
     /// The current chunking.
     pub partition: Partition,
@@ -252,8 +262,8 @@ impl Scratch {
 }
 
 /// `s[k]` without the bounds check, for the pass's per-pair reads: every
-/// index the pass uses is a pair end or chunk offset that
-/// [`Partition::build`] has checked against the array lengths.
+/// index the pass uses is a pair end (checked by [`check_pair_tables`]) or
+/// an offset into a chunk, read from arrays sliced to the disk count.
 #[allow(unsafe_code)]
 #[inline(always)]
 fn at<T: Copy>(s: &[T], k: usize) -> T {
@@ -459,11 +469,7 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
     chunk: PassChunk,
 ) -> StepFlags {
     if c1 - c0 == 1 {
-        let flags = pass_one::<FRICTION, BUDGET>(inp, chunk);
-        if let Some(t) = inp.chunk_end_nanos.get(c0) {
-            t.fetch_add(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
-        }
-        return flags;
+        return run_chunk::<FRICTION, BUDGET>(inp, c0, chunk);
     }
     let cm = (c0 + c1) / 2;
     let (a, b) = chunk.split(cm, inp);
@@ -472,6 +478,19 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
         || pass_chunks::<FRICTION, BUDGET>(inp, cm, c1, b),
     );
     x | y
+}
+
+/// Chunk c's pass, with its finishing time booked for the load balance.
+fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
+    inp: &PassInputs,
+    c: usize,
+    chunk: PassChunk,
+) -> StepFlags {
+    let flags = pass_one::<FRICTION, BUDGET>(inp, chunk);
+    if let Some(t) = inp.chunk_end_nanos.get(c) {
+        t.fetch_add(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
+    }
+    flags
 }
 
 /// Most chunks run on a [`Team`] (beyond, or beyond the cores, rayon's join).
@@ -488,21 +507,15 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
     let pieces: [Mutex<Option<PassChunk>>; MAX_TEAM_CHUNKS] = Default::default();
     let flags: [Mutex<StepFlags>; MAX_TEAM_CHUNKS] = Default::default();
     let mut rest = chunk;
-    for (c, piece) in pieces.iter().enumerate().take(chunks).skip(1) {
+    for c in 1..chunks {
         let (a, b) = rest.split(c, inp);
         *piece_of(&pieces[c - 1]) = Some(a);
         rest = b;
-        if c + 1 == chunks {
-            *piece_of(piece) = Some(rest);
-            break;
-        }
     }
+    *piece_of(&pieces[chunks - 1]) = Some(rest);
     team.run(&|c| {
         if let Some(piece) = piece_of(&pieces[c]).take() {
-            let f = pass_one::<FRICTION, BUDGET>(inp, piece);
-            if let Some(t) = inp.chunk_end_nanos.get(c) {
-                t.fetch_add(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
-            }
+            let f = run_chunk::<FRICTION, BUDGET>(inp, c, piece);
             *flags[c].lock().unwrap_or_else(|e| e.into_inner()) = f;
         }
     });
@@ -592,7 +605,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             acc_e = [0.0; 4];
         }
         // Indices: first <= i < end (the chunk's pairs), i < j < n, and a j
-        // that is not deferred lies in the chunk (checked by `Partition::build`).
+        // that is not deferred lies in the chunk (`check_pair_tables`).
         let li = i - first;
         let (pj, vj, wj) = if j < end {
             let lj = j - first;
@@ -775,7 +788,8 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     let ng = g.n_grains;
     let n = g.len();
     let chunks = chunks.clamp(1, ng.max(1));
-    if scratch.partition.key != (nl.rebuilds, chunks) || scratch.partition.deferred.len() != n {
+    if scratch.partition.key != (nl.rebuilds, chunks, ng, n) {
+        check_pair_tables(nl, ng, n);
         scratch.partition.build(nl, ng, n, chunks);
     } else if chunks > 1 && scratch.steps_since_balance >= BALANCE_INTERVAL {
         scratch.rebalance(nl, ng, n);
@@ -821,12 +835,14 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
 
     let mut flags = StepFlags::default();
     if ng > 0 {
-        let (pos, wall_pos) = g.pos.split_at_mut(ng);
-        let (vel, wall_vel) = g.vel.split_at_mut(ng);
-        let (omega, wall_omega) = g.omega.split_at_mut(ng);
+        // Every per-disk array is sliced to n, so that the unchecked reads
+        // of disk indices < n stay inside them.
+        let (pos, wall_pos) = g.pos[..n].split_at_mut(ng);
+        let (vel, wall_vel) = g.vel[..n].split_at_mut(ng);
+        let (omega, wall_omega) = g.omega[..n].split_at_mut(ng);
         let inp = PassInputs {
             law,
-            diameter: &g.diameter,
+            diameter: &g.diameter[..n],
             inv_mass: &g.inv_mass,
             inv_inertia: &g.inv_inertia,
             ref_pos: &nl.ref_pos,

@@ -82,8 +82,10 @@ pub struct World {
     pub ly_period: Option<f64>,
     /// The walls, if the box has them.
     pub walls: Option<Walls>,
-    /// Verlet list with the contact histories.
-    pub neighbors: NeighborList,
+    /// Verlet list with the contact histories. Read it with
+    /// [`World::neighbors`]: only the crate changes it (rebuilds, checkpoint
+    /// loading), since the step's kernels rely on its tables.
+    pub(crate) neighbors: NeighborList,
     /// Steps taken since the world was made.
     pub step: u64,
     /// Pair-list length from which the step runs in parallel chunks (a speed
@@ -498,6 +500,11 @@ impl World {
             w.drive_to(w.drive.phase_at(self.step, dt));
             w.write_disks(&mut self.grains.pos[ng..], &mut self.grains.vel[ng..]);
         }
+    }
+
+    /// The Verlet list with the contact histories.
+    pub fn neighbors(&self) -> &NeighborList {
+        &self.neighbors
     }
 
     /// Lets go of the parallel pass's helper threads (they come back at the

@@ -475,12 +475,7 @@ pub fn run(a: AccuracyArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let jobs = if a.jobs == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        a.jobs
-    }
-    .min(todo.len().max(1));
+    let jobs = super::resolve_threads(a.jobs).min(todo.len().max(1));
     let bar = if a.quiet {
         ProgressBar::hidden()
     } else {
