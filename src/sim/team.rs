@@ -20,15 +20,27 @@ const SPIN_BEFORE_PARK: Duration = Duration::from_micros(500);
 /// One job: called once with the helper's index (1..C).
 type Job<'a> = dyn Fn(usize) + Sync + 'a;
 
-/// The state the stepping thread shares with its helpers.
-struct Shared {
+/// A value alone on its cache lines (two, as the adjacent-line prefetcher
+/// pairs them), so that spinning on one does not slow writes to another.
+#[repr(align(128))]
+struct Line<T>(T);
+
+/// What the stepping thread writes to post a job, read by the spinning
+/// helpers: one line, so that posting moves one line between the cores.
+struct Post {
     /// Bumped by the stepping thread to post a job.
     epoch: AtomicU64,
-    /// Helpers done with the current job.
-    finished: AtomicUsize,
     /// The current job: a pointer to a `&Job` on the stepping thread's stack,
-    /// valid until `finished` reaches the helper count.
+    /// valid until `finished` counts every helper for this epoch.
     job: AtomicPtr<()>,
+}
+
+/// The state the stepping thread shares with its helpers.
+struct Shared {
+    post: Line<Post>,
+    /// Parts finished by the helpers since the team started (each adds one
+    /// per job, so job e is done at e · helpers and nothing is reset).
+    finished: Line<AtomicU64>,
     /// A helper's job panicked.
     panicked: AtomicBool,
     /// Set to stop the helpers.
@@ -86,14 +98,16 @@ impl Team {
     }
 
     /// As [`Team::new`], with at most `limit` helpers alive in the process.
-    fn within(helpers: usize, limit: usize) -> Option<Self> {
+    pub(crate) fn within(helpers: usize, limit: usize) -> Option<Self> {
         if !reserve(&HELPERS_ALIVE, helpers, limit) {
             return None;
         }
         let shared = Arc::new(Shared {
-            epoch: AtomicU64::new(0),
-            finished: AtomicUsize::new(0),
-            job: AtomicPtr::new(std::ptr::null_mut()),
+            post: Line(Post {
+                epoch: AtomicU64::new(0),
+                job: AtomicPtr::new(std::ptr::null_mut()),
+            }),
+            finished: Line(AtomicU64::new(0)),
             panicked: AtomicBool::new(false),
             quit: AtomicBool::new(false),
             parked: AtomicUsize::new(0),
@@ -128,11 +142,10 @@ impl Team {
         let _serial = self.lock.lock().unwrap_or_else(|e| e.into_inner());
         let shared = &*self.shared;
         let job_ref: &Job<'_> = job;
-        shared.finished.store(0, Ordering::Relaxed);
-        shared
-            .job
+        let post = &shared.post.0;
+        post.job
             .store(&job_ref as *const &Job<'_> as *mut (), Ordering::Relaxed);
-        shared.epoch.fetch_add(1, Ordering::SeqCst);
+        let epoch = post.epoch.fetch_add(1, Ordering::SeqCst) + 1;
         if shared.parked.load(Ordering::SeqCst) > 0 {
             for (_, t) in &self.helpers {
                 t.unpark();
@@ -140,17 +153,17 @@ impl Team {
         }
         // Whatever happens to our own part, `job` must outlive the helpers'
         // use of it: wait for them before leaving, even when unwinding.
-        struct WaitForHelpers<'a>(&'a Shared, usize);
+        struct WaitForHelpers<'a>(&'a Shared, u64);
         impl Drop for WaitForHelpers<'_> {
             fn drop(&mut self) {
                 let mut wait = Backoff::new();
-                while self.0.finished.load(Ordering::Acquire) < self.1 {
+                while self.0.finished.0.load(Ordering::Acquire) < self.1 {
                     // Never parks: the helpers are working.
                     wait.snooze();
                 }
             }
         }
-        let wait = WaitForHelpers(shared, self.helpers.len());
+        let wait = WaitForHelpers(shared, epoch * self.helpers.len() as u64);
         job(0);
         drop(wait);
         if shared.panicked.swap(false, Ordering::Relaxed) {
@@ -162,7 +175,7 @@ impl Team {
 impl Drop for Team {
     fn drop(&mut self) {
         self.shared.quit.store(true, Ordering::SeqCst);
-        self.shared.epoch.fetch_add(1, Ordering::SeqCst);
+        self.shared.post.0.epoch.fetch_add(1, Ordering::SeqCst);
         for (handle, t) in self.helpers.drain(..) {
             t.unpark();
             let _ = handle.join();
@@ -176,14 +189,15 @@ impl Drop for Team {
 /// when several worlds step at once, share the cores instead of fighting
 /// for them), and after [`SPIN_BEFORE_PARK`] the advice to park.
 struct Backoff {
-    since: Instant,
+    /// When the yielding began (the clock is read only once spinning is over).
+    since: Option<Instant>,
     rounds: u32,
 }
 
 impl Backoff {
     fn new() -> Self {
         Self {
-            since: Instant::now(),
+            since: None,
             rounds: 0,
         }
     }
@@ -196,7 +210,7 @@ impl Backoff {
             false
         } else {
             thread::yield_now();
-            self.since.elapsed() > SPIN_BEFORE_PARK
+            self.since.get_or_insert_with(Instant::now).elapsed() > SPIN_BEFORE_PARK
         }
     }
 }
@@ -207,7 +221,7 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
         // Spin, then park, until the epoch moves.
         let mut wait = Backoff::new();
         let epoch = loop {
-            let e = shared.epoch.load(Ordering::Acquire);
+            let e = shared.post.0.epoch.load(Ordering::Acquire);
             if e != seen {
                 break e;
             }
@@ -215,7 +229,7 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
                 shared.parked.fetch_add(1, Ordering::SeqCst);
                 // Re-check after announcing: the poster bumps the epoch and
                 // then reads `parked`, so one of us sees the other.
-                if shared.epoch.load(Ordering::SeqCst) == seen {
+                if shared.post.0.epoch.load(Ordering::SeqCst) == seen {
                     thread::park();
                 }
                 shared.parked.fetch_sub(1, Ordering::SeqCst);
@@ -226,7 +240,7 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
         if shared.quit.load(Ordering::SeqCst) {
             return;
         }
-        let ptr = shared.job.load(Ordering::Acquire) as *const &Job<'static>;
+        let ptr = shared.post.0.job.load(Ordering::Acquire) as *const &Job<'static>;
         // SAFETY: `Team::run` stored a pointer to a `&Job` that lives on its
         // stack, then bumped the epoch (release; we read it with acquire), and
         // does not return, even when unwinding, before `finished` counts
@@ -238,7 +252,7 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
         if !ok {
             shared.panicked.store(true, Ordering::Relaxed);
         }
-        shared.finished.fetch_add(1, Ordering::Release);
+        shared.finished.0.fetch_add(1, Ordering::Release);
     }
 }
 
