@@ -321,10 +321,14 @@ fn bench_throughput_times_two_thread_counts_on_one_world() {
         "ns_per_grain_step",
         "compare_ns_per_grain_step",
         "speedup_median",
+        "speedup_best",
     ] {
         let v = j[key].as_f64().unwrap_or(f64::NAN);
         assert!(v.is_finite() && v > 0.0, "{key} = {v}");
     }
+    let f = |key: &str| j[key].as_f64().unwrap();
+    let best = f("ns_per_grain_step_best") / f("compare_ns_per_grain_step_best");
+    assert!((f("speedup_best") - best).abs() <= 1e-12 * best);
     let range = j["speedup_range"].as_array().unwrap();
     assert!(range[0].as_f64() <= j["speedup_median"].as_f64());
     assert!(j["speedup_median"].as_f64() <= range[1].as_f64());

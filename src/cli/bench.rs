@@ -262,6 +262,9 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         // Time with `threads` over time with `compare_threads`, per block pair.
         out["speedup_median"] = median_of(&mut ratios).into();
         out["speedup_range"] = serde_json::json!([ratios[0], ratios[ratios.len() - 1]]);
+        // The fastest block of each: the speed-up the host's noise leaves
+        // alone most (episodes of contention slow whole blocks).
+        out["speedup_best"] = (secs[0] / compare_secs[0]).into();
     }
     println!("{out}");
     Ok(())

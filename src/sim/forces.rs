@@ -6,29 +6,35 @@
 //! sum formed in pair order starting from zero, the second added only if k
 //! owns pairs. The grains are split into C contiguous chunks (C = threads);
 //! pairs are sorted by i, so a chunk owns one contiguous run of pairs. A
-//! grain k is *deferred* when some pair (i, k) has i in another chunk; wall
-//! disks always are.
+//! *cross pair* (i, k) has i and k in different chunks (i's chunk is the
+//! earlier one); wall disks own no pairs and belong to no chunk.
 //!
+//! - Before the pass (serial, about 1 µs at N = 4000 on two chunks): the
+//!   pre-step state of both ends of the cross pairs is copied: the k ends
+//!   (the *halo* grains) for i's chunk, the i ends and the pairs' histories
+//!   for k's chunk.
 //! - Pass (one parallel task per chunk, on the stepping thread and the
-//!   helpers of a [`Team`]; rayon's join beyond the cores): the chunk walks
-//!   its pairs once. i's share is summed in registers over its run of pairs;
-//!   j's share is scattered straight into j, or stored per pair when j is
-//!   deferred. The non-deferred grains of the chunk are then complete, and
-//!   the same task integrates every grain of the chunk without a branch (the
-//!   deferred ones with partial sums, to be redone). Grains of other chunks
-//!   are only ever seen when deferred, and are read from a copy taken before
-//!   the pass, so no task reads what another writes.
-//! - Deferred grains (serial, few): the j-side sum from the stored pair forces
-//!   in pair order plus the i-side sum, then integration from the pre-step
-//!   copy. A wall disk's sum (j side only) is formed by the chunk holding all
-//!   its pairs, inside that chunk's task; here only when they span chunks.
+//!   helpers of a [`Team`]; rayon's join beyond the cores): the chunk first
+//!   evaluates the cross pairs into its grains from the copies (their
+//!   j-side terms come first in pair order), then walks its own pairs once:
+//!   i's share summed in registers over its run of pairs, j's share
+//!   scattered straight into j when j is in the chunk, stored per pair when j
+//!   is a wall disk, and left to j's chunk otherwise. Every grain of the
+//!   chunk is then complete and the same task integrates them. A cross pair
+//!   is evaluated twice, from the same inputs to the same bits; only i's
+//!   chunk keeps its new history. No task reads what another writes, and no
+//!   grain waits for a serial phase after the pass (which on two cores cost
+//!   more in cache lines fetched from the other core than in arithmetic).
+//! - A wall disk's sum (j side only) is formed by the chunk holding all its
+//!   pairs, inside that chunk's task; after the pass only when they span
+//!   chunks.
 //!
 //! The per-pair reads of the pass skip the bounds checks: every index is a
 //! pair end that `check_pair_tables` checks whenever the list changes, or an
 //! offset into a chunk (this and `team` are the engine's only `unsafe`).
 //!
 //! The sums and their order do not depend on C, so neither do the bits; with
-//! C = 1 only the wall disks are deferred and no thread is involved.
+//! C = 1 there are no cross pairs and no thread is involved.
 //! Everything is monomorphised on `FRICTION`, so μ = 0 runs carry no history,
 //! tangential force or torque code at all.
 
@@ -42,7 +48,7 @@ use super::grains::Grains;
 use super::neighbors::{NeighborList, Pair};
 use super::team::{Team, cores};
 
-/// What a deferred j needs of a pair's force.
+/// What a wall disk j needs of a pair's force.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PairForce {
     /// Force on i (j receives the opposite).
@@ -56,10 +62,19 @@ pub struct PairForce {
 pub struct Partition {
     /// Chunk c holds grains `bounds[c]..bounds[c + 1]`.
     pub bounds: Vec<usize>,
-    /// Per disk: its j-side sum is formed after the pass.
-    pub deferred: Vec<bool>,
-    /// The deferred grains (walls excluded), ascending.
-    pub deferred_grains: Vec<u32>,
+    /// The grains k of the cross pairs (i, k) (i in an earlier chunk),
+    /// ascending: i's chunk reads them from their pre-step copy.
+    pub halo_grains: Vec<u32>,
+    /// The cross pairs, by k ascending and, for each k, in pair order (the
+    /// order of its j-side sum).
+    pub cross_pairs: Vec<u32>,
+    /// Chunk c's are `cross_pairs[cross_bounds[c]..cross_bounds[c + 1]]`
+    /// (those whose k it holds).
+    pub cross_bounds: Vec<usize>,
+    /// The grains i of the cross pairs, ascending, each once.
+    pub cross_ends: Vec<u32>,
+    /// Per cross pair, the index of its i in `cross_ends`.
+    pub cross_end_of: Vec<u32>,
     /// Wall disks whose pairs all lie in one chunk (or that have none),
     /// grouped by chunk: that chunk sums their forces inside its task.
     pub homed_walls: Vec<u32>,
@@ -98,23 +113,39 @@ impl Partition {
             self.bounds.push(b);
         }
         self.bounds.push(n_grains);
-        self.deferred.clear();
-        self.deferred.resize(n, false);
-        self.deferred[n_grains..].fill(true);
         // 1 + the chunk of grain k (bounds[0] = 0 ≤ k).
         let chunk_of = |k: usize, bounds: &[usize]| bounds.partition_point(|&b| b <= k);
-        for p in &nl.pairs {
-            let (i, j) = (p.i as usize, p.j as usize);
-            if j < n_grains && chunk_of(i, &self.bounds) != chunk_of(j, &self.bounds) {
-                self.deferred[j] = true;
+        self.halo_grains.clear();
+        self.cross_pairs.clear();
+        self.cross_bounds.clear();
+        self.cross_bounds.push(0);
+        for c in 0..chunks {
+            for k in self.bounds[c]..self.bounds[c + 1] {
+                let before = self.cross_pairs.len();
+                let run = &nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize];
+                // In pair order, so the earlier chunks' pairs come first.
+                self.cross_pairs.extend(
+                    run.iter()
+                        .copied()
+                        .take_while(|&e| (nl.pairs[e as usize].i as usize) < self.bounds[c]),
+                );
+                if self.cross_pairs.len() > before {
+                    self.halo_grains.push(k as u32);
+                }
             }
+            self.cross_bounds.push(self.cross_pairs.len());
         }
-        self.deferred_grains.clear();
-        self.deferred_grains.extend(
-            (0..n_grains)
-                .filter(|&k| self.deferred[k])
-                .map(|k| k as u32),
-        );
+        self.cross_ends.clear();
+        self.cross_ends
+            .extend(self.cross_pairs.iter().map(|&e| nl.pairs[e as usize].i));
+        self.cross_ends.sort_unstable();
+        self.cross_ends.dedup();
+        self.cross_end_of.clear();
+        let ends = &self.cross_ends;
+        self.cross_end_of.extend(self.cross_pairs.iter().map(|&e| {
+            ends.binary_search(&nl.pairs[e as usize].i)
+                .expect("every cross pair's i is listed") as u32
+        }));
         // A wall disk owns no pairs (i < j, walls last): its sum is the
         // j side only, and a chunk holding all of it can form it in its task.
         let home = |k: usize| {
@@ -145,6 +176,35 @@ impl Partition {
     }
 }
 
+/// A cross pair as its k end's chunk evaluates it: what it needs of the
+/// pair, copied before the pass (i's chunk updates the history during it).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CrossPair {
+    /// The end in this chunk.
+    pub k: u32,
+    /// Its i end's index in `Partition::cross_ends` (and `Scratch::cross_end_state`).
+    pub end: u32,
+    /// Periodic image shift of the pair.
+    pub image: DVec2,
+    /// The pair's tangential spring before the step.
+    pub history: f64,
+}
+
+/// The pre-step state of a cross pair's i end, copied before the pass
+/// (once per grain, however many cross pairs it has: the copy crosses to
+/// another core, and its cache lines are most of its cost).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EndState {
+    /// Position.
+    pub pos: DVec2,
+    /// Velocity.
+    pub vel: DVec2,
+    /// Angular velocity.
+    pub omega: f64,
+    /// Diameter.
+    pub diameter: f64,
+}
+
 /// What makes the pass's unchecked per-pair reads sound: the pairs of grain
 /// k are `pairs[pair_start[k]..pair_start[k + 1]]`, each (k, j) with
 /// k < j < n, and the wall disks (from `n_grains`) own none. Checked whenever
@@ -172,12 +232,12 @@ fn check_pair_tables(nl: &NeighborList, n_grains: usize, n: usize) {
 /// allocate.
 #[derive(Debug, Default)]
 pub struct Scratch {
-    /// Per pair whose j is deferred.
+    /// Per pair whose j is a wall disk (other entries unused).
     pub pair_force: Vec<PairForce>,
-    /// Per grain, the force sum over its pairs (k, ·), for deferred grains.
-    pub i_force: Vec<DVec2>,
-    /// Per grain, the torque sum over its pairs (k, ·), for deferred grains.
-    pub i_torque: Vec<f64>,
+    /// The cross pairs of the partition, as their k ends' chunks read them.
+    pub cross: Vec<CrossPair>,
+    /// The pre-step state of the grains of `Partition::cross_ends`.
+    pub cross_end_state: Vec<EndState>,
     /// Per grain, the energy its pairs (k, ·) dissipated this step:
     /// [normal dashpot, tangential (sticking), Coulomb sliding, spring
     /// energy forgotten when a contact opens] (budget runs only).
@@ -185,15 +245,13 @@ pub struct Scratch {
     /// Per homed wall disk (see `Partition::homed_walls`): its force and
     /// torque, formed by its chunk.
     pub homed_force: Vec<(DVec2, f64)>,
-    /// Pre-step copy of the deferred grains' positions (other entries unused;
+    /// Pre-step copy of the halo grains' positions (other entries unused;
     /// wall disks are read in place).
     pub shadow_pos: Vec<DVec2>,
-    /// Pre-step copy of the deferred grains' velocities.
+    /// Pre-step copy of the halo grains' velocities.
     pub shadow_vel: Vec<DVec2>,
-    /// Pre-step copy of the deferred grains' angular velocities.
+    /// Pre-step copy of the halo grains' angular velocities.
     pub shadow_omega: Vec<f64>,
-    /// Pre-step copy of the deferred grains' angles.
-    pub shadow_angle: Vec<f64>,
     /// The current chunking.
     pub partition: Partition,
     /// Per chunk, Σ over recent steps of the time from the start of the pass
@@ -210,14 +268,13 @@ impl Clone for Scratch {
     fn clone(&self) -> Self {
         Self {
             pair_force: self.pair_force.clone(),
-            i_force: self.i_force.clone(),
-            i_torque: self.i_torque.clone(),
+            cross: self.cross.clone(),
+            cross_end_state: self.cross_end_state.clone(),
             dissipation: self.dissipation.clone(),
             homed_force: self.homed_force.clone(),
             shadow_pos: self.shadow_pos.clone(),
             shadow_vel: self.shadow_vel.clone(),
             shadow_omega: self.shadow_omega.clone(),
-            shadow_angle: self.shadow_angle.clone(),
             partition: self.partition.clone(),
             chunk_end_nanos: Vec::new(),
             steps_since_balance: 0,
@@ -336,7 +393,6 @@ struct PassInputs<'a> {
     inv_mass: &'a [f64],
     inv_inertia: &'a [f64],
     ref_pos: &'a [DVec2],
-    deferred: &'a [bool],
     shadow_pos: &'a [DVec2],
     shadow_vel: &'a [DVec2],
     shadow_omega: &'a [f64],
@@ -350,6 +406,9 @@ struct PassInputs<'a> {
     j_pairs: &'a [u32],
     bounds: &'a [usize],
     homed_bounds: &'a [usize],
+    cross: &'a [CrossPair],
+    cross_end_state: &'a [EndState],
+    cross_bounds: &'a [usize],
     dt: f64,
     half_skin2: f64,
     /// Overlaps beyond this fraction of d_ij flag a blow-up.
@@ -370,8 +429,6 @@ struct PassChunk<'a> {
     omega: &'a mut [f64],
     force: &'a mut [DVec2],
     torque: &'a mut [f64],
-    i_force: &'a mut [DVec2],
-    i_torque: &'a mut [f64],
     dissipation: &'a mut [[f64; 4]],
     pairs: &'a mut [Pair],
     out: &'a mut [PairForce],
@@ -394,8 +451,6 @@ impl PassChunk<'_> {
         let (wa, wb) = self.omega.split_at_mut(g);
         let (fa, fb) = self.force.split_at_mut(g);
         let (ta, tb) = self.torque.split_at_mut(g);
-        let (ia, ib) = self.i_force.split_at_mut(g);
-        let (ja, jb) = self.i_torque.split_at_mut(g);
         // Empty when the energy budget is off.
         let (da, db) = if self.dissipation.is_empty() {
             (Default::default(), Default::default())
@@ -415,8 +470,6 @@ impl PassChunk<'_> {
             omega: wa,
             force: fa,
             torque: ta,
-            i_force: ia,
-            i_torque: ja,
             dissipation: da,
             pairs: qa,
             out: oa,
@@ -432,8 +485,6 @@ impl PassChunk<'_> {
             omega: wb,
             force: fb,
             torque: tb,
-            i_force: ib,
-            i_torque: jb,
             dissipation: db,
             pairs: qb,
             out: ob,
@@ -532,35 +583,63 @@ fn piece_of<'m, 'a>(
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Books the i-side sums of chunk-local grain k: added to its force and
-/// torque when every contribution to k is known here, else kept for the
-/// deferred gather.
+/// Books the i-side sums of chunk-local grain k, whose j side is complete.
 #[inline(always)]
 fn flush<const BUDGET: bool>(
     k: usize,
-    deferred: bool,
-    (force, torque, i_force, i_torque): (&mut [DVec2], &mut [f64], &mut [DVec2], &mut [f64]),
+    (force, torque): (&mut [DVec2], &mut [f64]),
     (acc_f, acc_t, acc_e): (DVec2, f64, [f64; 4]),
     dissipation: &mut [[f64; 4]],
 ) {
-    if deferred {
-        i_force[k] = acc_f;
-        i_torque[k] = acc_t;
-    } else {
-        force[k] += acc_f;
-        torque[k] += acc_t;
-    }
+    *at_mut(force, k) += acc_f;
+    *at_mut(torque, k) += acc_t;
     if BUDGET && let Some(d) = dissipation.get_mut(k) {
         *d = acc_e;
     }
 }
 
-/// One chunk: a single loop over its pairs, then the integration of its
-/// non-deferred grains.
+/// The j-side terms of the cross pairs into chunk `c`, from the pre-step
+/// copies: they precede the chunk's own pairs in pair order, so they come
+/// first. The force is the one i's chunk computes for the same pair.
+#[inline(always)]
+fn cross_terms<const FRICTION: bool>(
+    inp: &PassInputs,
+    c: usize,
+    first: usize,
+    (pos, vel, omega): (&[DVec2], &[DVec2], &[f64]),
+    (force, torque): (&mut [DVec2], &mut [f64]),
+) {
+    let Some(range) = inp.cross_bounds.get(c..=c + 1) else {
+        return;
+    };
+    for x in &inp.cross[range[0]..range[1]] {
+        let k = x.k as usize;
+        // k lies in the chunk (`Partition::build`).
+        let lk = k - first;
+        let i = inp.cross_end_state[x.end as usize];
+        let s = PairState {
+            rij: i.pos - at(pos, lk) + x.image,
+            di: i.diameter,
+            dj: at(inp.diameter, k),
+            dv: i.vel - at(vel, lk),
+            wi: i.omega,
+            wj: at(omega, lk),
+        };
+        if let Some(r) = evaluate::<FRICTION>(inp.law, &s, x.history) {
+            *at_mut(force, lk) -= r.force;
+            if FRICTION {
+                *at_mut(torque, lk) -= 0.5 * s.dj * r.tangential;
+            }
+        }
+    }
+}
+
+/// One chunk: the cross pairs into it, a single loop over its own pairs, then
+/// the integration of its grains.
 #[inline(never)]
 fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
     let PassChunk {
-        chunk: _,
+        chunk,
         first,
         pos,
         vel,
@@ -568,8 +647,6 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         omega,
         force,
         torque,
-        i_force,
-        i_torque,
         dissipation,
         pairs,
         out,
@@ -579,7 +656,9 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
     let end = first + pos.len();
     force.fill(DVec2::ZERO);
     torque.fill(0.0);
-    let deferred = inp.deferred;
+    if chunk > 0 {
+        cross_terms::<FRICTION>(inp, chunk, first, (pos, vel, omega), (force, torque));
+    }
     let half_limit = 0.5 * inp.max_overlap_fraction;
     let mut too_deep = false;
     let mut current = usize::MAX;
@@ -593,8 +672,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             if current != usize::MAX {
                 flush::<BUDGET>(
                     current - first,
-                    at(deferred, current),
-                    (&mut *force, &mut *torque, &mut *i_force, &mut *i_torque),
+                    (&mut *force, &mut *torque),
                     (acc_f, acc_t, acc_e),
                     &mut *dissipation,
                 );
@@ -604,8 +682,9 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             acc_t = 0.0;
             acc_e = [0.0; 4];
         }
-        // Indices: first <= i < end (the chunk's pairs), i < j < n, and a j
-        // that is not deferred lies in the chunk (`check_pair_tables`).
+        // Indices: first <= i < end (the chunk's pairs), i < j < n
+        // (`check_pair_tables`); a j beyond the chunk is a wall disk or a
+        // halo grain.
         let li = i - first;
         let (pj, vj, wj) = if j < end {
             let lj = j - first;
@@ -633,7 +712,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             wi: at(omega, li),
             wj,
         };
-        let j_deferred = at(deferred, j);
+        let j_here = j < end;
         match evaluate::<FRICTION>(inp.law, &s, p.history) {
             Some(r) => {
                 too_deep |= r.overlap > half_limit * (s.di + s.dj);
@@ -657,16 +736,17 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
                     p.history = r.history;
                     acc_t -= 0.5 * s.di * r.tangential;
                 }
-                if j_deferred {
-                    *o = PairForce {
-                        force: r.force,
-                        tangential: r.tangential,
-                    };
-                } else {
+                if j_here {
                     *at_mut(force, j - first) -= r.force;
                     if FRICTION {
                         *at_mut(torque, j - first) -= 0.5 * s.dj * r.tangential;
                     }
+                } else {
+                    // Read back only for wall disks; j's chunk forms its own.
+                    *o = PairForce {
+                        force: r.force,
+                        tangential: r.tangential,
+                    };
                 }
             }
             None => {
@@ -677,7 +757,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
                     }
                     p.history = 0.0;
                 }
-                if j_deferred {
+                if !j_here {
                     *o = PairForce::default();
                 }
             }
@@ -686,17 +766,13 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
     if current != usize::MAX {
         flush::<BUDGET>(
             current - first,
-            deferred[current],
-            (&mut *force, &mut *torque, &mut *i_force, &mut *i_torque),
+            (&mut *force, &mut *torque),
             (acc_f, acc_t, acc_e),
             &mut *dissipation,
         );
     }
 
-    // Every non-deferred grain of the chunk is complete now. The deferred ones
-    // are advanced too, with their partial sums, so that the loop has no
-    // branch and vectorises; the serial pass redoes them from the pre-step
-    // copy, and only the others may flag a move here.
+    // Every grain of the chunk is complete now.
     let len = pos.len();
     let (vel, angle, omega) = (&mut vel[..len], &mut angle[..len], &mut omega[..len]);
     let (force, torque) = (&force[..len], &torque[..len]);
@@ -705,7 +781,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         &inp.inv_mass[range.clone()],
         &inp.inv_inertia[range.clone()],
     );
-    let (ref_pos, deferred) = (&inp.ref_pos[range.clone()], &deferred[range]);
+    let ref_pos = &inp.ref_pos[range];
     let mut moved = false;
     for k in 0..len {
         let m = advance_one::<FRICTION>(
@@ -721,7 +797,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             inv_inertia[k],
             ref_pos[k],
         );
-        moved |= m & !deferred[k];
+        moved |= m;
     }
     // The wall disks whose pairs are all here.
     let pair0 = inp.pair_start[first] as usize;
@@ -731,24 +807,6 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         *sum = j_side_sum::<FRICTION>(run, |e| out[e - pair0], inp.diameter[k]);
     }
     StepFlags { moved, too_deep }
-}
-
-/// Deferred disk k's total: the j-side sum in pair order, plus the i-side sum
-/// if k owns any pairs.
-#[inline(always)]
-fn gather_deferred<const FRICTION: bool>(
-    nl: &NeighborList,
-    s: &Scratch,
-    k: usize,
-    diameter: f64,
-) -> (DVec2, f64) {
-    let run = &nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize];
-    let (mut f, mut t) = j_side_sum::<FRICTION>(run, |e| s.pair_force[e], diameter);
-    if nl.pair_start[k + 1] > nl.pair_start[k] {
-        f += s.i_force[k];
-        t += s.i_torque[k];
-    }
-    (f, t)
 }
 
 /// Σ over the pairs (·, k) listed in `run`, in pair order from zero, of what
@@ -810,8 +868,6 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     scratch.steps_since_balance += 1;
     let np = nl.pairs.len();
     scratch.pair_force.resize(np, PairForce::default());
-    scratch.i_force.resize(n, DVec2::ZERO);
-    scratch.i_torque.resize(n, 0.0);
     if BUDGET {
         // Grains without pairs (k, ·) dissipate nothing through them.
         scratch.dissipation.clear();
@@ -822,16 +878,35 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     scratch.shadow_pos.resize(n, DVec2::ZERO);
     scratch.shadow_vel.resize(n, DVec2::ZERO);
     scratch.shadow_omega.resize(n, 0.0);
-    scratch.shadow_angle.resize(n, 0.0);
-    // The pass sees deferred grains of other chunks only through this
-    // pre-step copy.
-    for &k in &scratch.partition.deferred_grains {
+    // A chunk sees the grains of other chunks only through these pre-step
+    // copies (with one chunk there are none).
+    for &k in &scratch.partition.halo_grains {
         let k = k as usize;
         scratch.shadow_pos[k] = g.pos[k];
         scratch.shadow_vel[k] = g.vel[k];
         scratch.shadow_omega[k] = g.omega[k];
-        scratch.shadow_angle[k] = g.angle[k];
     }
+    let part = &scratch.partition;
+    scratch.cross_end_state.clear();
+    scratch
+        .cross_end_state
+        .extend(part.cross_ends.iter().map(|&i| EndState {
+            pos: g.pos[i as usize],
+            vel: g.vel[i as usize],
+            omega: g.omega[i as usize],
+            diameter: g.diameter[i as usize],
+        }));
+    scratch.cross.clear();
+    let pairs = part.cross_pairs.iter().zip(&part.cross_end_of);
+    scratch.cross.extend(pairs.map(|(&e, &end)| {
+        let p = &nl.pairs[e as usize];
+        CrossPair {
+            k: p.j,
+            end,
+            image: p.image,
+            history: p.history,
+        }
+    }));
 
     let mut flags = StepFlags::default();
     if ng > 0 {
@@ -846,7 +921,6 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             inv_mass: &g.inv_mass,
             inv_inertia: &g.inv_inertia,
             ref_pos: &nl.ref_pos,
-            deferred: &scratch.partition.deferred,
             shadow_pos: &scratch.shadow_pos,
             shadow_vel: &scratch.shadow_vel,
             shadow_omega: &scratch.shadow_omega,
@@ -859,6 +933,9 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             j_pairs: &nl.j_pairs,
             bounds: &scratch.partition.bounds,
             homed_bounds: &scratch.partition.homed_bounds,
+            cross: &scratch.cross,
+            cross_end_state: &scratch.cross_end_state,
+            cross_bounds: &scratch.partition.cross_bounds,
             started: Instant::now(),
             chunk_end_nanos: if chunks > 1 {
                 &scratch.chunk_end_nanos
@@ -878,8 +955,6 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             omega,
             force: &mut g.force[..ng],
             torque: &mut g.torque[..ng],
-            i_force: &mut scratch.i_force[..ng],
-            i_torque: &mut scratch.i_torque[..ng],
             dissipation: if BUDGET {
                 &mut scratch.dissipation[..ng]
             } else {
@@ -898,39 +973,17 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         };
     }
 
-    // Deferred grains, then the wall disks (moved by the walls, not here).
-    for idx in 0..scratch.partition.deferred_grains.len() {
-        let k = scratch.partition.deferred_grains[idx] as usize;
-        let (f, t) = gather_deferred::<FRICTION>(nl, scratch, k, g.diameter[k]);
-        g.force[k] = f;
-        g.torque[k] = t;
-        // Undo the pass's advance with the partial sums.
-        g.pos[k] = scratch.shadow_pos[k];
-        g.vel[k] = scratch.shadow_vel[k];
-        g.omega[k] = scratch.shadow_omega[k];
-        g.angle[k] = scratch.shadow_angle[k];
-        flags.moved |= advance_one::<FRICTION>(
-            dt,
-            half_skin2,
-            &mut g.pos[k],
-            &mut g.vel[k],
-            &mut g.angle[k],
-            &mut g.omega[k],
-            f,
-            t,
-            g.inv_mass[k],
-            g.inv_inertia[k],
-            nl.ref_pos[k],
-        );
-    }
+    // The wall disks (moved by the walls, not here).
     let homed = scratch.partition.homed_walls.iter();
     for (&k, &(f, t)) in homed.zip(&scratch.homed_force) {
         g.force[k as usize] = f;
         g.torque[k as usize] = t;
     }
-    for idx in 0..scratch.partition.shared_walls.len() {
-        let k = scratch.partition.shared_walls[idx] as usize;
-        let (f, t) = gather_deferred::<FRICTION>(nl, scratch, k, g.diameter[k]);
+    // Wall disks own no pairs: their sum is the j side alone.
+    for &k in &scratch.partition.shared_walls {
+        let k = k as usize;
+        let run = &nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize];
+        let (f, t) = j_side_sum::<FRICTION>(run, |e| scratch.pair_force[e], g.diameter[k]);
         g.force[k] = f;
         g.torque[k] = t;
     }

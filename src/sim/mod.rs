@@ -4,7 +4,7 @@
 
 pub mod contact;
 pub mod error;
-pub mod forces;
+pub(crate) mod forces;
 pub mod grains;
 pub mod neighbors;
 pub mod observe;

@@ -98,7 +98,7 @@ impl Team {
     }
 
     /// As [`Team::new`], with at most `limit` helpers alive in the process.
-    pub(crate) fn within(helpers: usize, limit: usize) -> Option<Self> {
+    fn within(helpers: usize, limit: usize) -> Option<Self> {
         if !reserve(&HELPERS_ALIVE, helpers, limit) {
             return None;
         }
