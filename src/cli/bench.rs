@@ -196,6 +196,11 @@ pub fn bench_packing(grains: usize, path: Option<&std::path::Path>) -> anyhow::R
     Ok(prepared.world)
 }
 
+/// Untimed steps before each block when `--compare-threads` alternates the
+/// thread count (the helpers park after 0.5 ms idle; 100 steps at N = 4000
+/// take 4–8 ms).
+const SWITCH_WARMUP_STEPS: u64 = 100;
+
 fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps > 0, "invalid --steps: must be >= 1");
     let mut world = super::with_threads(0, || bench_packing(a.grains, a.packing.as_deref()))??;
@@ -221,12 +226,22 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
     let z = observe::mean_coordination(&world);
     let r0 = world.neighbors.rebuilds;
     let (mut secs, mut compare_secs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    // After a switch of thread count the helper threads wake from sleep and
+    // the data sits in the other core's cache: steps that a run on one
+    // thread count never has, so they are not timed.
+    let switch_warmup = if compare_pool.is_some() {
+        SWITCH_WARMUP_STEPS
+    } else {
+        0
+    };
     for _ in 0..blocks {
+        main_pool.install(|| world.run(switch_warmup))?;
         let t0 = Instant::now();
         main_pool.install(|| world.run(per_block))?;
         let main = t0.elapsed().as_secs_f64();
         secs.push(main);
         if let Some(p) = &compare_pool {
+            p.install(|| world.run(switch_warmup))?;
             let t0 = Instant::now();
             p.install(|| world.run(per_block))?;
             let other = t0.elapsed().as_secs_f64();
