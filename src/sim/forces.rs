@@ -989,3 +989,93 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     }
     flags
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::grains::GrainSpec;
+    use crate::sim::neighbors::Geometry;
+
+    /// A dense periodic packing of 120 grains (jittered lattice), so that
+    /// pairs cross every chunk boundary and the periodic seam.
+    fn packed_list() -> (Grains, NeighborList) {
+        let mut seed = 12345u64;
+        let mut jitter = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.1
+        };
+        let specs: Vec<GrainSpec> = (0..120)
+            .map(|k| {
+                let (x, y) = ((k % 10) as f64, (k / 10) as f64);
+                GrainSpec::at_rest(DVec2::new(x + jitter(), y + jitter()), 1.0)
+            })
+            .collect();
+        let mut g = Grains::new(&specs, 0, 1.0);
+        let mut nl = NeighborList::default();
+        let geo = Geometry {
+            lx: 10.0,
+            ly_period: Some(12.0),
+        };
+        nl.rebuild(&mut g, None, geo, 0.3).expect("rebuild");
+        (g, nl)
+    }
+
+    #[test]
+    fn cross_pairs_are_every_pair_between_chunks_once_in_the_order_of_k_sums() {
+        let (g, nl) = packed_list();
+        let ng = g.n_grains;
+        for (chunks, weights) in [
+            (2, vec![0.5, 0.5]),
+            (2, vec![0.3, 0.7]),
+            (3, vec![0.2, 0.5, 0.3]),
+            (5, vec![0.2; 5]),
+        ] {
+            let mut part = Partition {
+                weights,
+                ..Partition::default()
+            };
+            part.build(&nl, ng, g.len(), chunks);
+            let chunk_of = |k: usize| part.bounds.partition_point(|&b| b <= k) - 1;
+            // By brute force: (k, e) for every grain pair across chunks.
+            let mut want: Vec<(usize, u32)> = nl
+                .pairs
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| chunk_of(p.i as usize) != chunk_of(p.j as usize))
+                .map(|(e, p)| (p.j as usize, e as u32))
+                .collect();
+            want.sort_unstable();
+            assert!(
+                want.len() > 10,
+                "{chunks} chunks: {} cross pairs",
+                want.len()
+            );
+            let got: Vec<(usize, u32)> = part
+                .cross_pairs
+                .iter()
+                .map(|&e| (nl.pairs[e as usize].j as usize, e))
+                .collect();
+            assert_eq!(got, want, "{chunks} chunks");
+            for c in 0..chunks {
+                for &e in &part.cross_pairs[part.cross_bounds[c]..part.cross_bounds[c + 1]] {
+                    let p = &nl.pairs[e as usize];
+                    assert_eq!(
+                        chunk_of(p.j as usize),
+                        c,
+                        "k in the chunk that evaluates it"
+                    );
+                    assert!(chunk_of(p.i as usize) < c, "i in an earlier chunk");
+                }
+            }
+            let mut halo: Vec<u32> = want.iter().map(|&(k, _)| k as u32).collect();
+            halo.dedup();
+            assert_eq!(part.halo_grains, halo);
+            for (&e, &end) in part.cross_pairs.iter().zip(&part.cross_end_of) {
+                assert_eq!(part.cross_ends[end as usize], nl.pairs[e as usize].i);
+            }
+            assert!(part.cross_ends.windows(2).all(|w| w[0] < w[1]));
+        }
+    }
+}
