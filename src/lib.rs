@@ -14,7 +14,7 @@
 //! f64 physics; for a given input the state after any number of steps is
 //! bitwise identical for any rayon thread count and across a checkpoint
 //! round trip. Pair forces are never summed in a thread-dependent order
-//! (see `sim::forces`).
+//! (ARCHITECTURE.md, "Determinism and parallelism").
 
 pub mod cli;
 #[cfg(feature = "gui")]

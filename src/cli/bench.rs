@@ -224,8 +224,17 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         .transpose()?;
     main_pool.install(|| world.run(1000))?;
     let z = observe::mean_coordination(&world);
-    let r0 = world.neighbors.rebuilds;
     let (mut secs, mut compare_secs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    let mut rebuilds = 0;
+    // Seconds for `per_block` steps on `pool`, counting their rebuilds.
+    let mut timed = |world: &mut World, pool: &rayon::ThreadPool| -> anyhow::Result<f64> {
+        let r0 = world.neighbors.rebuilds;
+        let t0 = Instant::now();
+        pool.install(|| world.run(per_block))?;
+        let secs = t0.elapsed().as_secs_f64();
+        rebuilds += world.neighbors.rebuilds - r0;
+        Ok(secs)
+    };
     // After a switch of thread count the helper threads wake from sleep and
     // the data sits in the other core's cache: steps that a run on one
     // thread count never has, so they are not timed.
@@ -236,20 +245,15 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
     };
     for _ in 0..blocks {
         main_pool.install(|| world.run(switch_warmup))?;
-        let t0 = Instant::now();
-        main_pool.install(|| world.run(per_block))?;
-        let main = t0.elapsed().as_secs_f64();
+        let main = timed(&mut world, &main_pool)?;
         secs.push(main);
         if let Some(p) = &compare_pool {
             p.install(|| world.run(switch_warmup))?;
-            let t0 = Instant::now();
-            p.install(|| world.run(per_block))?;
-            let other = t0.elapsed().as_secs_f64();
+            let other = timed(&mut world, p)?;
             compare_secs.push(other);
             ratios.push(main / other);
         }
     }
-    let rebuilds = world.neighbors.rebuilds - r0;
     let median_of = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v.get(v.len() / 2).copied().unwrap_or(f64::NAN)

@@ -18,8 +18,9 @@
 //!   evaluates the cross pairs into its grains from the copies (their
 //!   j-side terms come first in pair order), then walks its own pairs once:
 //!   i's share summed in registers over its run of pairs, j's share
-//!   scattered straight into j when j is in the chunk, stored per pair when j
-//!   is a wall disk, and left to j's chunk otherwise. Every grain of the
+//!   scattered straight into j when j is in the chunk, stored per pair
+//!   otherwise (read back only for wall disks: a grain's chunk forms its
+//!   own). Every grain of the
 //!   chunk is then complete and the same task integrates them. A cross pair
 //!   is evaluated twice, from the same inputs to the same bits; only i's
 //!   chunk keeps its new history. No task reads what another writes, and no
@@ -173,6 +174,25 @@ impl Partition {
                 .map(|k| k as u32),
         );
         self.key = (nl.rebuilds, chunks, n_grains, n);
+        // A later rebuild or rebalance with a few more cross pairs should
+        // not have to allocate inside the step loop.
+        let len = (
+            self.halo_grains.len(),
+            self.cross_pairs.len(),
+            self.cross_ends.len(),
+        );
+        headroom(&mut self.halo_grains, len.0);
+        headroom(&mut self.cross_pairs, len.1);
+        headroom(&mut self.cross_ends, len.2);
+        headroom(&mut self.cross_end_of, len.1);
+    }
+}
+
+/// Makes room for `want` elements and a quarter more.
+fn headroom<T>(v: &mut Vec<T>, want: usize) {
+    let room = want + want / 4 + 16;
+    if v.capacity() < room {
+        v.reserve(room - v.len());
     }
 }
 
@@ -206,8 +226,9 @@ pub struct EndState {
 }
 
 /// What makes the pass's unchecked per-pair reads sound: the pairs of grain
-/// k are `pairs[pair_start[k]..pair_start[k + 1]]`, each (k, j) with
-/// k < j < n, and the wall disks (from `n_grains`) own none. Checked whenever
+/// k are `pairs[pair_start[k]..pair_start[k + 1]]` (from 0), each (k, j)
+/// with k < j < n, the wall disks (from `n_grains`) own none, and
+/// `j_pairs[j_start[k]..j_start[k + 1]]` are pairs (·, k). Checked whenever
 /// the list, the chunk count or the disk counts change (the partition's key);
 /// the list can only change inside the crate, by a rebuild or a new world. A
 /// violation is a bug in the list, not bad input.
@@ -226,13 +247,30 @@ fn check_pair_tables(nl: &NeighborList, n_grains: usize, n: usize) {
             }),
         "pair list inconsistent with pair_start"
     );
+    // The j side: the cross pairs of a chunk are read from these, and their
+    // k ends index the chunk's slices unchecked.
+    assert!(
+        nl.pair_start[0] == 0
+            && nl.j_start.len() > n
+            && nl.j_start[n] as usize == nl.j_pairs.len()
+            && (0..n).all(|k| {
+                let run = nl.j_start[k] as usize..nl.j_start[k + 1] as usize;
+                run.start <= run.end
+                    && run.end <= nl.j_pairs.len()
+                    && nl.j_pairs[run]
+                        .iter()
+                        .all(|&e| nl.pairs.get(e as usize).is_some_and(|p| p.j as usize == k))
+            }),
+        "pair list inconsistent with j_start"
+    );
 }
 
 /// Buffers of the kernels, kept between steps so that the step loop does not
 /// allocate.
 #[derive(Debug, Default)]
 pub struct Scratch {
-    /// Per pair whose j is a wall disk (other entries unused).
+    /// Per pair whose j lies beyond its chunk: the force, read back for the
+    /// wall disks' sums (the other entries are written and not read).
     pub pair_force: Vec<PairForce>,
     /// The cross pairs of the partition, as their k ends' chunks read them.
     pub cross: Vec<CrossPair>,
@@ -887,6 +925,8 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         scratch.shadow_omega[k] = g.omega[k];
     }
     let part = &scratch.partition;
+    headroom(&mut scratch.cross_end_state, part.cross_ends.len());
+    headroom(&mut scratch.cross, part.cross_pairs.len());
     scratch.cross_end_state.clear();
     scratch
         .cross_end_state

@@ -14,7 +14,8 @@ use std::sync::{Arc, Mutex};
 use std::thread::{self, JoinHandle, Thread};
 use std::time::{Duration, Instant};
 
-/// How long an idle helper spins before it parks.
+/// How long an idle helper yields (after its 2000 rounds of pure spinning)
+/// before it parks.
 const SPIN_BEFORE_PARK: Duration = Duration::from_micros(500);
 
 /// One job: called once with the helper's index (1..C).
@@ -142,6 +143,9 @@ impl Team {
         let _serial = self.lock.lock().unwrap_or_else(|e| e.into_inner());
         let shared = &*self.shared;
         let job_ref: &Job<'_> = job;
+        // A helper's failure in a job whose own part also failed was never
+        // reported: it is not this job's.
+        shared.panicked.store(false, Ordering::Relaxed);
         let post = &shared.post.0;
         post.job
             .store(&job_ref as *const &Job<'_> as *mut (), Ordering::Relaxed);
