@@ -292,9 +292,12 @@ pub struct Scratch {
     pub shadow_omega: Vec<f64>,
     /// The current chunking.
     pub partition: Partition,
-    /// Per chunk, Σ over recent steps of the time from the start of the pass
-    /// to the chunk's end (nanoseconds), for load balancing.
+    /// Per chunk, the time from the start of this step's pass to the
+    /// chunk's end (nanoseconds), for load balancing.
     pub chunk_end_nanos: Vec<AtomicU64>,
+    /// Those times over the steps since the last rebalance, chunk by chunk
+    /// (`BALANCE_INTERVAL` per chunk).
+    pub end_samples: Vec<u32>,
     /// Steps since the last rebalance.
     pub steps_since_balance: u32,
     /// Helper threads for the chunks (made on first parallel use).
@@ -315,6 +318,7 @@ impl Clone for Scratch {
             shadow_omega: self.shadow_omega.clone(),
             partition: self.partition.clone(),
             chunk_end_nanos: Vec::new(),
+            end_samples: Vec::new(),
             steps_since_balance: 0,
             team: None,
         }
@@ -324,29 +328,42 @@ impl Clone for Scratch {
 /// Steps between two load-balance adjustments of a parallel partition.
 const BALANCE_INTERVAL: u32 = 128;
 
+/// Chunk counts beyond this keep their shares (rayon's join, many threads).
+const MAX_BALANCED_CHUNKS: usize = 64;
+
 impl Scratch {
     /// Moves pairs from chunks that finish late to chunks that finish early
     /// (including the time a stolen task waits to start), then re-partitions.
     fn rebalance(&mut self, nl: &NeighborList, n_grains: usize, n: usize) {
         let chunks = self.partition.weights.len();
         self.steps_since_balance = 0;
-        let ends = &self.chunk_end_nanos;
-        let valid = chunks >= 2
-            && ends.len() == chunks
-            && ends.iter().all(|t| t.load(Ordering::Relaxed) > 0);
-        if !valid {
-            ends.iter().for_each(|t| t.store(0, Ordering::Relaxed));
+        let per_chunk = BALANCE_INTERVAL as usize;
+        let samples = &mut self.end_samples;
+        if chunks < 2 || samples.len() != chunks * per_chunk || samples.contains(&0) {
+            samples.fill(0);
             return;
         }
-        let mean = ends
-            .iter()
-            .map(|t| t.load(Ordering::Relaxed) as f64)
-            .sum::<f64>()
-            / chunks as f64;
+        // The median step, not the sum: one step stalled by the host (a
+        // preempted vCPU, milliseconds) would otherwise move the shares for
+        // the next hundred steps.
+        let mut typical = [0.0; MAX_BALANCED_CHUNKS];
+        for (c, s) in samples
+            .chunks_exact_mut(per_chunk)
+            .enumerate()
+            .take(MAX_BALANCED_CHUNKS)
+        {
+            let (_, m, _) = s.select_nth_unstable(per_chunk / 2);
+            typical[c] = f64::from(*m);
+        }
+        samples.fill(0);
+        if chunks > MAX_BALANCED_CHUNKS {
+            return;
+        }
+        let typical = &typical[..chunks];
+        let mean = typical.iter().sum::<f64>() / chunks as f64;
         // Damped: half the correction each time, shares kept within [0.2, 5] / C.
         let w = &mut self.partition.weights;
-        for (wc, t) in w.iter_mut().zip(ends) {
-            let e = t.swap(0, Ordering::Relaxed) as f64;
+        for (wc, &e) in w.iter_mut().zip(typical) {
             *wc *= (mean / e).sqrt();
             *wc = wc.clamp(0.2 / chunks as f64, 5.0 / chunks as f64);
         }
@@ -577,7 +594,7 @@ fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
 ) -> StepFlags {
     let flags = pass_one::<FRICTION, BUDGET>(inp, chunk);
     if let Some(t) = inp.chunk_end_nanos.get(c) {
-        t.fetch_add(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        t.store(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
     }
     flags
 }
@@ -901,6 +918,7 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     }
     if scratch.chunk_end_nanos.len() != chunks {
         scratch.chunk_end_nanos = (0..chunks).map(|_| AtomicU64::new(0)).collect();
+        scratch.end_samples = vec![0; chunks * BALANCE_INTERVAL as usize];
         scratch.steps_since_balance = 0;
     }
     scratch.steps_since_balance += 1;
@@ -1013,6 +1031,18 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         };
     }
 
+    // This step's chunk times, for the next rebalance.
+    if chunks > 1 {
+        let per_chunk = BALANCE_INTERVAL as usize;
+        let step = scratch.steps_since_balance as usize - 1;
+        for (c, t) in scratch.chunk_end_nanos.iter().enumerate() {
+            if let Some(slot) = scratch.end_samples.get_mut(c * per_chunk + step)
+                && step < per_chunk
+            {
+                *slot = t.load(Ordering::Relaxed).clamp(1, u64::from(u32::MAX)) as u32;
+            }
+        }
+    }
     // The wall disks (moved by the walls, not here).
     let homed = scratch.partition.homed_walls.iter();
     for (&k, &(f, t)) in homed.zip(&scratch.homed_force) {
@@ -1060,6 +1090,40 @@ mod tests {
         };
         nl.rebuild(&mut g, None, geo, 0.3).expect("rebuild");
         (g, nl)
+    }
+
+    /// One stalled step must not move the shares; a chunk that is slower
+    /// step after step must lose work.
+    #[test]
+    fn shares_follow_the_typical_step_and_ignore_one_stalled_step() {
+        let (g, nl) = packed_list();
+        let per_chunk = BALANCE_INTERVAL as usize;
+        let mut scratch = Scratch {
+            partition: Partition {
+                weights: vec![0.5, 0.5],
+                ..Partition::default()
+            },
+            ..Scratch::default()
+        };
+        let mut shares_after = |chunk0: &dyn Fn(usize) -> u32, chunk1: &dyn Fn(usize) -> u32| {
+            scratch.partition.weights = vec![0.5, 0.5];
+            scratch.end_samples = (0..per_chunk)
+                .map(chunk0)
+                .chain((0..per_chunk).map(chunk1))
+                .collect();
+            scratch.rebalance(&nl, g.n_grains, g.len());
+            assert!(
+                scratch.end_samples.iter().all(|&t| t == 0),
+                "samples restart"
+            );
+            scratch.partition.weights.clone()
+        };
+        let stalled = shares_after(&|s| if s == 7 { 10_000_000 } else { 40_000 }, &|_| 40_000);
+        assert!((stalled[0] - 0.5).abs() < 1e-12, "{stalled:?}");
+        let slower = shares_after(&|_| 40_000, &|_| 60_000);
+        // Half the correction: 0.5 · sqrt(mean / time), renormalised.
+        let (a, b) = (0.5 * (50.0f64 / 40.0).sqrt(), 0.5 * (50.0f64 / 60.0).sqrt());
+        assert!((slower[0] - a / (a + b)).abs() < 1e-12, "{slower:?}");
     }
 
     #[test]
