@@ -197,8 +197,8 @@ pub fn bench_packing(grains: usize, path: Option<&std::path::Path>) -> anyhow::R
 }
 
 /// Untimed steps before each block when `--compare-threads` alternates the
-/// thread count (the helpers park after 0.5 ms idle; 100 steps at N = 4000
-/// take 4–8 ms).
+/// thread count (idle helpers park after about half a millisecond; 100
+/// steps at N = 4000 take 4–8 ms).
 const SWITCH_WARMUP_STEPS: u64 = 100;
 
 fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {

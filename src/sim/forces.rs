@@ -188,8 +188,9 @@ impl Partition {
     }
 }
 
-/// Makes room for `want` elements and a quarter more.
-fn headroom<T>(v: &mut Vec<T>, want: usize) {
+/// Makes room for `want` elements and a quarter more, so that a buffer
+/// sized from the pair list rarely grows inside the step loop.
+pub(crate) fn headroom<T>(v: &mut Vec<T>, want: usize) {
     let room = want + want / 4 + 16;
     if v.capacity() < room {
         v.reserve(room - v.len());
@@ -328,9 +329,6 @@ impl Clone for Scratch {
 /// Steps between two load-balance adjustments of a parallel partition.
 const BALANCE_INTERVAL: u32 = 128;
 
-/// Chunk counts beyond this keep their shares (rayon's join, many threads).
-const MAX_BALANCED_CHUNKS: usize = 64;
-
 impl Scratch {
     /// Moves pairs from chunks that finish late to chunks that finish early
     /// (including the time a stolen task waits to start), then re-partitions.
@@ -345,28 +343,20 @@ impl Scratch {
         }
         // The median step, not the sum: one step stalled by the host (a
         // preempted vCPU, milliseconds) would otherwise move the shares for
-        // the next hundred steps.
-        let mut typical = [0.0; MAX_BALANCED_CHUNKS];
-        for (c, s) in samples
-            .chunks_exact_mut(per_chunk)
-            .enumerate()
-            .take(MAX_BALANCED_CHUNKS)
-        {
-            let (_, m, _) = s.select_nth_unstable(per_chunk / 2);
-            typical[c] = f64::from(*m);
+        // the next hundred steps. Each chunk's median goes to its first slot.
+        for s in samples.chunks_exact_mut(per_chunk) {
+            let (_, &mut m, _) = s.select_nth_unstable(per_chunk / 2);
+            s[0] = m;
         }
-        samples.fill(0);
-        if chunks > MAX_BALANCED_CHUNKS {
-            return;
-        }
-        let typical = &typical[..chunks];
-        let mean = typical.iter().sum::<f64>() / chunks as f64;
+        let median = |c: usize| f64::from(samples[c * per_chunk]);
+        let mean = (0..chunks).map(median).sum::<f64>() / chunks as f64;
         // Damped: half the correction each time, shares kept within [0.2, 5] / C.
         let w = &mut self.partition.weights;
-        for (wc, &e) in w.iter_mut().zip(typical) {
-            *wc *= (mean / e).sqrt();
+        for (c, wc) in w.iter_mut().enumerate() {
+            *wc *= (mean / median(c)).sqrt();
             *wc = wc.clamp(0.2 / chunks as f64, 5.0 / chunks as f64);
         }
+        samples.fill(0);
         let total: f64 = w.iter().sum();
         w.iter_mut().for_each(|x| *x /= total);
         self.partition.build(nl, n_grains, n, chunks);
@@ -901,11 +891,20 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     let ng = g.n_grains;
     let n = g.len();
     let chunks = chunks.clamp(1, ng.max(1));
-    if scratch.partition.key != (nl.rebuilds, chunks, ng, n) {
+    let repartitioned = if scratch.partition.key != (nl.rebuilds, chunks, ng, n) {
         check_pair_tables(nl, ng, n);
         scratch.partition.build(nl, ng, n, chunks);
+        true
     } else if chunks > 1 && scratch.steps_since_balance >= BALANCE_INTERVAL {
         scratch.rebalance(nl, ng, n);
+        true
+    } else {
+        false
+    };
+    if repartitioned {
+        let part = &scratch.partition;
+        headroom(&mut scratch.cross_end_state, part.cross_ends.len());
+        headroom(&mut scratch.cross, part.cross_pairs.len());
     }
     if chunks > 1
         && chunks <= MAX_TEAM_CHUNKS.min(cores())
@@ -943,8 +942,6 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         scratch.shadow_omega[k] = g.omega[k];
     }
     let part = &scratch.partition;
-    headroom(&mut scratch.cross_end_state, part.cross_ends.len());
-    headroom(&mut scratch.cross, part.cross_pairs.len());
     scratch.cross_end_state.clear();
     scratch
         .cross_end_state
@@ -1032,15 +1029,12 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     }
 
     // This step's chunk times, for the next rebalance.
-    if chunks > 1 {
-        let per_chunk = BALANCE_INTERVAL as usize;
-        let step = scratch.steps_since_balance as usize - 1;
+    let per_chunk = BALANCE_INTERVAL as usize;
+    let step = scratch.steps_since_balance as usize - 1;
+    if chunks > 1 && step < per_chunk {
         for (c, t) in scratch.chunk_end_nanos.iter().enumerate() {
-            if let Some(slot) = scratch.end_samples.get_mut(c * per_chunk + step)
-                && step < per_chunk
-            {
-                *slot = t.load(Ordering::Relaxed).clamp(1, u64::from(u32::MAX)) as u32;
-            }
+            let nanos = t.load(Ordering::Relaxed).clamp(1, u64::from(u32::MAX));
+            scratch.end_samples[c * per_chunk + step] = nanos as u32;
         }
     }
     // The wall disks (moved by the walls, not here).

@@ -13,7 +13,7 @@ use glam::DVec2;
 
 use super::contact::ContactLaw;
 use super::error::{ParamError, SimError};
-use super::forces::{Scratch, forces_and_integrate};
+use super::forces::{Scratch, forces_and_integrate, headroom};
 use super::grains::{GrainSpec, Grains};
 use super::neighbors::{Geometry, NeighborList, RebuildError};
 use super::params::{SimParams, stable_dt_bound, tangential_dt_bound};
@@ -530,13 +530,7 @@ impl World {
                 RebuildError::Escaped(grain, y) => escaped(step, grain, y, self.walls.as_ref()),
             })?;
         // Headroom so that the pair arrays rarely grow inside the step loop.
-        let np = self.neighbors.pairs.len();
-        let want = np + np / 4 + 16;
-        if self.scratch.pair_force.capacity() < want {
-            self.scratch
-                .pair_force
-                .reserve(want - self.scratch.pair_force.len());
-        }
+        headroom(&mut self.scratch.pair_force, self.neighbors.pairs.len());
         Ok(())
     }
 
