@@ -9,13 +9,21 @@
 //! *cross pair* (i, k) has i and k in different chunks (i's chunk is the
 //! earlier one); wall disks own no pairs and belong to no chunk.
 //!
-//! - Before the pass (serial, about 1 µs at N = 4000 on two chunks): the
-//!   pre-step state of both ends of the cross pairs is copied: the k ends
-//!   (the *halo* grains) for i's chunk, the i ends and the pairs' histories
-//!   for k's chunk.
+//! - Boundary exports: what one chunk needs of another is the pre-step
+//!   state of the other ends of its cross pairs: the k ends (the *halo*
+//!   grains) for i's chunk, the i ends and the pairs' histories for k's
+//!   chunk. Each chunk copies its own share, from its own grains and pairs,
+//!   at the start of its task and stamps it; a chunk waits for the stamps
+//!   it needs just before it reads (k's chunk at once, i's chunk before the
+//!   pairs with a halo j, which come last in its run). The stepping thread
+//!   copied all of it before posting the pass until the export moved into
+//!   the tasks: 1.3 µs of a 40 µs two-thread step at N = 4000 spent reading
+//!   the other core's grains, 4–5 µs when the host puts the two vCPUs far
+//!   apart. When the tasks may not run at once (rayon's join beyond the
+//!   cores), the stepping thread exports every share before the pass.
 //! - Pass (one parallel task per chunk, on the stepping thread and the
 //!   helpers of a [`Team`]; rayon's join beyond the cores): the chunk first
-//!   evaluates the cross pairs into its grains from the copies (their
+//!   evaluates the cross pairs into its grains from the exports (their
 //!   j-side terms come first in pair order), then walks its own pairs once:
 //!   i's share summed in registers over its run of pairs, j's share
 //!   scattered straight into j when j is in the chunk, stored per pair
@@ -23,9 +31,10 @@
 //!   own). Every grain of the
 //!   chunk is then complete and the same task integrates them. A cross pair
 //!   is evaluated twice, from the same inputs to the same bits; only i's
-//!   chunk keeps its new history. No task reads what another writes, and no
-//!   grain waits for a serial phase after the pass (which on two cores cost
-//!   more in cache lines fetched from the other core than in arithmetic).
+//!   chunk keeps its new history. No task writes what another reads except
+//!   the stamped exports, and no grain waits for a serial phase after the
+//!   pass (which on two cores cost more in cache lines fetched from the
+//!   other core than in arithmetic).
 //! - A wall disk's sum (j side only) is formed by the chunk holding all its
 //!   pairs, inside that chunk's task; after the pass only when they span
 //!   chunks.
@@ -33,6 +42,8 @@
 //! The per-pair reads of the pass skip the bounds checks: every index is a
 //! pair end that `check_pair_tables` checks whenever the list changes, or an
 //! offset into a chunk (this and `team` are the engine's only `unsafe`).
+//! The exports are atomics (plain moves on x86), so that a task may write
+//! its share of a buffer that another task holds, without `unsafe`.
 //!
 //! The sums and their order do not depend on C, so neither do the bits; with
 //! C = 1 there are no cross pairs and no thread is involved.
@@ -74,8 +85,20 @@ pub struct Partition {
     pub cross_bounds: Vec<usize>,
     /// The grains i of the cross pairs, ascending, each once.
     pub cross_ends: Vec<u32>,
-    /// Per cross pair, the index of its i in `cross_ends`.
-    pub cross_end_of: Vec<u32>,
+    /// The cross pairs as k's chunk evaluates them, in `cross_pairs` order.
+    pub cross: Vec<CrossPair>,
+    /// `cross_pairs` in pair order: i's chunk exports their histories in
+    /// this order, one run per chunk.
+    pub cross_by_pair: Vec<u32>,
+    /// Chunk c exports `halo_grains[halo_bounds[c]..halo_bounds[c + 1]]`,
+    /// `cross_ends[end_bounds[c]..end_bounds[c + 1]]` and the histories of
+    /// `cross_by_pair[history_bounds[c]..history_bounds[c + 1]]` (its own
+    /// grains and pairs).
+    pub halo_bounds: Vec<usize>,
+    /// See `halo_bounds`.
+    pub end_bounds: Vec<usize>,
+    /// See `halo_bounds`.
+    pub history_bounds: Vec<usize>,
     /// Wall disks whose pairs all lie in one chunk (or that have none),
     /// grouped by chunk: that chunk sums their forces inside its task.
     pub homed_walls: Vec<u32>,
@@ -141,12 +164,33 @@ impl Partition {
             .extend(self.cross_pairs.iter().map(|&e| nl.pairs[e as usize].i));
         self.cross_ends.sort_unstable();
         self.cross_ends.dedup();
-        self.cross_end_of.clear();
-        let ends = &self.cross_ends;
-        self.cross_end_of.extend(self.cross_pairs.iter().map(|&e| {
-            ends.binary_search(&nl.pairs[e as usize].i)
-                .expect("every cross pair's i is listed") as u32
+        self.cross_by_pair.clear();
+        self.cross_by_pair.extend_from_slice(&self.cross_pairs);
+        self.cross_by_pair.sort_unstable();
+        self.cross.clear();
+        let (ends, by_pair) = (&self.cross_ends, &self.cross_by_pair);
+        self.cross.extend(self.cross_pairs.iter().map(|&e| {
+            let p = &nl.pairs[e as usize];
+            let index_in =
+                |v: &[u32], x: u32| v.binary_search(&x).expect("every cross pair is listed") as u32;
+            CrossPair {
+                k: p.j,
+                i: p.i,
+                end: index_in(ends, p.i),
+                history: index_in(by_pair, e),
+                image: p.image,
+            }
         }));
+        // Each chunk's run of a list sorted by grain (or by pair).
+        let runs = |out: &mut Vec<usize>, v: &[u32], start_of: &dyn Fn(usize) -> u32| {
+            out.clear();
+            out.extend((0..=chunks).map(|c| v.partition_point(|&x| x < start_of(c))));
+        };
+        let grain_start = |c: usize| self.bounds[c] as u32;
+        runs(&mut self.halo_bounds, &self.halo_grains, &grain_start);
+        runs(&mut self.end_bounds, &self.cross_ends, &grain_start);
+        let pair_start = |c: usize| nl.pair_start[self.bounds[c]];
+        runs(&mut self.history_bounds, &self.cross_by_pair, &pair_start);
         // A wall disk owns no pairs (i < j, walls last): its sum is the
         // j side only, and a chunk holding all of it can form it in its task.
         let home = |k: usize| {
@@ -174,57 +218,84 @@ impl Partition {
                 .map(|k| k as u32),
         );
         self.key = (nl.rebuilds, chunks, n_grains, n);
-        // A later rebuild or rebalance with a few more cross pairs should
-        // not have to allocate inside the step loop.
-        let len = (
-            self.halo_grains.len(),
-            self.cross_pairs.len(),
-            self.cross_ends.len(),
-        );
-        headroom(&mut self.halo_grains, len.0);
-        headroom(&mut self.cross_pairs, len.1);
-        headroom(&mut self.cross_ends, len.2);
-        headroom(&mut self.cross_end_of, len.1);
+        // How many cross pairs there are depends on the shares, that is on
+        // the measured times: room for as many as there could be, so that no
+        // rebalance allocates inside the step loop (reserved, never touched).
+        reserve_cross(self, n_grains, np);
     }
 }
 
-/// Makes room for `want` elements and a quarter more, so that a buffer
-/// sized from the pair list rarely grows inside the step loop.
+/// Makes room for at least `want` elements, and then a quarter more, so
+/// that a buffer sized from the pair list rarely grows inside the step loop.
 pub(crate) fn headroom<T>(v: &mut Vec<T>, want: usize) {
-    let room = want + want / 4 + 16;
-    if v.capacity() < room {
-        v.reserve(room - v.len());
+    if v.capacity() < want {
+        v.reserve(want + want / 4 + 16 - v.len());
     }
 }
 
-/// A cross pair as its k end's chunk evaluates it: what it needs of the
-/// pair, copied before the pass (i's chunk updates the history during it).
+/// Room in the partition's cross-pair lists for every grain and pair.
+fn reserve_cross(part: &mut Partition, n_grains: usize, n_pairs: usize) {
+    headroom(&mut part.halo_grains, n_grains);
+    headroom(&mut part.cross_ends, n_grains);
+    headroom(&mut part.cross_pairs, n_pairs);
+    headroom(&mut part.cross, n_pairs);
+    headroom(&mut part.cross_by_pair, n_pairs);
+}
+
+/// A cross pair as its k end's chunk evaluates it (fixed with the
+/// partition; the per-step inputs are exported by i's chunk).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct CrossPair {
     /// The end in this chunk.
     pub k: u32,
-    /// Its i end's index in `Partition::cross_ends` (and `Scratch::cross_end_state`).
+    /// The end in an earlier chunk.
+    pub i: u32,
+    /// i's index in `Partition::cross_ends` (and `Scratch::end_state`).
     pub end: u32,
+    /// The pair's index in `Partition::cross_by_pair` (and
+    /// `Scratch::cross_history`).
+    pub history: u32,
     /// Periodic image shift of the pair.
     pub image: DVec2,
-    /// The pair's tangential spring before the step.
-    pub history: f64,
 }
 
-/// The pre-step state of a cross pair's i end, copied before the pass
-/// (once per grain, however many cross pairs it has: the copy crosses to
-/// another core, and its cache lines are most of its cost).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct EndState {
-    /// Position.
-    pub pos: DVec2,
-    /// Velocity.
-    pub vel: DVec2,
-    /// Angular velocity.
-    pub omega: f64,
-    /// Diameter.
-    pub diameter: f64,
+/// A disk's pre-step kinematics as its chunk exports them to another in the
+/// same pass. Atomics (plain moves on x86), so that one task may write them
+/// while another holds the buffer; the chunk's stamp orders the two.
+#[derive(Debug, Default)]
+pub struct SharedKinematics {
+    pos: [AtomicU64; 2],
+    vel: [AtomicU64; 2],
+    omega: AtomicU64,
 }
+
+impl SharedKinematics {
+    #[inline(always)]
+    fn store(&self, pos: DVec2, vel: DVec2, omega: f64) {
+        let put = |a: &AtomicU64, x: f64| a.store(x.to_bits(), Ordering::Relaxed);
+        put(&self.pos[0], pos.x);
+        put(&self.pos[1], pos.y);
+        put(&self.vel[0], vel.x);
+        put(&self.vel[1], vel.y);
+        put(&self.omega, omega);
+    }
+
+    #[inline(always)]
+    fn load(&self) -> (DVec2, DVec2, f64) {
+        let get = |a: &AtomicU64| f64::from_bits(a.load(Ordering::Relaxed));
+        (
+            DVec2::new(get(&self.pos[0]), get(&self.pos[1])),
+            DVec2::new(get(&self.vel[0]), get(&self.vel[1])),
+            get(&self.omega),
+        )
+    }
+}
+
+/// A chunk's export stamp: the pass whose boundary it has exported. Alone on
+/// its lines (the other chunks spin on it).
+#[derive(Debug, Default)]
+#[repr(align(128))]
+pub struct Stamp(AtomicU64);
 
 /// What makes the pass's unchecked per-pair reads sound: the pairs of grain
 /// k are `pairs[pair_start[k]..pair_start[k + 1]]` (from 0), each (k, j)
@@ -273,10 +344,19 @@ pub struct Scratch {
     /// Per pair whose j lies beyond its chunk: the force, read back for the
     /// wall disks' sums (the other entries are written and not read).
     pub pair_force: Vec<PairForce>,
-    /// The cross pairs of the partition, as their k ends' chunks read them.
-    pub cross: Vec<CrossPair>,
-    /// The pre-step state of the grains of `Partition::cross_ends`.
-    pub cross_end_state: Vec<EndState>,
+    /// Per grain, the pre-step state of those of `Partition::halo_grains`
+    /// (for i's chunks; the other entries are not used). By grain, so that
+    /// the pair loop reads it with one index, as it reads the chunk's own.
+    pub shadow: Vec<SharedKinematics>,
+    /// The pre-step state of `Partition::cross_ends`, for k's chunks.
+    pub end_state: Vec<SharedKinematics>,
+    /// The pre-step histories of `Partition::cross_by_pair` (bits), for k's
+    /// chunks.
+    pub cross_history: Vec<AtomicU64>,
+    /// Per chunk, the last pass whose boundary it has exported.
+    pub exported: Vec<Stamp>,
+    /// Passes so far (the stamp of the current one).
+    pub passes: u64,
     /// Per grain, the energy its pairs (k, ·) dissipated this step:
     /// [normal dashpot, tangential (sticking), Coulomb sliding, spring
     /// energy forgotten when a contact opens] (budget runs only).
@@ -284,13 +364,6 @@ pub struct Scratch {
     /// Per homed wall disk (see `Partition::homed_walls`): its force and
     /// torque, formed by its chunk.
     pub homed_force: Vec<(DVec2, f64)>,
-    /// Pre-step copy of the halo grains' positions (other entries unused;
-    /// wall disks are read in place).
-    pub shadow_pos: Vec<DVec2>,
-    /// Pre-step copy of the halo grains' velocities.
-    pub shadow_vel: Vec<DVec2>,
-    /// Pre-step copy of the halo grains' angular velocities.
-    pub shadow_omega: Vec<f64>,
     /// The current chunking.
     pub partition: Partition,
     /// Per chunk, the time from the start of this step's pass to the
@@ -306,17 +379,21 @@ pub struct Scratch {
 }
 
 impl Clone for Scratch {
-    /// A clone starts its own timing afresh.
+    /// A clone starts its own timing afresh; the boundary buffers hold
+    /// nothing between passes.
     fn clone(&self) -> Self {
+        fn fresh<T: Default>(len: usize) -> Vec<T> {
+            std::iter::repeat_with(T::default).take(len).collect()
+        }
         Self {
             pair_force: self.pair_force.clone(),
-            cross: self.cross.clone(),
-            cross_end_state: self.cross_end_state.clone(),
+            shadow: fresh(self.shadow.len()),
+            end_state: fresh(self.end_state.len()),
+            cross_history: fresh(self.cross_history.len()),
+            exported: Vec::new(),
+            passes: 0,
             dissipation: self.dissipation.clone(),
             homed_force: self.homed_force.clone(),
-            shadow_pos: self.shadow_pos.clone(),
-            shadow_vel: self.shadow_vel.clone(),
-            shadow_omega: self.shadow_omega.clone(),
             partition: self.partition.clone(),
             chunk_end_nanos: Vec::new(),
             end_samples: Vec::new(),
@@ -372,6 +449,15 @@ fn at<T: Copy>(s: &[T], k: usize) -> T {
     debug_assert!(k < s.len());
     // SAFETY: k < s.len(), see above.
     unsafe { *s.get_unchecked(k) }
+}
+
+/// `&s[k]` without the bounds check (as [`at`]).
+#[allow(unsafe_code)]
+#[inline(always)]
+fn at_ref<T>(s: &[T], k: usize) -> &T {
+    debug_assert!(k < s.len());
+    // SAFETY: k < s.len(), see `at`.
+    unsafe { s.get_unchecked(k) }
 }
 
 /// `&mut s[k]` without the bounds check (as [`at`]).
@@ -438,9 +524,17 @@ struct PassInputs<'a> {
     inv_mass: &'a [f64],
     inv_inertia: &'a [f64],
     ref_pos: &'a [DVec2],
-    shadow_pos: &'a [DVec2],
-    shadow_vel: &'a [DVec2],
-    shadow_omega: &'a [f64],
+    /// The chunking (bounds, cross pairs, what each chunk exports).
+    part: &'a Partition,
+    shadow: &'a [SharedKinematics],
+    end_state: &'a [SharedKinematics],
+    cross_history: &'a [AtomicU64],
+    exported: &'a [Stamp],
+    /// This pass's stamp.
+    stamp: u64,
+    /// Each chunk exports its boundary at the start of its task (all tasks
+    /// run at once, on a team); otherwise it was exported before the pass.
+    export_in_task: bool,
     /// Grains (the wall disks follow).
     n_grains: usize,
     wall_pos: &'a [DVec2],
@@ -449,11 +543,6 @@ struct PassInputs<'a> {
     pair_start: &'a [u32],
     j_start: &'a [u32],
     j_pairs: &'a [u32],
-    bounds: &'a [usize],
-    homed_bounds: &'a [usize],
-    cross: &'a [CrossPair],
-    cross_end_state: &'a [EndState],
-    cross_bounds: &'a [usize],
     dt: f64,
     half_skin2: f64,
     /// Overlaps beyond this fraction of d_ij flag a blow-up.
@@ -484,10 +573,11 @@ struct PassChunk<'a> {
 impl PassChunk<'_> {
     /// Splits off the grains from `at` (absolute index) and their pairs.
     fn split(self, at_chunk: usize, inp: &PassInputs) -> (Self, Self) {
-        let at = inp.bounds[at_chunk];
+        let at = inp.part.bounds[at_chunk];
         let g = at - self.first;
         let p = (inp.pair_start[at] - inp.pair_start[self.first]) as usize;
-        let h = inp.homed_bounds[at_chunk] - inp.homed_bounds[self.chunk];
+        let homed_bounds = &inp.part.homed_bounds;
+        let h = homed_bounds[at_chunk] - homed_bounds[self.chunk];
         let (ha, hb) = self.homed.split_at(h);
         let (hoa, hob) = self.homed_out.split_at_mut(h);
         let (pa, pb) = self.pos.split_at_mut(g);
@@ -582,6 +672,19 @@ fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
     c: usize,
     chunk: PassChunk,
 ) -> StepFlags {
+    // A chunk that fails before its export must not leave the others
+    // waiting for it: the pass is lost anyway, and its failure is reported.
+    struct ReleaseOnUnwind<'a>(Option<&'a Stamp>, u64);
+    impl Drop for ReleaseOnUnwind<'_> {
+        fn drop(&mut self) {
+            if let Some(s) = self.0
+                && std::thread::panicking()
+            {
+                s.0.store(self.1, Ordering::Release);
+            }
+        }
+    }
+    let _release = ReleaseOnUnwind(inp.export_in_task.then(|| &inp.exported[c]), inp.stamp);
     let flags = pass_one::<FRICTION, BUDGET>(inp, chunk);
     if let Some(t) = inp.chunk_end_nanos.get(c) {
         t.store(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
@@ -643,9 +746,59 @@ fn flush<const BUDGET: bool>(
     }
 }
 
-/// The j-side terms of the cross pairs into chunk `c`, from the pre-step
-/// copies: they precede the chunk's own pairs in pair order, so they come
-/// first. The force is the one i's chunk computes for the same pair.
+/// Chunk `c`'s share of the boundary: the pre-step state of its halo
+/// grains (for the chunks of their i ends) and of its cross ends, and the
+/// histories of its cross pairs (for the chunks of their k ends), then its
+/// stamp. `pos`, `vel` and `omega` hold the grains from `first`, `pairs` the
+/// pairs from `pair0`. Its own grains and pairs only: read from its own
+/// cache, so that only what the other chunks use crosses between cores.
+#[inline(never)]
+fn export_boundary(
+    inp: &PassInputs,
+    c: usize,
+    (first, pair0): (usize, usize),
+    (pos, vel, omega): (&[DVec2], &[DVec2], &[f64]),
+    pairs: &[Pair],
+) {
+    let part = inp.part;
+    for h in part.halo_bounds[c]..part.halo_bounds[c + 1] {
+        let k = part.halo_grains[h] as usize - first;
+        inp.shadow[k + first].store(pos[k], vel[k], omega[k]);
+    }
+    for e in part.end_bounds[c]..part.end_bounds[c + 1] {
+        let i = part.cross_ends[e] as usize - first;
+        inp.end_state[e].store(pos[i], vel[i], omega[i]);
+    }
+    for x in part.history_bounds[c]..part.history_bounds[c + 1] {
+        let history = pairs[part.cross_by_pair[x] as usize - pair0].history;
+        inp.cross_history[x].store(history.to_bits(), Ordering::Relaxed);
+    }
+    inp.exported[c].0.store(inp.stamp, Ordering::Release);
+}
+
+/// Waits until the chunks in `chunks` have exported this pass's boundary
+/// (at once when it was exported before the pass).
+#[inline(never)]
+fn wait_for_exports(inp: &PassInputs, chunks: std::ops::Range<usize>) {
+    for s in &inp.exported[chunks] {
+        let mut rounds = 0u32;
+        while s.0.load(Ordering::Acquire) < inp.stamp {
+            // The other chunk's task is running on another core (a team
+            // has one thread per core); yield only if it seems not to be.
+            rounds = rounds.saturating_add(1);
+            if rounds < 4000 {
+                std::hint::spin_loop();
+            } else {
+                std::thread::yield_now();
+            }
+        }
+    }
+}
+
+/// The j-side terms of the cross pairs into chunk `c`, from the earlier
+/// chunks' exports: they precede the chunk's own pairs in pair order, so
+/// they come first. The force is the one i's chunk computes for the same
+/// pair.
 #[inline(always)]
 fn cross_terms<const FRICTION: bool>(
     inp: &PassInputs,
@@ -654,23 +807,25 @@ fn cross_terms<const FRICTION: bool>(
     (pos, vel, omega): (&[DVec2], &[DVec2], &[f64]),
     (force, torque): (&mut [DVec2], &mut [f64]),
 ) {
-    let Some(range) = inp.cross_bounds.get(c..=c + 1) else {
+    let Some(range) = inp.part.cross_bounds.get(c..=c + 1) else {
         return;
     };
-    for x in &inp.cross[range[0]..range[1]] {
+    wait_for_exports(inp, 0..c);
+    for x in &inp.part.cross[range[0]..range[1]] {
         let k = x.k as usize;
         // k lies in the chunk (`Partition::build`).
         let lk = k - first;
-        let i = inp.cross_end_state[x.end as usize];
+        let (pos_i, vel_i, omega_i) = inp.end_state[x.end as usize].load();
+        let history = f64::from_bits(inp.cross_history[x.history as usize].load(Ordering::Relaxed));
         let s = PairState {
-            rij: i.pos - at(pos, lk) + x.image,
-            di: i.diameter,
+            rij: pos_i - at(pos, lk) + x.image,
+            di: inp.diameter[x.i as usize],
             dj: at(inp.diameter, k),
-            dv: i.vel - at(vel, lk),
-            wi: i.omega,
+            dv: vel_i - at(vel, lk),
+            wi: omega_i,
             wj: at(omega, lk),
         };
-        if let Some(r) = evaluate::<FRICTION>(inp.law, &s, x.history) {
+        if let Some(r) = evaluate::<FRICTION>(inp.law, &s, history) {
             *at_mut(force, lk) -= r.force;
             if FRICTION {
                 *at_mut(torque, lk) -= 0.5 * s.dj * r.tangential;
@@ -679,8 +834,9 @@ fn cross_terms<const FRICTION: bool>(
     }
 }
 
-/// One chunk: the cross pairs into it, a single loop over its own pairs, then
-/// the integration of its grains.
+/// One chunk: its boundary export, the cross pairs into it, one walk over
+/// its own pairs (paused before those with a halo j until their export is
+/// in), then the integration of its grains.
 #[inline(never)]
 fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
     let PassChunk {
@@ -699,17 +855,151 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         homed_out,
     } = c;
     let end = first + pos.len();
+    let pair0 = inp.pair_start[first] as usize;
+    if inp.export_in_task {
+        export_boundary(inp, chunk, (first, pair0), (pos, vel, omega), pairs);
+    }
     force.fill(DVec2::ZERO);
     torque.fill(0.0);
     if chunk > 0 {
         cross_terms::<FRICTION>(inp, chunk, first, (pos, vel, omega), (force, torque));
     }
+    // The pairs whose j another chunk exports (a halo grain) come last:
+    // i's chunk meets them near its end, when the export is long done.
+    let part = inp.part;
+    let exports = &part.cross_by_pair[part.history_bounds[chunk]..part.history_bounds[chunk + 1]];
+    let split = exports.first().map_or(pairs.len(), |&e| e as usize - pair0);
+    let (pairs_here, pairs_halo) = pairs.split_at_mut(split);
+    let (out_here, out_halo) = out.split_at_mut(split);
+    let mut sums = PairSums::default();
+    let mut too_deep = pair_loop::<FRICTION, BUDGET, false>(
+        inp,
+        (first, end),
+        pos,
+        vel,
+        omega,
+        force,
+        torque,
+        dissipation,
+        pairs_here,
+        out_here,
+        &mut sums,
+    );
+    if !pairs_halo.is_empty() {
+        wait_for_exports(inp, chunk + 1..inp.exported.len());
+        too_deep |= pair_loop::<FRICTION, BUDGET, true>(
+            inp,
+            (first, end),
+            pos,
+            vel,
+            omega,
+            force,
+            torque,
+            dissipation,
+            pairs_halo,
+            out_halo,
+            &mut sums,
+        );
+    }
+    if sums.current != usize::MAX {
+        flush::<BUDGET>(
+            sums.current - first,
+            (&mut *force, &mut *torque),
+            (sums.acc_f, sums.acc_t, sums.acc_e),
+            &mut *dissipation,
+        );
+    }
+
+    // Every grain of the chunk is complete now.
+    let len = pos.len();
+    let (vel, angle, omega) = (&mut vel[..len], &mut angle[..len], &mut omega[..len]);
+    let (force, torque) = (&force[..len], &torque[..len]);
+    let range = first..first + len;
+    let (inv_mass, inv_inertia) = (
+        &inp.inv_mass[range.clone()],
+        &inp.inv_inertia[range.clone()],
+    );
+    let ref_pos = &inp.ref_pos[range];
+    let mut moved = false;
+    for k in 0..len {
+        let m = advance_one::<FRICTION>(
+            inp.dt,
+            inp.half_skin2,
+            &mut pos[k],
+            &mut vel[k],
+            &mut angle[k],
+            &mut omega[k],
+            force[k],
+            torque[k],
+            inv_mass[k],
+            inv_inertia[k],
+            ref_pos[k],
+        );
+        moved |= m;
+    }
+    // The wall disks whose pairs are all here.
+    for (&k, sum) in homed.iter().zip(homed_out.iter_mut()) {
+        let k = k as usize;
+        let run = &inp.j_pairs[inp.j_start[k] as usize..inp.j_start[k + 1] as usize];
+        *sum = j_side_sum::<FRICTION>(run, |e| out[e - pair0], inp.diameter[k]);
+    }
+    StepFlags { moved, too_deep }
+}
+
+/// The i-side sums in progress when a pair loop stops (it may resume).
+#[derive(Clone, Copy)]
+struct PairSums {
+    /// The grain being summed (`usize::MAX`: none yet).
+    current: usize,
+    acc_f: DVec2,
+    acc_t: f64,
+    acc_e: [f64; 4],
+}
+
+impl Default for PairSums {
+    fn default() -> Self {
+        Self {
+            current: usize::MAX,
+            acc_f: DVec2::ZERO,
+            acc_t: 0.0,
+            acc_e: [0.0; 4],
+        }
+    }
+}
+
+/// The pass's hot loop over a run of a chunk's pairs: i's share summed in
+/// registers, j's scattered into j when j is in the chunk (`first..end`),
+/// stored per pair otherwise. Its own function, so that what the chunk does
+/// around it does not change how it is compiled; with `HALO` its run may
+/// hold pairs whose j is a halo grain (the chunk's last pairs), without it
+/// none, and the loop carries no halo code (97 % of the pairs at N = 4000
+/// on two chunks, all on one). Returns whether a contact overlapped too
+/// deeply.
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn pair_loop<const FRICTION: bool, const BUDGET: bool, const HALO: bool>(
+    inp: &PassInputs,
+    (first, end): (usize, usize),
+    // Each slice a parameter of its own (not in tuples): only then does the
+    // compiler know that the stores into `force` leave `pos` alone.
+    pos: &[DVec2],
+    vel: &[DVec2],
+    omega: &[f64],
+    force: &mut [DVec2],
+    torque: &mut [f64],
+    dissipation: &mut [[f64; 4]],
+    pairs: &mut [Pair],
+    out: &mut [PairForce],
+    sums: &mut PairSums,
+) -> bool {
     let half_limit = 0.5 * inp.max_overlap_fraction;
     let mut too_deep = false;
-    let mut current = usize::MAX;
-    let mut acc_f = DVec2::ZERO;
-    let mut acc_t = 0.0;
-    let mut acc_e = [0.0; 4];
+    let PairSums {
+        mut current,
+        mut acc_f,
+        mut acc_t,
+        mut acc_e,
+    } = *sums;
     let law = inp.law;
     for (p, o) in pairs.iter_mut().zip(out.iter_mut()) {
         let (i, j) = (p.i as usize, p.j as usize);
@@ -742,12 +1032,13 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
                 at(inp.wall_vel, w),
                 at(inp.wall_omega, w),
             )
+        } else if HALO {
+            // A grain beyond the chunk is a halo grain (`Partition::build`);
+            // j < n_grains ≤ shadow.len().
+            at_ref(inp.shadow, j).load()
         } else {
-            (
-                at(inp.shadow_pos, j),
-                at(inp.shadow_vel, j),
-                at(inp.shadow_omega, j),
-            )
+            // The run stops before the first pair with a halo j.
+            unreachable!("pair ({i}, {j}) reaches beyond its chunk before the halo pairs")
         };
         let s = PairState {
             rij: at(pos, li) - pj + p.image,
@@ -808,50 +1099,13 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             }
         }
     }
-    if current != usize::MAX {
-        flush::<BUDGET>(
-            current - first,
-            (&mut *force, &mut *torque),
-            (acc_f, acc_t, acc_e),
-            &mut *dissipation,
-        );
-    }
-
-    // Every grain of the chunk is complete now.
-    let len = pos.len();
-    let (vel, angle, omega) = (&mut vel[..len], &mut angle[..len], &mut omega[..len]);
-    let (force, torque) = (&force[..len], &torque[..len]);
-    let range = first..first + len;
-    let (inv_mass, inv_inertia) = (
-        &inp.inv_mass[range.clone()],
-        &inp.inv_inertia[range.clone()],
-    );
-    let ref_pos = &inp.ref_pos[range];
-    let mut moved = false;
-    for k in 0..len {
-        let m = advance_one::<FRICTION>(
-            inp.dt,
-            inp.half_skin2,
-            &mut pos[k],
-            &mut vel[k],
-            &mut angle[k],
-            &mut omega[k],
-            force[k],
-            torque[k],
-            inv_mass[k],
-            inv_inertia[k],
-            ref_pos[k],
-        );
-        moved |= m;
-    }
-    // The wall disks whose pairs are all here.
-    let pair0 = inp.pair_start[first] as usize;
-    for (&k, sum) in homed.iter().zip(homed_out.iter_mut()) {
-        let k = k as usize;
-        let run = &inp.j_pairs[inp.j_start[k] as usize..inp.j_start[k + 1] as usize];
-        *sum = j_side_sum::<FRICTION>(run, |e| out[e - pair0], inp.diameter[k]);
-    }
-    StepFlags { moved, too_deep }
+    *sums = PairSums {
+        current,
+        acc_f,
+        acc_t,
+        acc_e,
+    };
+    too_deep
 }
 
 /// Σ over the pairs (·, k) listed in `run`, in pair order from zero, of what
@@ -902,9 +1156,17 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         false
     };
     if repartitioned {
+        // Sized with the partition (a few more next time need no new
+        // allocation inside the step loop).
+        fn size<T: Default>(v: &mut Vec<T>, len: usize, most: usize) {
+            headroom(v, most);
+            v.resize_with(len, T::default);
+        }
         let part = &scratch.partition;
-        headroom(&mut scratch.cross_end_state, part.cross_ends.len());
-        headroom(&mut scratch.cross, part.cross_pairs.len());
+        let np = nl.pairs.len();
+        size(&mut scratch.shadow, ng, ng);
+        size(&mut scratch.end_state, part.cross_ends.len(), ng);
+        size(&mut scratch.cross_history, part.cross_pairs.len(), np);
     }
     if chunks > 1
         && chunks <= MAX_TEAM_CHUNKS.min(cores())
@@ -917,6 +1179,7 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     }
     if scratch.chunk_end_nanos.len() != chunks {
         scratch.chunk_end_nanos = (0..chunks).map(|_| AtomicU64::new(0)).collect();
+        scratch.exported = (0..chunks).map(|_| Stamp::default()).collect();
         scratch.end_samples = vec![0; chunks * BALANCE_INTERVAL as usize];
         scratch.steps_since_balance = 0;
     }
@@ -930,38 +1193,8 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     }
     let homed = scratch.partition.homed_walls.len();
     scratch.homed_force.resize(homed, (DVec2::ZERO, 0.0));
-    scratch.shadow_pos.resize(n, DVec2::ZERO);
-    scratch.shadow_vel.resize(n, DVec2::ZERO);
-    scratch.shadow_omega.resize(n, 0.0);
-    // A chunk sees the grains of other chunks only through these pre-step
-    // copies (with one chunk there are none).
-    for &k in &scratch.partition.halo_grains {
-        let k = k as usize;
-        scratch.shadow_pos[k] = g.pos[k];
-        scratch.shadow_vel[k] = g.vel[k];
-        scratch.shadow_omega[k] = g.omega[k];
-    }
-    let part = &scratch.partition;
-    scratch.cross_end_state.clear();
-    scratch
-        .cross_end_state
-        .extend(part.cross_ends.iter().map(|&i| EndState {
-            pos: g.pos[i as usize],
-            vel: g.vel[i as usize],
-            omega: g.omega[i as usize],
-            diameter: g.diameter[i as usize],
-        }));
-    scratch.cross.clear();
-    let pairs = part.cross_pairs.iter().zip(&part.cross_end_of);
-    scratch.cross.extend(pairs.map(|(&e, &end)| {
-        let p = &nl.pairs[e as usize];
-        CrossPair {
-            k: p.j,
-            end,
-            image: p.image,
-            history: p.history,
-        }
-    }));
+    scratch.passes += 1;
+    let on_team = matches!(&scratch.team, Some(t) if t.helpers() + 1 == chunks);
 
     let mut flags = StepFlags::default();
     if ng > 0 {
@@ -976,9 +1209,13 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             inv_mass: &g.inv_mass,
             inv_inertia: &g.inv_inertia,
             ref_pos: &nl.ref_pos,
-            shadow_pos: &scratch.shadow_pos,
-            shadow_vel: &scratch.shadow_vel,
-            shadow_omega: &scratch.shadow_omega,
+            part: &scratch.partition,
+            shadow: &scratch.shadow,
+            end_state: &scratch.end_state,
+            cross_history: &scratch.cross_history,
+            exported: &scratch.exported,
+            stamp: scratch.passes,
+            export_in_task: on_team,
             n_grains: ng,
             wall_pos,
             wall_vel,
@@ -986,11 +1223,6 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             pair_start: &nl.pair_start,
             j_start: &nl.j_start,
             j_pairs: &nl.j_pairs,
-            bounds: &scratch.partition.bounds,
-            homed_bounds: &scratch.partition.homed_bounds,
-            cross: &scratch.cross,
-            cross_end_state: &scratch.cross_end_state,
-            cross_bounds: &scratch.partition.cross_bounds,
             started: Instant::now(),
             chunk_end_nanos: if chunks > 1 {
                 &scratch.chunk_end_nanos
@@ -1001,6 +1233,13 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             half_skin2,
             max_overlap_fraction,
         };
+        if !on_team && chunks > 1 {
+            // rayon's join may run the tasks one after the other: export
+            // every chunk's boundary before any of them starts.
+            for c in 0..chunks {
+                export_boundary(&inp, c, (0, 0), (pos, vel, omega), &nl.pairs);
+            }
+        }
         let chunk = PassChunk {
             chunk: 0,
             first: 0,
@@ -1021,9 +1260,7 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             homed_out: &mut scratch.homed_force,
         };
         flags = match &scratch.team {
-            Some(team) if team.helpers() + 1 == chunks => {
-                pass_on_team::<FRICTION, BUDGET>(team, &inp, chunks, chunk)
-            }
+            Some(team) if on_team => pass_on_team::<FRICTION, BUDGET>(team, &inp, chunks, chunk),
             _ => pass_chunks::<FRICTION, BUDGET>(&inp, 0, chunks, chunk),
         };
     }
@@ -1170,10 +1407,43 @@ mod tests {
             let mut halo: Vec<u32> = want.iter().map(|&(k, _)| k as u32).collect();
             halo.dedup();
             assert_eq!(part.halo_grains, halo);
-            for (&e, &end) in part.cross_pairs.iter().zip(&part.cross_end_of) {
-                assert_eq!(part.cross_ends[end as usize], nl.pairs[e as usize].i);
+            assert_eq!(part.cross.len(), part.cross_pairs.len());
+            for (&e, x) in part.cross_pairs.iter().zip(&part.cross) {
+                let p = &nl.pairs[e as usize];
+                assert_eq!((x.i, x.k, x.image), (p.i, p.j, p.image));
+                assert_eq!(part.cross_ends[x.end as usize], p.i);
+                assert_eq!(part.cross_by_pair[x.history as usize], e);
             }
             assert!(part.cross_ends.windows(2).all(|w| w[0] < w[1]));
+            assert!(part.cross_by_pair.windows(2).all(|w| w[0] < w[1]));
+            // What each chunk exports is its own: grains it holds, pairs it owns.
+            for c in 0..chunks {
+                let own = part.bounds[c]..part.bounds[c + 1];
+                let runs = [
+                    (&part.halo_grains, &part.halo_bounds),
+                    (&part.cross_ends, &part.end_bounds),
+                ];
+                for (list, b) in runs {
+                    assert!(
+                        list[b[c]..b[c + 1]]
+                            .iter()
+                            .all(|&k| own.contains(&(k as usize)))
+                    );
+                }
+                let by_pair = &part.cross_by_pair;
+                let histories = &by_pair[part.history_bounds[c]..part.history_bounds[c + 1]];
+                assert!(
+                    histories
+                        .iter()
+                        .all(|&e| own.contains(&(nl.pairs[e as usize].i as usize)))
+                );
+            }
+            for b in [&part.halo_bounds, &part.end_bounds, &part.history_bounds] {
+                assert_eq!((b.len(), b[0]), (chunks + 1, 0));
+            }
+            assert_eq!(part.halo_bounds[chunks], part.halo_grains.len());
+            assert_eq!(part.end_bounds[chunks], part.cross_ends.len());
+            assert_eq!(part.history_bounds[chunks], part.cross_by_pair.len());
         }
     }
 }
