@@ -26,7 +26,7 @@ fn sheared_frictional_packing_is_bitwise_identical_for_1_2_3_and_16_threads() {
     let one = run_on(1, base.clone(), 3000);
     let two = run_on(2, base.clone(), 3000);
     let three = run_on(3, base.clone(), 3000);
-    // 16 chunks of ~12 grains: nearly every grain takes the deferred path.
+    // 16 chunks of ~12 grains: nearly every grain has pairs in other chunks.
     let sixteen = run_on(16, base.clone(), 3000);
     assert_eq!(one.state_hash(), sixteen.state_hash());
     assert!(
@@ -49,6 +49,24 @@ fn frictionless_gas_is_bitwise_identical_for_1_and_2_threads() {
     let one = run_on(1, w.clone(), 2000);
     let two = run_on(2, w, 2000);
     assert_eq!(one.state_hash(), two.state_hash());
+}
+
+#[test]
+fn frictional_grains_in_a_periodic_box_are_bitwise_identical_for_1_2_and_3_threads() {
+    // Grains in random order, no walls: every chunk has pairs with every
+    // other, and its pair loop meets grains that other chunks export from
+    // its first pairs on (between walls, only near its end).
+    let mut w = common::periodic_world(SimParams::default(), 300, 23.0, 0.5, 0.2, 5);
+    w.parallel_min_pairs = 0;
+    let one = run_on(1, w.clone(), 2000);
+    let two = run_on(2, w.clone(), 2000);
+    let three = run_on(3, w, 2000);
+    assert!(
+        one.neighbors().pairs.iter().any(|p| p.history != 0.0),
+        "the grains should be in sticking contacts"
+    );
+    assert_eq!(one.state_hash(), two.state_hash());
+    assert_eq!(one.state_hash(), three.state_hash());
 }
 
 #[test]

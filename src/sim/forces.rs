@@ -14,15 +14,16 @@
 //!   grains) for i's chunk, the i ends and the pairs' histories for k's
 //!   chunk. Each chunk copies its own share, from its own grains and pairs,
 //!   at the start of its task and stamps it; a chunk waits for the stamps
-//!   it needs just before it reads (k's chunk at once, i's chunk before the
-//!   pairs with a halo j, which come last in its run). The stepping thread
-//!   copied all of it before posting the pass until the export moved into
-//!   the tasks: 1.3 µs of a 40 µs two-thread step at N = 4000 spent reading
-//!   the other core's grains, 4–5 µs when the host puts the two vCPUs far
-//!   apart. When the tasks may not run at once (rayon's join beyond the
-//!   cores), the stepping thread exports every share before the pass.
+//!   it needs just before it reads (k's chunk at once, i's chunk at its
+//!   first pair with a halo j: between walls, near the end of its run).
+//!   Before, the stepping thread copied all of it before posting the pass:
+//!   1.3 µs of a 40 µs two-thread step at N = 4000 spent reading the other
+//!   core's grains, 4–5 µs when the host puts the two vCPUs far apart. When
+//!   the tasks may not run at once (rayon's join, used whenever no team of
+//!   one thread per chunk is at hand), the stepping thread exports every
+//!   share before the pass.
 //! - Pass (one parallel task per chunk, on the stepping thread and the
-//!   helpers of a [`Team`]; rayon's join beyond the cores): the chunk first
+//!   helpers of a [`Team`], or rayon's join): the chunk first
 //!   evaluates the cross pairs into its grains from the exports (their
 //!   j-side terms come first in pair order), then walks its own pairs once:
 //!   i's share summed in registers over its run of pairs, j's share
@@ -41,7 +42,9 @@
 //!
 //! The per-pair reads of the pass skip the bounds checks: every index is a
 //! pair end that `check_pair_tables` checks whenever the list changes, or an
-//! offset into a chunk (this and `team` are the engine's only `unsafe`).
+//! offset into a chunk, or a halo grain's entry in `Scratch::shadow`, which
+//! is sliced to the grain count (this and `team` are the engine's only
+//! `unsafe`).
 //! The exports are atomics (plain moves on x86), so that a task may write
 //! its share of a buffer that another task holds, without `unsafe`.
 //!
@@ -159,14 +162,17 @@ impl Partition {
             }
             self.cross_bounds.push(self.cross_pairs.len());
         }
-        self.cross_ends.clear();
-        self.cross_ends
-            .extend(self.cross_pairs.iter().map(|&e| nl.pairs[e as usize].i));
-        self.cross_ends.sort_unstable();
-        self.cross_ends.dedup();
         self.cross_by_pair.clear();
         self.cross_by_pair.extend_from_slice(&self.cross_pairs);
         self.cross_by_pair.sort_unstable();
+        // In pair order the i ends ascend: each once, never more than grains.
+        self.cross_ends.clear();
+        for &e in &self.cross_by_pair {
+            let i = nl.pairs[e as usize].i;
+            if self.cross_ends.last() != Some(&i) {
+                self.cross_ends.push(i);
+            }
+        }
         self.cross.clear();
         let (ends, by_pair) = (&self.cross_ends, &self.cross_by_pair);
         self.cross.extend(self.cross_pairs.iter().map(|&e| {
@@ -864,8 +870,9 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
     if chunk > 0 {
         cross_terms::<FRICTION>(inp, chunk, first, (pos, vel, omega), (force, torque));
     }
-    // The pairs whose j another chunk exports (a halo grain) come last:
-    // i's chunk meets them near its end, when the export is long done.
+    // From the first pair whose j another chunk exports (a halo grain) on,
+    // the loop reads exports; between walls those pairs are the chunk's
+    // last (its top rows), met when the export is long done.
     let part = inp.part;
     let exports = &part.cross_by_pair[part.history_bounds[chunk]..part.history_bounds[chunk + 1]];
     let split = exports.first().map_or(pairs.len(), |&e| e as usize - pair0);
@@ -1177,9 +1184,12 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         scratch.team = None;
         scratch.team = Team::new(chunks - 1);
     }
+    if scratch.exported.len() != chunks {
+        // One stamp per chunk exactly: a waiter waits for every later one.
+        scratch.exported = (0..chunks).map(|_| Stamp::default()).collect();
+    }
     if scratch.chunk_end_nanos.len() != chunks {
         scratch.chunk_end_nanos = (0..chunks).map(|_| AtomicU64::new(0)).collect();
-        scratch.exported = (0..chunks).map(|_| Stamp::default()).collect();
         scratch.end_samples = vec![0; chunks * BALANCE_INTERVAL as usize];
         scratch.steps_since_balance = 0;
     }
@@ -1210,7 +1220,9 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             inv_inertia: &g.inv_inertia,
             ref_pos: &nl.ref_pos,
             part: &scratch.partition,
-            shadow: &scratch.shadow,
+            // Sliced, so that the pass's unchecked reads of it (grains j <
+            // n_grains) stay inside it whatever resized it.
+            shadow: &scratch.shadow[..ng],
             end_state: &scratch.end_state,
             cross_history: &scratch.cross_history,
             exported: &scratch.exported,
