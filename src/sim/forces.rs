@@ -224,10 +224,11 @@ impl Partition {
                 .map(|k| k as u32),
         );
         self.key = (nl.rebuilds, chunks, n_grains, n);
-        // How many cross pairs there are depends on the shares, that is on
-        // the measured times: room for as many as there could be, so that no
-        // rebalance allocates inside the step loop (reserved, never touched).
-        reserve_cross(self, n_grains, np);
+        // How many cross pairs (and shared wall disks) there are depends on
+        // the shares, that is on the measured times: room for as many as
+        // there could be, so that no rebalance allocates inside the step
+        // loop (reserved, never touched).
+        reserve_lists(self, (n_grains, n), np);
     }
 }
 
@@ -239,8 +240,10 @@ pub(crate) fn headroom<T>(v: &mut Vec<T>, want: usize) {
     }
 }
 
-/// Room in the partition's cross-pair lists for every grain and pair.
-fn reserve_cross(part: &mut Partition, n_grains: usize, n_pairs: usize) {
+/// Room in the partition's lists for every grain, wall disk and pair.
+fn reserve_lists(part: &mut Partition, (n_grains, n): (usize, usize), n_pairs: usize) {
+    headroom(&mut part.homed_walls, n - n_grains);
+    headroom(&mut part.shared_walls, n - n_grains);
     headroom(&mut part.halo_grains, n_grains);
     headroom(&mut part.cross_ends, n_grains);
     headroom(&mut part.cross_pairs, n_pairs);
