@@ -6,6 +6,7 @@
 //! web viewer in headless Chromium.
 #![cfg(feature = "record")]
 
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -30,6 +31,33 @@ fn tool(env: &str, default: &str) -> PathBuf {
         p.display()
     );
     p
+}
+
+/// Stops a child that leads its own process group: SIGINT, as a user would,
+/// then SIGTERM and SIGKILL 5 s apart while it is still there, and SIGKILL
+/// for what is left of the group once it is gone. A process started with
+/// SIGINT ignored (a shell's background job, some CI runners) passes that
+/// on to its children, and the viewer then never exits on it.
+fn stop_group(child: &mut std::process::Child) {
+    let group = format!("-{}", child.id());
+    let signal = |s: &str| {
+        let _ = Command::new("kill")
+            .args([s, "--", &group])
+            .stderr(Stdio::null())
+            .status();
+    };
+    for s in ["-INT", "-TERM", "-KILL"] {
+        signal(s);
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(5) {
+            if child.try_wait().unwrap().is_some() {
+                signal("-KILL");
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+    panic!("process group {group} survived SIGKILL");
 }
 
 fn rerun_cli() -> PathBuf {
@@ -397,11 +425,14 @@ fn record_connects_to_a_running_viewer() {
     let dir = tempfile::tempdir().unwrap();
     let saved = dir.path().join("received.rrd");
     let port = free_port();
+    // Its own process group: `rerun` is a Python wrapper around the viewer
+    // binary, and both must go when it is stopped.
     let mut server = Command::new(rerun_cli())
         .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
         .arg(&saved)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
+        .process_group(0)
         .spawn()
         .unwrap();
     // The server is up when it accepts connections.
@@ -425,11 +456,7 @@ fn record_connects_to_a_running_viewer() {
     assert!(st.success());
     // Let the server write what it received, then stop it.
     std::thread::sleep(Duration::from_secs(2));
-    Command::new("kill")
-        .args(["-INT", &server.id().to_string()])
-        .status()
-        .unwrap();
-    let _ = server.wait();
+    stop_group(&mut server);
     let v = read(&saved, &["/series/sigma_xy"]);
     assert_eq!(
         v["series"]["/series/sigma_xy"].as_array().unwrap().len(),
