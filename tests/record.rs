@@ -46,18 +46,40 @@ fn stop_group(child: &mut std::process::Child) {
             .stderr(Stdio::null())
             .status();
     };
+    // True while any process of the group is alive.
+    let alive = || {
+        Command::new("kill")
+            .args(["-0", "--", &group])
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    };
     for s in ["-INT", "-TERM", "-KILL"] {
         signal(s);
         let t0 = Instant::now();
         while t0.elapsed() < Duration::from_secs(5) {
-            if child.try_wait().unwrap().is_some() {
-                signal("-KILL");
+            // The wrapper may go first: give the viewer its time too.
+            let _ = child.try_wait();
+            if !alive() {
+                let _ = child.try_wait();
                 return;
             }
             std::thread::sleep(Duration::from_millis(100));
         }
     }
     panic!("process group {group} survived SIGKILL");
+}
+
+/// A process group that a failing test stops (as [`stop_group`]) on its
+/// way out, so that it leaves no server behind.
+struct Group(std::process::Child);
+
+impl Drop for Group {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            stop_group(&mut self.0);
+        }
+    }
 }
 
 fn rerun_cli() -> PathBuf {
@@ -427,14 +449,16 @@ fn record_connects_to_a_running_viewer() {
     let port = free_port();
     // Its own process group: `rerun` is a Python wrapper around the viewer
     // binary, and both must go when it is stopped.
-    let mut server = Command::new(rerun_cli())
-        .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
-        .arg(&saved)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .process_group(0)
-        .spawn()
-        .unwrap();
+    let mut server = Group(
+        Command::new(rerun_cli())
+            .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
+            .arg(&saved)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .process_group(0)
+            .spawn()
+            .unwrap(),
+    );
     // The server is up when it accepts connections.
     let t0 = Instant::now();
     while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
@@ -456,7 +480,7 @@ fn record_connects_to_a_running_viewer() {
     assert!(st.success());
     // Let the server write what it received, then stop it.
     std::thread::sleep(Duration::from_secs(2));
-    stop_group(&mut server);
+    stop_group(&mut server.0);
     let v = read(&saved, &["/series/sigma_xy"]);
     assert_eq!(
         v["series"]["/series/sigma_xy"].as_array().unwrap().len(),

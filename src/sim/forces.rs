@@ -121,6 +121,11 @@ impl Partition {
     /// Splits the grains into `chunks` runs of about equal pair counts.
     pub fn build(&mut self, nl: &NeighborList, n_grains: usize, n: usize, chunks: usize) {
         let np = nl.pairs.len();
+        // How many cross pairs (and homed or shared wall disks) there are
+        // depends on the shares, that is on the measured times: room for as
+        // many as there could be, so that no rebalance allocates inside the
+        // step loop (reserved, never touched).
+        reserve_lists(self, (n_grains, n), np);
         // One chunk needs no shares; keeping those of the last parallel
         // chunking spares re-tuning them when the thread count comes back.
         if chunks > 1 && self.weights.len() != chunks {
@@ -224,11 +229,6 @@ impl Partition {
                 .map(|k| k as u32),
         );
         self.key = (nl.rebuilds, chunks, n_grains, n);
-        // How many cross pairs (and shared wall disks) there are depends on
-        // the shares, that is on the measured times: room for as many as
-        // there could be, so that no rebalance allocates inside the step
-        // loop (reserved, never touched).
-        reserve_lists(self, (n_grains, n), np);
     }
 }
 
@@ -403,7 +403,12 @@ impl Clone for Scratch {
             passes: 0,
             dissipation: self.dissipation.clone(),
             homed_force: self.homed_force.clone(),
-            partition: self.partition.clone(),
+            // A clone's buffers hold their lengths only: partitioned afresh
+            // at its first step, it reserves what its rebalances need.
+            partition: Partition {
+                key: Default::default(),
+                ..self.partition.clone()
+            },
             chunk_end_nanos: Vec::new(),
             end_samples: Vec::new(),
             steps_since_balance: 0,
@@ -1177,6 +1182,7 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         size(&mut scratch.shadow, ng, ng);
         size(&mut scratch.end_state, part.cross_ends.len(), ng);
         size(&mut scratch.cross_history, part.cross_pairs.len(), np);
+        size(&mut scratch.homed_force, part.homed_walls.len(), n - ng);
     }
     if chunks > 1
         && chunks <= MAX_TEAM_CHUNKS.min(cores())
@@ -1204,8 +1210,6 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         scratch.dissipation.clear();
         scratch.dissipation.resize(n, [0.0; 4]);
     }
-    let homed = scratch.partition.homed_walls.len();
-    scratch.homed_force.resize(homed, (DVec2::ZERO, 0.0));
     scratch.passes += 1;
     let on_team = matches!(&scratch.team, Some(t) if t.helpers() + 1 == chunks);
 
