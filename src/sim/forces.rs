@@ -42,7 +42,7 @@
 //!
 //! The per-pair reads of the pass skip the bounds checks: every index is a
 //! pair end that `check_pair_tables` checks whenever the list changes, or an
-//! offset into a chunk, or a halo grain's entry in `Scratch::shadow`, which
+//! offset into a chunk, or a halo grain's entry in `Exports::shadow`, which
 //! is sliced to the grain count (this and `team` are the engine's only
 //! `unsafe`).
 //! The exports are atomics (plain moves on x86), so that a task may write
@@ -78,7 +78,7 @@ pub struct Partition {
     /// Chunk c holds grains `bounds[c]..bounds[c + 1]`.
     pub bounds: Vec<usize>,
     /// The grains k of the cross pairs (i, k) (i in an earlier chunk),
-    /// ascending: i's chunk reads them from their pre-step copy.
+    /// ascending: i's chunk reads them from their export (`Exports::shadow`).
     pub halo_grains: Vec<u32>,
     /// The cross pairs, by k ascending and, for each k, in pair order (the
     /// order of its j-side sum).
@@ -259,10 +259,10 @@ pub struct CrossPair {
     pub k: u32,
     /// The end in an earlier chunk.
     pub i: u32,
-    /// i's index in `Partition::cross_ends` (and `Scratch::end_state`).
+    /// i's index in `Partition::cross_ends` (and `Exports::end_state`).
     pub end: u32,
     /// The pair's index in `Partition::cross_by_pair` (and
-    /// `Scratch::cross_history`).
+    /// `Exports::cross_history`).
     pub history: u32,
     /// Periodic image shift of the pair.
     pub image: DVec2,
@@ -305,6 +305,47 @@ impl SharedKinematics {
 #[derive(Debug, Default)]
 #[repr(align(128))]
 pub struct Stamp(AtomicU64);
+
+/// The boundary the chunks export to each other in a pass, and the stamps
+/// that say it is in. Nothing in it outlives a pass, so a copy of a world
+/// starts with none (sized at its first step, which partitions afresh).
+#[derive(Debug, Default)]
+pub struct Exports {
+    /// Per grain, the pre-step state of those of `Partition::halo_grains`
+    /// (for i's chunks; the other entries are not used). By grain, so that
+    /// the pair loop reads it with one index, as it reads the chunk's own.
+    pub shadow: Vec<SharedKinematics>,
+    /// The pre-step state of `Partition::cross_ends`, for k's chunks.
+    pub end_state: Vec<SharedKinematics>,
+    /// The pre-step histories of `Partition::cross_by_pair` (bits), for k's
+    /// chunks.
+    pub cross_history: Vec<AtomicU64>,
+    /// Per chunk, the last pass whose boundary it has exported.
+    pub stamps: Vec<Stamp>,
+    /// Passes so far (the stamp of the current one).
+    pub passes: u64,
+}
+
+impl Exports {
+    /// Sized for a new partition, with room for every grain and pair.
+    fn fit(&mut self, part: &Partition, n_grains: usize, n_pairs: usize) {
+        fit_len(&mut self.shadow, n_grains, n_grains);
+        fit_len(&mut self.end_state, part.cross_ends.len(), n_grains);
+        fit_len(&mut self.cross_history, part.cross_pairs.len(), n_pairs);
+        let chunks = part.bounds.len() - 1;
+        if self.stamps.len() != chunks {
+            // One stamp per chunk exactly: a waiter waits for every later one.
+            self.stamps = (0..chunks).map(|_| Stamp::default()).collect();
+        }
+    }
+}
+
+/// Gives `v` the length `len`, with room for `most` (a later partition with
+/// more needs no allocation inside the step loop).
+fn fit_len<T: Default>(v: &mut Vec<T>, len: usize, most: usize) {
+    headroom(v, most);
+    v.resize_with(len, T::default);
+}
 
 /// What makes the pass's unchecked per-pair reads sound: the pairs of grain
 /// k are `pairs[pair_start[k]..pair_start[k + 1]]` (from 0), each (k, j)
@@ -353,19 +394,8 @@ pub struct Scratch {
     /// Per pair whose j lies beyond its chunk: the force, read back for the
     /// wall disks' sums (the other entries are written and not read).
     pub pair_force: Vec<PairForce>,
-    /// Per grain, the pre-step state of those of `Partition::halo_grains`
-    /// (for i's chunks; the other entries are not used). By grain, so that
-    /// the pair loop reads it with one index, as it reads the chunk's own.
-    pub shadow: Vec<SharedKinematics>,
-    /// The pre-step state of `Partition::cross_ends`, for k's chunks.
-    pub end_state: Vec<SharedKinematics>,
-    /// The pre-step histories of `Partition::cross_by_pair` (bits), for k's
-    /// chunks.
-    pub cross_history: Vec<AtomicU64>,
-    /// Per chunk, the last pass whose boundary it has exported.
-    pub exported: Vec<Stamp>,
-    /// Passes so far (the stamp of the current one).
-    pub passes: u64,
+    /// What the chunks export to each other in a pass.
+    pub exports: Exports,
     /// Per grain, the energy its pairs (k, ·) dissipated this step:
     /// [normal dashpot, tangential (sticking), Coulomb sliding, spring
     /// energy forgotten when a contact opens] (budget runs only).
@@ -388,19 +418,11 @@ pub struct Scratch {
 }
 
 impl Clone for Scratch {
-    /// A clone starts its own timing afresh; the boundary buffers hold
-    /// nothing between passes.
+    /// A clone starts its own timing afresh.
     fn clone(&self) -> Self {
-        fn fresh<T: Default>(len: usize) -> Vec<T> {
-            std::iter::repeat_with(T::default).take(len).collect()
-        }
         Self {
             pair_force: self.pair_force.clone(),
-            shadow: fresh(self.shadow.len()),
-            end_state: fresh(self.end_state.len()),
-            cross_history: fresh(self.cross_history.len()),
-            exported: Vec::new(),
-            passes: 0,
+            exports: Exports::default(),
             dissipation: self.dissipation.clone(),
             homed_force: self.homed_force.clone(),
             // A clone's buffers hold their lengths only: partitioned afresh
@@ -422,7 +444,7 @@ const BALANCE_INTERVAL: u32 = 128;
 
 impl Scratch {
     /// Moves pairs from chunks that finish late to chunks that finish early
-    /// (including the time a stolen task waits to start), then re-partitions.
+    /// (including the time a task waits to start), then re-partitions.
     fn rebalance(&mut self, nl: &NeighborList, n_grains: usize, n: usize) {
         let chunks = self.partition.weights.len();
         self.steps_since_balance = 0;
@@ -540,10 +562,10 @@ struct PassInputs<'a> {
     ref_pos: &'a [DVec2],
     /// The chunking (bounds, cross pairs, what each chunk exports).
     part: &'a Partition,
+    /// `exports.shadow` sliced to the grain count, where the pair loop
+    /// reads it unchecked.
     shadow: &'a [SharedKinematics],
-    end_state: &'a [SharedKinematics],
-    cross_history: &'a [AtomicU64],
-    exported: &'a [Stamp],
+    exports: &'a Exports,
     /// This pass's stamp.
     stamp: u64,
     /// Each chunk exports its boundary at the start of its task (all tasks
@@ -698,7 +720,10 @@ fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
             }
         }
     }
-    let _release = ReleaseOnUnwind(inp.export_in_task.then(|| &inp.exported[c]), inp.stamp);
+    let _release = ReleaseOnUnwind(
+        inp.export_in_task.then(|| &inp.exports.stamps[c]),
+        inp.stamp,
+    );
     let flags = pass_one::<FRICTION, BUDGET>(inp, chunk);
     if let Some(t) = inp.chunk_end_nanos.get(c) {
         t.store(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
@@ -774,27 +799,27 @@ fn export_boundary(
     (pos, vel, omega): (&[DVec2], &[DVec2], &[f64]),
     pairs: &[Pair],
 ) {
-    let part = inp.part;
-    for h in part.halo_bounds[c]..part.halo_bounds[c + 1] {
-        let k = part.halo_grains[h] as usize - first;
-        inp.shadow[k + first].store(pos[k], vel[k], omega[k]);
+    let (part, out) = (inp.part, inp.exports);
+    for &k in &part.halo_grains[part.halo_bounds[c]..part.halo_bounds[c + 1]] {
+        let (k, lk) = (k as usize, k as usize - first);
+        out.shadow[k].store(pos[lk], vel[lk], omega[lk]);
     }
     for e in part.end_bounds[c]..part.end_bounds[c + 1] {
         let i = part.cross_ends[e] as usize - first;
-        inp.end_state[e].store(pos[i], vel[i], omega[i]);
+        out.end_state[e].store(pos[i], vel[i], omega[i]);
     }
     for x in part.history_bounds[c]..part.history_bounds[c + 1] {
         let history = pairs[part.cross_by_pair[x] as usize - pair0].history;
-        inp.cross_history[x].store(history.to_bits(), Ordering::Relaxed);
+        out.cross_history[x].store(history.to_bits(), Ordering::Relaxed);
     }
-    inp.exported[c].0.store(inp.stamp, Ordering::Release);
+    out.stamps[c].0.store(inp.stamp, Ordering::Release);
 }
 
 /// Waits until the chunks in `chunks` have exported this pass's boundary
 /// (at once when it was exported before the pass).
 #[inline(never)]
 fn wait_for_exports(inp: &PassInputs, chunks: std::ops::Range<usize>) {
-    for s in &inp.exported[chunks] {
+    for s in &inp.exports.stamps[chunks] {
         let mut rounds = 0u32;
         while s.0.load(Ordering::Acquire) < inp.stamp {
             // The other chunk's task is running on another core (a team
@@ -829,8 +854,9 @@ fn cross_terms<const FRICTION: bool>(
         let k = x.k as usize;
         // k lies in the chunk (`Partition::build`).
         let lk = k - first;
-        let (pos_i, vel_i, omega_i) = inp.end_state[x.end as usize].load();
-        let history = f64::from_bits(inp.cross_history[x.history as usize].load(Ordering::Relaxed));
+        let (pos_i, vel_i, omega_i) = inp.exports.end_state[x.end as usize].load();
+        let history = inp.exports.cross_history[x.history as usize].load(Ordering::Relaxed);
+        let history = f64::from_bits(history);
         let s = PairState {
             rij: pos_i - at(pos, lk) + x.image,
             di: inp.diameter[x.i as usize],
@@ -887,22 +913,14 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
     let (pairs_here, pairs_halo) = pairs.split_at_mut(split);
     let (out_here, out_halo) = out.split_at_mut(split);
     let mut sums = PairSums::default();
-    let mut too_deep = pair_loop::<FRICTION, BUDGET, false>(
-        inp,
-        (first, end),
-        pos,
-        vel,
-        omega,
-        force,
-        torque,
-        dissipation,
-        pairs_here,
-        out_here,
-        &mut sums,
-    );
-    if !pairs_halo.is_empty() {
-        wait_for_exports(inp, chunk + 1..inp.exported.len());
-        too_deep |= pair_loop::<FRICTION, BUDGET, true>(
+    // One walk over a run of the pairs, with or without halo reads.
+    let mut walk = |pairs: &mut [Pair], out: &mut [PairForce], halo: bool| {
+        let run = if halo {
+            pair_loop::<FRICTION, BUDGET, true>
+        } else {
+            pair_loop::<FRICTION, BUDGET, false>
+        };
+        run(
             inp,
             (first, end),
             pos,
@@ -911,10 +929,15 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             force,
             torque,
             dissipation,
-            pairs_halo,
-            out_halo,
+            pairs,
+            out,
             &mut sums,
-        );
+        )
+    };
+    let mut too_deep = walk(pairs_here, out_here, false);
+    if !pairs_halo.is_empty() {
+        wait_for_exports(inp, chunk + 1..inp.exports.stamps.len());
+        too_deep |= walk(pairs_halo, out_halo, true);
     }
     if sums.current != usize::MAX {
         flush::<BUDGET>(
@@ -1171,18 +1194,9 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         false
     };
     if repartitioned {
-        // Sized with the partition (a few more next time need no new
-        // allocation inside the step loop).
-        fn size<T: Default>(v: &mut Vec<T>, len: usize, most: usize) {
-            headroom(v, most);
-            v.resize_with(len, T::default);
-        }
         let part = &scratch.partition;
-        let np = nl.pairs.len();
-        size(&mut scratch.shadow, ng, ng);
-        size(&mut scratch.end_state, part.cross_ends.len(), ng);
-        size(&mut scratch.cross_history, part.cross_pairs.len(), np);
-        size(&mut scratch.homed_force, part.homed_walls.len(), n - ng);
+        scratch.exports.fit(part, ng, nl.pairs.len());
+        fit_len(&mut scratch.homed_force, part.homed_walls.len(), n - ng);
     }
     if chunks > 1
         && chunks <= MAX_TEAM_CHUNKS.min(cores())
@@ -1192,10 +1206,6 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         // back on rayon's join; asking again costs one atomic operation.
         scratch.team = None;
         scratch.team = Team::new(chunks - 1);
-    }
-    if scratch.exported.len() != chunks {
-        // One stamp per chunk exactly: a waiter waits for every later one.
-        scratch.exported = (0..chunks).map(|_| Stamp::default()).collect();
     }
     if scratch.chunk_end_nanos.len() != chunks {
         scratch.chunk_end_nanos = (0..chunks).map(|_| AtomicU64::new(0)).collect();
@@ -1210,7 +1220,7 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         scratch.dissipation.clear();
         scratch.dissipation.resize(n, [0.0; 4]);
     }
-    scratch.passes += 1;
+    scratch.exports.passes += 1;
     let on_team = matches!(&scratch.team, Some(t) if t.helpers() + 1 == chunks);
 
     let mut flags = StepFlags::default();
@@ -1229,11 +1239,9 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             part: &scratch.partition,
             // Sliced, so that the pass's unchecked reads of it (grains j <
             // n_grains) stay inside it whatever resized it.
-            shadow: &scratch.shadow[..ng],
-            end_state: &scratch.end_state,
-            cross_history: &scratch.cross_history,
-            exported: &scratch.exported,
-            stamp: scratch.passes,
+            shadow: &scratch.exports.shadow[..ng],
+            exports: &scratch.exports,
+            stamp: scratch.exports.passes,
             export_in_task: on_team,
             n_grains: ng,
             wall_pos,
