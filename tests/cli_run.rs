@@ -297,15 +297,14 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
     );
 }
 
-#[test]
-fn bench_throughput_times_two_thread_counts_on_one_world() {
-    let dir = tempfile::tempdir().unwrap();
-    let packing = dir.path().join("p.ckpt");
+/// `granrheo bench throughput` with `args` on the packing at `packing`
+/// (made on first use): its JSON, after checking that it succeeded.
+fn bench_json(packing: &std::path::Path, args: &[&str]) -> serde_json::Value {
     let out = granrheo()
-        .args(["bench", "throughput", "--grains", "200", "--steps", "400"])
-        .args(["--blocks", "2", "--threads", "1", "--compare-threads", "2"])
+        .args(["bench", "throughput", "--grains", "200"])
+        .args(args)
         .arg("--packing")
-        .arg(&packing)
+        .arg(packing)
         .output()
         .unwrap();
     assert!(
@@ -313,7 +312,41 @@ fn bench_throughput_times_two_thread_counts_on_one_world() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// The one-line error of `granrheo bench throughput` refusing `args`.
+fn bench_refusal(packing: &std::path::Path, args: &[&str]) -> String {
+    let out = granrheo()
+        .args(["bench", "throughput", "--grains", "200", "--steps", "10"])
+        .args(args)
+        .arg("--packing")
+        .arg(packing)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(err.lines().count(), 1, "{err}");
+    err
+}
+
+#[test]
+fn bench_throughput_times_two_thread_counts_on_one_world() {
+    let dir = tempfile::tempdir().unwrap();
+    let packing = dir.path().join("p.ckpt");
+    let j = bench_json(
+        &packing,
+        &[
+            "--steps",
+            "400",
+            "--blocks",
+            "2",
+            "--threads",
+            "1",
+            "--compare-threads",
+            "2",
+        ],
+    );
     assert_eq!(j["threads"], 1);
     assert_eq!(j["compare_threads"], 2);
     assert_eq!(j["timed_blocks"], 2);
@@ -333,17 +366,69 @@ fn bench_throughput_times_two_thread_counts_on_one_world() {
     assert!(range[0].as_f64() <= j["speedup_median"].as_f64());
     assert!(j["speedup_median"].as_f64() <= range[1].as_f64());
 
-    let refused = granrheo()
-        .args(["bench", "throughput", "--grains", "200", "--steps", "10"])
-        .args(["--compare-threads", "5000"])
-        .arg("--packing")
-        .arg(&packing)
-        .output()
-        .unwrap();
-    assert!(!refused.status.success());
-    let err = String::from_utf8_lossy(&refused.stderr);
-    assert!(
-        err.contains("--compare-threads") && err.lines().count() == 1,
-        "{err}"
+    let err = bench_refusal(&packing, &["--compare-threads", "5000"]);
+    assert!(err.contains("--compare-threads"), "{err}");
+}
+
+#[test]
+fn bench_throughput_measures_the_hosts_capacity_round_by_round() {
+    let dir = tempfile::tempdir().unwrap();
+    let packing = dir.path().join("p.ckpt");
+    let j = bench_json(
+        &packing,
+        &[
+            "--steps",
+            "400",
+            "--blocks",
+            "3",
+            "--threads",
+            "1",
+            "--compare-threads",
+            "2",
+            "--capacity",
+        ],
     );
+    let rounds = j["capacity_rounds"].as_array().unwrap();
+    assert_eq!(rounds.len(), 3);
+    let of = |key: &str| -> Vec<f64> { rounds.iter().map(|r| r[key].as_f64().unwrap()).collect() };
+    let (capacity, speedup, handoff) = (of("capacity"), of("speedup"), of("handoff_ns"));
+    for k in 0..3 {
+        // Each copy does the single-thread job: on a loaded machine it may
+        // run at a fraction of the solo speed, never at an absurd multiple.
+        assert!(capacity[k] > 0.0 && capacity[k] < 20.0, "{}", rounds[k]);
+        assert!(speedup[k] > 0.0 && speedup[k].is_finite(), "{}", rounds[k]);
+        // Half a round trip over one cache line: more than nothing, and far
+        // below a scheduler's time slice even on a busy machine (a median).
+        assert!(handoff[k] > 0.0 && handoff[k] < 1e6, "{}", rounds[k]);
+    }
+    let full = capacity.iter().filter(|&&c| c >= 0.95 * 2.0).count();
+    assert_eq!(j["full_capacity_rounds"], full);
+    assert_eq!(j["speedup_median_at_full_capacity"].is_null(), full == 0);
+    let range = j["capacity_range"].as_array().unwrap();
+    let median = j["capacity_median"].as_f64().unwrap();
+    assert!(range[0].as_f64().unwrap() <= median && median <= range[1].as_f64().unwrap());
+    // The summary's medians are those of the rounds (the efficiency is the
+    // speed-up over the capacity, round by round); serde_json reads a float
+    // back to within an ulp, not always exactly.
+    let efficiency: Vec<f64> = (0..3).map(|k| speedup[k] / capacity[k]).collect();
+    for (key, mut v) in [
+        ("efficiency_median", efficiency),
+        ("handoff_ns_median", handoff),
+    ] {
+        v.sort_by(f64::total_cmp);
+        let reported = j[key].as_f64().unwrap();
+        assert!(
+            (reported - v[1]).abs() <= 1e-12 * v[1],
+            "{key}: {reported} vs {v:?}"
+        );
+    }
+
+    // Capacity is measured against one thread only.
+    let err = bench_refusal(
+        &packing,
+        &["--threads", "2", "--compare-threads", "2", "--capacity"],
+    );
+    assert!(err.contains("--capacity"), "{err}");
+    let err = bench_refusal(&packing, &["--capacity"]);
+    assert!(err.contains("--capacity") && err.contains("none"), "{err}");
 }

@@ -153,6 +153,13 @@ pub struct ThroughputArgs {
     /// (robust against the machine's drift, which separate runs are not).
     #[arg(long)]
     pub compare_threads: Option<usize>,
+    /// With `--threads 1 --compare-threads T`: also time, in each round, T
+    /// copies of the world stepping at once, one thread each, to measure what
+    /// the host gives T independent jobs at that moment (T when it has T
+    /// free cores; less when it shares them), and report the speed-up
+    /// against it.
+    #[arg(long)]
+    pub capacity: bool,
 }
 
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
@@ -201,6 +208,87 @@ pub fn bench_packing(grains: usize, path: Option<&std::path::Path>) -> anyhow::R
 /// steps at N = 4000 take 4–8 ms).
 const SWITCH_WARMUP_STEPS: u64 = 100;
 
+/// A round counts as run on free cores when the host stepped the
+/// `--capacity` copies at this fraction of one job's speed or better.
+const FULL_CAPACITY: f64 = 0.95;
+
+/// Seconds each copy takes for `steps` steps (after `warmup` untimed ones),
+/// all stepping at once, each on a thread of its own.
+fn concurrent_secs(copies: &mut [World], warmup: u64, steps: u64) -> anyhow::Result<Vec<f64>> {
+    let start = std::sync::Barrier::new(copies.len());
+    let results = std::thread::scope(|s| {
+        let handles: Vec<_> = copies
+            .iter_mut()
+            .map(|w| {
+                let start = &start;
+                s.spawn(move || {
+                    let warmed = w.run(warmup);
+                    // Every copy reaches the barrier, failed or not.
+                    start.wait();
+                    warmed?;
+                    let t0 = Instant::now();
+                    w.run(steps)?;
+                    Ok::<_, crate::sim::error::SimError>(t0.elapsed().as_secs_f64())
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .map_err(|_| anyhow::anyhow!("a --capacity copy panicked"))
+            })
+            .collect::<anyhow::Result<Vec<_>>>()
+    })?;
+    Ok(results.into_iter().collect::<Result<Vec<_>, _>>()?)
+}
+
+/// Round trips of [`handoff_ns`]: blocks of this many, timed together
+/// (one trip is close to the clock's resolution).
+const HANDOFF_TRIPS_PER_BLOCK: u64 = 100;
+/// Blocks of [`handoff_ns`].
+const HANDOFF_BLOCKS: u64 = 21;
+
+/// The time one thread takes to see a value another thread has just
+/// written (nanoseconds, half a ping-pong's round trip over one cache line,
+/// the median of blocks of trips): what a two-thread step pays at each
+/// hand-off, and what
+/// tells two cores near each other from two far apart on a shared host.
+fn handoff_ns() -> f64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    #[repr(align(128))]
+    struct Line(AtomicU64);
+    let ball = Line(AtomicU64::new(0));
+    // The pong side: answers every odd value with the next even one.
+    let trips = HANDOFF_TRIPS_PER_BLOCK * HANDOFF_BLOCKS;
+    let pong = |ball: &Line| {
+        for k in 0..trips {
+            while ball.0.load(Ordering::Acquire) != 2 * k + 1 {
+                std::hint::spin_loop();
+            }
+            ball.0.store(2 * k + 2, Ordering::Release);
+        }
+    };
+    std::thread::scope(|s| {
+        s.spawn(|| pong(&ball));
+        let mut blocks = Vec::with_capacity(HANDOFF_BLOCKS as usize);
+        for b in 0..HANDOFF_BLOCKS {
+            let t0 = Instant::now();
+            for k in b * HANDOFF_TRIPS_PER_BLOCK..(b + 1) * HANDOFF_TRIPS_PER_BLOCK {
+                ball.0.store(2 * k + 1, Ordering::Release);
+                while ball.0.load(Ordering::Acquire) != 2 * k + 2 {
+                    std::hint::spin_loop();
+                }
+            }
+            blocks.push(t0.elapsed().as_secs_f64() / HANDOFF_TRIPS_PER_BLOCK as f64);
+        }
+        // The median: the first block waits for the other thread to start,
+        // and the host may stop either thread in any block.
+        blocks.sort_by(f64::total_cmp);
+        0.5e9 * blocks[blocks.len() / 2]
+    })
+}
+
 fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps > 0, "invalid --steps: must be >= 1");
     let mut world = super::with_threads(0, || bench_packing(a.grains, a.packing.as_deref()))??;
@@ -224,7 +312,27 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         .transpose()?;
     main_pool.install(|| world.run(1000))?;
     let z = observe::mean_coordination(&world);
+    let mut copies = Vec::new();
+    if a.capacity {
+        let t = compare.unwrap_or(0);
+        anyhow::ensure!(
+            threads == 1 && t >= 2,
+            "invalid --capacity: needs --threads 1 and --compare-threads >= 2 (got {threads} and {})",
+            a.compare_threads
+                .map_or("none".to_string(), |c| c.to_string())
+        );
+        copies = (0..t)
+            .map(|_| {
+                let mut copy = world.clone();
+                // One chunk: the copy is one single-thread job.
+                copy.parallel_min_pairs = usize::MAX;
+                copy
+            })
+            .collect();
+    }
     let (mut secs, mut compare_secs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    // Per round: the host's capacity, the speed-up and the hand-off time.
+    let mut rounds: Vec<(f64, f64, f64)> = Vec::new();
     let mut rebuilds = 0;
     // Seconds for `per_block` steps on `pool`, counting their rebuilds.
     let mut timed = |world: &mut World, pool: &rayon::ThreadPool| -> anyhow::Result<f64> {
@@ -252,6 +360,11 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
             let other = timed(&mut world, p)?;
             compare_secs.push(other);
             ratios.push(main / other);
+            if !copies.is_empty() {
+                let each = concurrent_secs(&mut copies, switch_warmup, per_block)?;
+                let capacity = each.iter().map(|t| main / t).sum();
+                rounds.push((capacity, main / other, handoff_ns()));
+            }
         }
     }
     let median_of = |v: &mut Vec<f64>| {
@@ -284,6 +397,35 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         // The fastest block of each: the speed-up the host's noise leaves
         // alone most (episodes of contention slow whole blocks).
         out["speedup_best"] = (secs[0] / compare_secs[0]).into();
+    }
+    if !rounds.is_empty() {
+        let t = copies.len() as f64;
+        let mut capacity: Vec<f64> = rounds.iter().map(|r| r.0).collect();
+        let mut efficiency: Vec<f64> = rounds.iter().map(|r| r.1 / r.0).collect();
+        // Rounds in which the host ran the copies at full speed (within 5 %):
+        // it had that many free cores then.
+        let mut full: Vec<f64> = rounds
+            .iter()
+            .filter(|r| r.0 >= FULL_CAPACITY * t)
+            .map(|r| r.1)
+            .collect();
+        out["capacity_rounds"] = serde_json::json!(rounds
+            .iter()
+            .map(|&(capacity, speedup, handoff)| {
+                serde_json::json!({"capacity": capacity, "speedup": speedup, "handoff_ns": handoff})
+            })
+            .collect::<Vec<_>>());
+        out["capacity_median"] = median_of(&mut capacity).into();
+        out["capacity_range"] = serde_json::json!([capacity[0], capacity[capacity.len() - 1]]);
+        out["efficiency_median"] = median_of(&mut efficiency).into();
+        let mut handoff: Vec<f64> = rounds.iter().map(|r| r.2).collect();
+        out["handoff_ns_median"] = median_of(&mut handoff).into();
+        out["full_capacity_rounds"] = full.len().into();
+        out["speedup_median_at_full_capacity"] = if full.is_empty() {
+            serde_json::Value::Null
+        } else {
+            median_of(&mut full).into()
+        };
     }
     println!("{out}");
     Ok(())
