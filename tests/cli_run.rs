@@ -297,12 +297,13 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
     );
 }
 
-/// `granrheo bench throughput` with `args` on the packing at `packing`
-/// (made on first use): its JSON, after checking that it succeeded.
-fn bench_json(packing: &std::path::Path, args: &[&str]) -> serde_json::Value {
+/// `granrheo bench throughput` with `args` (split at spaces) on the packing
+/// at `packing` (made on first use): its JSON, after checking that it
+/// succeeded.
+fn bench_json(packing: &std::path::Path, args: &str) -> serde_json::Value {
     let out = granrheo()
         .args(["bench", "throughput", "--grains", "200"])
-        .args(args)
+        .args(args.split_whitespace())
         .arg("--packing")
         .arg(packing)
         .output()
@@ -315,11 +316,12 @@ fn bench_json(packing: &std::path::Path, args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-/// The one-line error of `granrheo bench throughput` refusing `args`.
-fn bench_refusal(packing: &std::path::Path, args: &[&str]) -> String {
+/// The one-line error of `granrheo bench throughput` refusing `args`
+/// (split at spaces).
+fn bench_refusal(packing: &std::path::Path, args: &str) -> String {
     let out = granrheo()
         .args(["bench", "throughput", "--grains", "200", "--steps", "10"])
-        .args(args)
+        .args(args.split_whitespace())
         .arg("--packing")
         .arg(packing)
         .output()
@@ -336,16 +338,7 @@ fn bench_throughput_times_two_thread_counts_on_one_world() {
     let packing = dir.path().join("p.ckpt");
     let j = bench_json(
         &packing,
-        &[
-            "--steps",
-            "400",
-            "--blocks",
-            "2",
-            "--threads",
-            "1",
-            "--compare-threads",
-            "2",
-        ],
+        "--steps 400 --blocks 2 --threads 1 --compare-threads 2",
     );
     assert_eq!(j["threads"], 1);
     assert_eq!(j["compare_threads"], 2);
@@ -366,7 +359,7 @@ fn bench_throughput_times_two_thread_counts_on_one_world() {
     assert!(range[0].as_f64() <= j["speedup_median"].as_f64());
     assert!(j["speedup_median"].as_f64() <= range[1].as_f64());
 
-    let err = bench_refusal(&packing, &["--compare-threads", "5000"]);
+    let err = bench_refusal(&packing, "--compare-threads 5000");
     assert!(err.contains("--compare-threads"), "{err}");
 }
 
@@ -376,17 +369,7 @@ fn bench_throughput_measures_the_hosts_capacity_round_by_round() {
     let packing = dir.path().join("p.ckpt");
     let j = bench_json(
         &packing,
-        &[
-            "--steps",
-            "400",
-            "--blocks",
-            "3",
-            "--threads",
-            "1",
-            "--compare-threads",
-            "2",
-            "--capacity",
-        ],
+        "--steps 400 --blocks 3 --threads 1 --compare-threads 2 --capacity",
     );
     let rounds = j["capacity_rounds"].as_array().unwrap();
     assert_eq!(rounds.len(), 3);
@@ -424,11 +407,8 @@ fn bench_throughput_measures_the_hosts_capacity_round_by_round() {
     }
 
     // Capacity is measured against one thread only.
-    let err = bench_refusal(
-        &packing,
-        &["--threads", "2", "--compare-threads", "2", "--capacity"],
-    );
+    let err = bench_refusal(&packing, "--threads 2 --compare-threads 2 --capacity");
     assert!(err.contains("--capacity"), "{err}");
-    let err = bench_refusal(&packing, &["--capacity"]);
+    let err = bench_refusal(&packing, "--capacity");
     assert!(err.contains("--capacity") && err.contains("none"), "{err}");
 }
