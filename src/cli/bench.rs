@@ -252,33 +252,42 @@ const HANDOFF_BLOCKS: u64 = 21;
 /// The time one thread takes to see a value another thread has just
 /// written (nanoseconds, half a ping-pong's round trip over one cache line,
 /// the median of blocks of trips): what a two-thread step pays at each
-/// hand-off, and what
-/// tells two cores near each other from two far apart on a shared host.
+/// hand-off, and what tells two cores near each other from two far apart on
+/// a shared host.
 fn handoff_ns() -> f64 {
     use std::sync::atomic::{AtomicU64, Ordering};
     #[repr(align(128))]
     struct Line(AtomicU64);
     let ball = Line(AtomicU64::new(0));
-    // The pong side: answers every odd value with the next even one.
-    let trips = HANDOFF_TRIPS_PER_BLOCK * HANDOFF_BLOCKS;
-    let pong = |ball: &Line| {
-        for k in 0..trips {
-            while ball.0.load(Ordering::Acquire) != 2 * k + 1 {
+    // Spins until the ball holds `value`, yielding now and then: with
+    // fewer free cores than threads the other side must get to run.
+    let wait_for = |value: u64| {
+        let mut rounds = 0u32;
+        while ball.0.load(Ordering::Acquire) != value {
+            rounds = rounds.wrapping_add(1);
+            if rounds.is_multiple_of(1024) {
+                std::thread::yield_now();
+            } else {
                 std::hint::spin_loop();
             }
+        }
+    };
+    // The pong side: answers every odd value with the next even one.
+    let trips = HANDOFF_TRIPS_PER_BLOCK * HANDOFF_BLOCKS;
+    let pong = || {
+        for k in 0..trips {
+            wait_for(2 * k + 1);
             ball.0.store(2 * k + 2, Ordering::Release);
         }
     };
     std::thread::scope(|s| {
-        s.spawn(|| pong(&ball));
+        s.spawn(pong);
         let mut blocks = Vec::with_capacity(HANDOFF_BLOCKS as usize);
         for b in 0..HANDOFF_BLOCKS {
             let t0 = Instant::now();
             for k in b * HANDOFF_TRIPS_PER_BLOCK..(b + 1) * HANDOFF_TRIPS_PER_BLOCK {
                 ball.0.store(2 * k + 1, Ordering::Release);
-                while ball.0.load(Ordering::Acquire) != 2 * k + 2 {
-                    std::hint::spin_loop();
-                }
+                wait_for(2 * k + 2);
             }
             blocks.push(t0.elapsed().as_secs_f64() / HANDOFF_TRIPS_PER_BLOCK as f64);
         }
