@@ -31,6 +31,31 @@ fn granrheo() -> Command {
     Command::new(env!("CARGO_BIN_EXE_granrheo"))
 }
 
+/// The README's main command: the bare binary measures the default scene
+/// and writes into `granrheo-out/`, nowhere else.
+#[test]
+fn the_bare_command_measures_the_default_scene_into_granrheo_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = granrheo().current_dir(dir.path()).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let entries: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(entries, ["granrheo-out"]);
+    let summary: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.path().join("granrheo-out/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(summary["complete"], true, "{summary}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("results in granrheo-out"), "{stdout}");
+}
+
 #[test]
 fn a_measurement_writes_summary_timeseries_fabric_and_loops() {
     let dir = tempfile::tempdir().unwrap();

@@ -65,8 +65,18 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Sweep(a)) => sweep::run(a),
         Some(Command::Plot(a)) => plot::run(a),
-        None => run::run(run::RunArgs::default()),
+        None => run::run(default_run_args()?),
     }
+}
+
+/// `run`'s flags as the bare `granrheo` gets them: clap's defaults (a
+/// derived `Default` misses those declared on the flags, such as `--out`,
+/// and wrote the results into the working directory).
+fn default_run_args() -> anyhow::Result<run::RunArgs> {
+    use clap::{Args, FromArgMatches};
+    let cmd = run::RunArgs::augment_args(clap::Command::new("granrheo"));
+    let matches = cmd.try_get_matches_from(["granrheo"])?;
+    Ok(run::RunArgs::from_arg_matches(&matches)?)
 }
 
 /// Runs `f` on a rayon pool of `threads` workers (0 = all cores).

@@ -76,7 +76,7 @@ impl From<PresetArg> for Preset {
 }
 
 /// Flags of `run`. Flags override the scene.
-#[derive(Debug, Default, Args)]
+#[derive(Debug, Args)]
 pub struct RunArgs {
     /// Scene file (TOML); default: the built-in `assets/scenes/default.toml`.
     #[arg(long)]
