@@ -31,6 +31,44 @@ fn granrheo() -> Command {
     Command::new(env!("CARGO_BIN_EXE_granrheo"))
 }
 
+/// The shipped rolling demo does what its comment says: landing while it
+/// rolls without slip, the grain keeps vx and omega (no friction acts) and
+/// bounces; started without spin, it slides and friction trades vx for spin.
+#[test]
+fn the_rolling_demo_keeps_its_spin_and_the_sliding_one_does_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/rolling.toml");
+    let text = std::fs::read_to_string(&scene).unwrap();
+    assert!(text.contains("omega = -0.04"), "the demo's start spin");
+    let sliding = dir.path().join("sliding.toml");
+    std::fs::write(&sliding, text.replace("omega = -0.04", "omega = 0.0")).unwrap();
+    let last_grain = |scene: &std::path::Path, name: &str| {
+        let dump = dir.path().join(name);
+        let out = granrheo()
+            .args(["run", "--scene"])
+            .arg(scene)
+            .arg("--dump")
+            .arg(&dump)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let d: serde_json::Value = serde_json::from_slice(&std::fs::read(&dump).unwrap()).unwrap();
+        let g = d["grains"].as_array().unwrap().last().unwrap().clone();
+        let f = |k: &str| g[k].as_f64().unwrap();
+        (f("vx"), f("vy"), f("omega"))
+    };
+    let (vx, vy, omega) = last_grain(&scene, "rolling.json");
+    assert!((vx - 0.02).abs() < 0.005 * 0.02, "vx {vx}");
+    assert!((omega + 0.04).abs() < 0.005 * 0.04, "omega {omega}");
+    assert!(vy > 0.0, "it bounced off the row: vy {vy}");
+    let (vx, _, omega) = last_grain(&sliding, "sliding.json");
+    assert!(vx < 0.9 * 0.02 && omega < -0.01, "vx {vx}, omega {omega}");
+}
+
 /// The README's main command: the bare binary measures the default scene
 /// and writes into `granrheo-out/`, nowhere else.
 #[test]
