@@ -3,9 +3,13 @@
 use std::process::ExitCode;
 
 use clap::Parser;
+use clap::error::ErrorKind;
 
 fn main() -> ExitCode {
-    let cli = granrheo::cli::Cli::parse();
+    let cli = match granrheo::cli::Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return usage_error(&e),
+    };
     match granrheo::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -22,4 +26,63 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// A command-line error as one line (clap's own message, without the usage
+/// it appends), exit code 2; help and version requests print in full.
+fn usage_error(e: &clap::Error) -> ExitCode {
+    if matches!(
+        e.kind(),
+        ErrorKind::DisplayHelp
+            | ErrorKind::DisplayVersion
+            | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+    ) {
+        // Printing fails only if stdout is closed; nothing to report then.
+        let _ = e.print();
+        return ExitCode::SUCCESS;
+    }
+    let text = e.render().to_string();
+    let lines: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    let first = lines
+        .first()
+        .copied()
+        .unwrap_or("error: invalid command line");
+    let mut line = first.strip_prefix("error: ").unwrap_or(first).to_owned();
+    // "the following required arguments were not provided:" names them on
+    // the next line.
+    if line.ends_with(':')
+        && let Some(what) = lines.get(1).filter(|l| !l.starts_with("Usage:"))
+    {
+        line = format!("{line} {what}");
+    }
+    // A negative number after a flag that takes none is read as an unknown
+    // flag: name the flag it was meant for.
+    let args: Vec<String> = std::env::args().collect();
+    if e.kind() == ErrorKind::UnknownArgument
+        && let Some(k) = args.iter().position(|a| {
+            a.starts_with('-') && a.parse::<f64>().is_ok() && line.contains(a.as_str())
+        })
+        && k > 0
+        && args[k - 1].starts_with("--")
+    {
+        line = format!(
+            "invalid value '{}' for '{}': must be a whole number >= 0",
+            args[k],
+            args[k - 1]
+        );
+    }
+    let line = line.replace(
+        "invalid digit found in string",
+        "must be a whole number >= 0",
+    );
+    let possible = lines.iter().find(|l| l.starts_with("[possible values:"));
+    match possible {
+        Some(p) => eprintln!("error: {line} {p}"),
+        None => eprintln!("error: {line} (see --help)"),
+    }
+    ExitCode::from(2)
 }

@@ -29,6 +29,11 @@ fn assert_refused(args: &[&str], needle: &str) {
         first.contains(needle),
         "{args:?}: expected '{needle}' in: {first}"
     );
+    assert_eq!(
+        err.trim().lines().count(),
+        1,
+        "{args:?}: not one line: {err}"
+    );
 }
 
 fn scene(text: &str) -> (tempfile::TempDir, String) {
@@ -190,6 +195,66 @@ fn bad_checkpoints_and_bench_flags_are_refused() {
         "not a granrheo checkpoint",
     );
     assert_refused(&["bench", "throughput", "--steps", "0"], "steps");
+    assert_refused(&["bench", "throughput", "--blocks", "0"], "--blocks");
+    assert_refused(
+        &["bench", "throughput", "--steps", "3", "--blocks", "4"],
+        "--blocks",
+    );
+}
+
+/// What the parser refuses is one line naming the flag, like the rest.
+#[test]
+fn command_line_errors_are_one_line_naming_the_flag() {
+    assert_refused(
+        &["run", "--grains", "-4"],
+        "'--grains': must be a whole number >= 0",
+    );
+    assert_refused(&["run", "--seed", "abc"], "--seed");
+    assert_refused(&["run", "--preset", "bogus"], "possible values: quick");
+    assert_refused(&["prepare"], "--out");
+    assert_refused(&["run", "--no-such-flag"], "--no-such-flag");
+    assert_refused(&["frobnicate"], "frobnicate");
+    let (code, out, _) = granrheo(&["run", "--help"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("Usage"), "{out}");
+}
+
+/// Flags that the chosen mode would ignore are refused, not dropped.
+#[test]
+fn run_flags_of_the_other_mode_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let packing = dir.path().join("p.ckpt");
+    let (code, _, err) = granrheo(&[
+        "prepare",
+        "--grains",
+        "40",
+        "--out",
+        packing.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let p = packing.to_str().unwrap();
+    let out = dir.path().join("never");
+    let o = out.to_str().unwrap();
+    assert_refused(
+        &["run", "--packing", p, "--dump", "d.json", "--out", o],
+        "--dump",
+    );
+    assert_refused(
+        &["run", "--packing", p, "--steps", "10", "--out", o],
+        "--steps",
+    );
+    assert_refused(
+        &["run", "--packing", p, "--grains", "400", "--out", o],
+        "--grains",
+    );
+    assert_refused(
+        &["run", "--packing", p, "--seed", "7", "--out", o],
+        "--seed",
+    );
+    // A negative Δt is named as Δt, not as the sample count derived from it.
+    assert_refused(&["run", "--dt", "-0.05", "--out", o], "numerics.dt");
+    assert!(!out.exists());
 }
 
 #[test]

@@ -69,6 +69,52 @@ fn the_rolling_demo_keeps_its_spin_and_the_sliding_one_does_not() {
     assert!(vx < 0.9 * 0.02 && omega < -0.01, "vx {vx}, omega {omega}");
 }
 
+/// A scene driven in `[walls]` and measured because of a flag (no
+/// `[rheometer]`) is measured at its own drive, not at the defaults.
+#[test]
+fn a_scene_measured_by_a_flag_keeps_its_walls_drive() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("s.toml");
+    std::fs::write(
+        &scene,
+        "[packing]\ngrains = 40\n\n[walls]\nstrain_amplitude = 2e-3\nfrequency = 1e-3\n",
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let run = granrheo()
+        .args([
+            "run",
+            "--cycles",
+            "1",
+            "--warmup-cycles",
+            "0",
+            "--quiet",
+            "--scene",
+        ])
+        .arg(&scene)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        summary["params"]["frequency"], 1e-3,
+        "{}",
+        summary["params"]
+    );
+    assert_eq!(
+        summary["params"]["strain_amplitude"], 2e-3,
+        "{}",
+        summary["params"]
+    );
+}
+
 /// The README's main command: the bare binary measures the default scene
 /// and writes into `granrheo-out/`, nowhere else.
 #[test]

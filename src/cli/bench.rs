@@ -300,6 +300,12 @@ fn handoff_ns() -> f64 {
 
 fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps > 0, "invalid --steps: must be >= 1");
+    anyhow::ensure!(
+        a.blocks >= 1 && a.blocks <= a.steps,
+        "invalid --blocks: must be in [1, --steps = {}] (got {})",
+        a.steps,
+        a.blocks
+    );
     let mut world = super::with_threads(0, || bench_packing(a.grains, a.packing.as_deref()))??;
     if let Some(skin) = a.skin {
         let mut numerics = world.params.numerics;
@@ -313,8 +319,8 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
     let compare = a.compare_threads.map(super::resolve_threads);
     // The machine's speed drifts (frequency, neighbours): time several
     // blocks and report the median block, plus the fastest.
-    let blocks = a.blocks.max(1);
-    let per_block = (a.steps / blocks).max(1);
+    let blocks = a.blocks;
+    let per_block = a.steps / blocks;
     let main_pool = super::thread_pool("threads", threads)?;
     let compare_pool = compare
         .map(|t| super::thread_pool("compare-threads", t))

@@ -172,6 +172,28 @@ pub(crate) fn run_with_sink(
         );
         return integrate(&scene, &a, threads, &stop);
     }
+    // Flags of the other mode would be ignored: refused instead.
+    for (given, flag) in [(a.dump.is_some(), "--dump"), (a.steps.is_some(), "--steps")] {
+        anyhow::ensure!(
+            !given,
+            "invalid {flag}: only for integrating a scene of explicit grains without [rheometer]; a measurement writes its results to --out"
+        );
+    }
+    if let Some(path) = &a.packing {
+        for (given, flag) in [
+            (a.point.grains.is_some(), "--grains"),
+            (a.point.seed.is_some(), "--seed"),
+        ] {
+            anyhow::ensure!(
+                !given,
+                "invalid {flag}: only for a generated packing; the grains come from --packing {}",
+                path.display()
+            );
+        }
+    }
+    // The engine's parameters first: the rheometer's bounds are derived
+    // from Δt, and a negative Δt would be reported as a bad sample count.
+    scene.sim_params().validate()?;
     let params = scene.rheometer.clone().unwrap_or_default();
     params.validate(scene.numerics.dt)?;
     let mut sink = make_sink(&scene, &params, &a)?;
@@ -282,7 +304,7 @@ pub(crate) fn apply_state_point(scene: &mut Scene, a: &StatePointArgs) {
         scene.walls.pressure = Some(pr);
     }
     if a.amplitude.is_some() || a.frequency.is_some() {
-        let r = scene.rheometer.get_or_insert_with(RheometerParams::default);
+        let r = rheometer_section(scene);
         if let Some(g) = a.amplitude {
             r.strain_amplitude = g;
         }
@@ -290,6 +312,23 @@ pub(crate) fn apply_state_point(scene: &mut Scene, a: &StatePointArgs) {
             r.frequency = f;
         }
     }
+}
+
+/// The scene's `[rheometer]`, made when a flag asks for a measurement of a
+/// scene without one: its drive is then the `[walls]` drive where the scene
+/// sets one (the defaults would silently replace it).
+fn rheometer_section(scene: &mut Scene) -> &mut RheometerParams {
+    let walls = scene.walls;
+    scene.rheometer.get_or_insert_with(|| {
+        let mut r = RheometerParams::default();
+        if walls.strain_amplitude != 0.0 {
+            r.strain_amplitude = walls.strain_amplitude;
+        }
+        if walls.frequency != 0.0 {
+            r.frequency = walls.frequency;
+        }
+        r
+    })
 }
 
 /// A preset's N (for a generated packing), f and cycles, over the scene's.
@@ -301,7 +340,7 @@ fn apply_preset(scene: &mut Scene, preset: Preset) {
             .get_or_insert_with(PackingSection::default)
             .grains = s.grains;
     }
-    let r = scene.rheometer.get_or_insert_with(RheometerParams::default);
+    let r = rheometer_section(scene);
     r.frequency = s.frequency;
     r.warmup_cycles = s.warmup_cycles;
     r.cycles = s.cycles;
@@ -316,7 +355,7 @@ fn apply_overrides(scene: &mut Scene, a: &RunArgs) {
     let measuring =
         a.cycles.is_some() || a.warmup_cycles.is_some() || a.samples_per_cycle.is_some();
     if measuring || (scene.rheometer.is_none() && a.packing.is_some()) {
-        scene.rheometer.get_or_insert_with(RheometerParams::default);
+        rheometer_section(scene);
     }
     if let Some(r) = &mut scene.rheometer {
         if let Some(k) = a.warmup_cycles {
