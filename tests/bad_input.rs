@@ -196,6 +196,21 @@ fn bad_checkpoints_and_bench_flags_are_refused() {
     );
     assert_refused(&["bench", "throughput", "--steps", "0"], "steps");
     assert_refused(&["bench", "throughput", "--blocks", "0"], "--blocks");
+    for (flag, value) in [("--cycles", "0"), ("--frequency", "0")] {
+        assert_refused(
+            &[
+                "bench",
+                "stability",
+                "--grains",
+                "40",
+                "--ratios",
+                "0.5",
+                flag,
+                value,
+            ],
+            flag,
+        );
+    }
     assert_refused(
         &["bench", "throughput", "--steps", "3", "--blocks", "4"],
         "--blocks",

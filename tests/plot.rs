@@ -72,4 +72,35 @@ fn a_small_sweep_gives_every_figure_and_the_fits() {
     );
     assert!(fits["residual_modulus_fit"]["g1"].is_number());
     assert_eq!(fits["per_pressure"].as_array().unwrap().len(), 2);
+
+    // One μ asked for: its own fits and figures, the others' kept.
+    let plot = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_granrheo"))
+            .arg("plot")
+            .arg(&out)
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let p = plot(&["--friction", "1", "--bootstrap", "20"]);
+    assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
+    assert!(out.join("fits_mu1.json").exists());
+    assert!(out.join("figures_mu1/collapse_storage.png").exists());
+    assert!(
+        out.join("fits.json").exists(),
+        "the plot without --friction is kept"
+    );
+    for (args, flag) in [
+        (&["--plateau-ratio", "-1"][..], "--plateau-ratio"),
+        (&["--plateau-ratio", "nan"][..], "--plateau-ratio"),
+        (&["--bootstrap", "0"][..], "--bootstrap"),
+    ] {
+        let p = plot(args);
+        let err = String::from_utf8_lossy(&p.stderr);
+        assert!(!p.status.success(), "{args:?} accepted");
+        assert!(
+            err.contains(flag) && err.trim().lines().count() == 1,
+            "{err}"
+        );
+    }
 }

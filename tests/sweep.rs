@@ -193,3 +193,38 @@ fn two_partial_folders_merge_into_one() {
     assert!(sweep(&["--plan", &plan, "--out", m.to_str().unwrap()]).0);
     assert_eq!(rows(&m).len(), 4);
 }
+
+/// A plan that grows renumbers the points after the new ones, and
+/// `results.csv` follows it: every index once, as `--list` gives it.
+#[test]
+fn a_grown_plan_renumbers_results_as_its_list_does() {
+    let (dir, plan) = setup();
+    let out = dir.path().join("sweep");
+    let o = out.to_str().unwrap();
+    let (ok, _, err) = sweep(&["--plan", &plan, "--out", o, "--point", "1"]);
+    assert!(ok, "{err}");
+    // An amplitude before the finished point's: it becomes point 2.
+    let grown = dir.path().join("grown.toml");
+    std::fs::write(&grown, PLAN.replace("[1e-4, 1e-2]", "[1e-4, 1e-3, 1e-2]")).unwrap();
+    let g = grown.to_str().unwrap();
+    let (ok, _, err) = sweep(&["--plan", g, "--out", o, "--point", "0"]);
+    assert!(ok, "{err}");
+    let keys: Vec<String> = rows(&out)
+        .iter()
+        .map(|r| r.split(',').take(2).collect::<Vec<_>>().join(","))
+        .collect();
+    let (ok, listing, _) = sweep(&["--plan", g, "--list"]);
+    assert!(ok);
+    let listed: Vec<String> = listing
+        .lines()
+        .skip(1)
+        .map(|l| l.split('\t').take(2).collect::<Vec<_>>().join(","))
+        .collect();
+    assert_eq!(keys.len(), 2, "{keys:?}");
+    for k in &keys {
+        assert!(
+            listed.contains(k),
+            "{k} is not numbered as --list numbers it: {listed:?}"
+        );
+    }
+}

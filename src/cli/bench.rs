@@ -556,6 +556,28 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
     let base = super::with_threads(0, || bench_packing(a.grains, a.packing.as_deref()))??;
     let bound = stable_dt_bound(&base.params.material, base.grains.min_reduced_mass());
     let network = observe::network_dt_bound(&base).0;
+    let params = RheometerParams {
+        strain_amplitude: a.amplitude,
+        frequency: a.frequency,
+        warmup_cycles: a.warmup_cycles,
+        cycles: a.cycles,
+        samples_per_cycle: 200,
+        unguarded_dt: true,
+        ..RheometerParams::default()
+    };
+    // The drive's own flags are checked once, at the scan's smallest Δt:
+    // what a larger Δt refuses is the scan's finding, reported per row.
+    let smallest = a.ratios.iter().copied().fold(f64::INFINITY, f64::min);
+    params.validate(smallest * bound).map_err(|e| {
+        // "invalid warmup_cycles: …" names the flag --warmup-cycles.
+        let msg = e.to_string();
+        match msg.strip_prefix("invalid ").and_then(|m| m.split_once(':')) {
+            Some((field, rest)) => {
+                anyhow::anyhow!("invalid --{}:{rest}", field.replace('_', "-"))
+            }
+            None => anyhow::anyhow!(msg),
+        }
+    })?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut rows = Vec::new();
     for &ratio in &a.ratios {
@@ -598,15 +620,6 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
         row.guard = match crate::protocol::shear::check_network_dt(&world) {
             Ok(()) => "passes".into(),
             Err(_) => "refuses".into(),
-        };
-        let params = RheometerParams {
-            strain_amplitude: a.amplitude,
-            frequency: a.frequency,
-            warmup_cycles: a.warmup_cycles,
-            cycles: a.cycles,
-            samples_per_cycle: 200,
-            unguarded_dt: true,
-            ..RheometerParams::default()
         };
         let t0 = Instant::now();
         let result = super::with_threads(a.threads, || {

@@ -1,6 +1,6 @@
 //! `granrheo plot DIR --out FIGDIR`: the seed paper's figure types from a
 //! sweep folder (PNG and SVG, plotters), and the fitted numbers in
-//! `DIR/fits.json`.
+//! `DIR/fits.json` (`fits_mu‹μ›.json` for one μ asked for).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -30,7 +30,8 @@ pub struct PlotArgs {
     #[arg(long, default_value_t = 200)]
     pub bootstrap: usize,
     /// Friction coefficient to plot (default: the most common in the sweep);
-    /// with it the fits go to DIR/fits_mu<μ>.json.
+    /// with it the fits go to DIR/fits_mu<μ>.json and the figures (unless
+    /// --out) to DIR/figures_mu<μ>.
     #[arg(long, allow_hyphen_values = true)]
     pub friction: Option<f64>,
 }
@@ -321,8 +322,24 @@ fn column(header: &[String], name: &str) -> anyhow::Result<usize> {
 
 pub fn run(a: PlotArgs) -> anyhow::Result<()> {
     register_font()?;
+    anyhow::ensure!(
+        a.plateau_ratio.is_finite() && a.plateau_ratio > 0.0,
+        "invalid --plateau-ratio: must be a finite number > 0 (got {})",
+        a.plateau_ratio
+    );
+    anyhow::ensure!(
+        a.bootstrap >= 2,
+        "invalid --bootstrap: must be >= 2 resamples (got {})",
+        a.bootstrap
+    );
     let rows = read_rows(&a.dir)?;
-    let out = a.out.clone().unwrap_or_else(|| a.dir.join("figures"));
+    // One μ asked for: its own files, so that a plot per μ keeps the others'.
+    let suffix = a.friction.map_or(String::new(), |mu| format!("_mu{mu}"));
+    let fits_path = a.dir.join(format!("fits{suffix}.json"));
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| a.dir.join(format!("figures{suffix}")));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     // The most common friction and frequency carry the scaling figures.
     let mode = |f: &dyn Fn(&Row) -> f64| {
@@ -728,14 +745,12 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
         })),
         "per_pressure": per_p,
     });
-    std::fs::write(
-        a.dir.join("fits.json"),
-        serde_json::to_string_pretty(&fits)?,
-    )?;
+    std::fs::write(&fits_path, serde_json::to_string_pretty(&fits)?)
+        .with_context(|| format!("writing {}", fits_path.display()))?;
     println!(
         "figures in {}; fits in {}",
         out.display(),
-        a.dir.join("fits.json").display()
+        fits_path.display()
     );
     if let Some((b, e)) = b1 {
         println!("beta' = {b:.3} ± {e:.3}");

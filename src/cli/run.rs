@@ -482,7 +482,7 @@ fn rheometer(
         );
         if !a.quiet {
             println!(
-                "recording to {}: {frames} frames, {samples} samples, at most ~{:.1} MB",
+                "recording to {}: {frames} frames, {samples} samples, about {:.1} MB",
                 s.describe(),
                 est as f64 / 1e6
             );

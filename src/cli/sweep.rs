@@ -104,11 +104,24 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     let plan = Plan::parse(&text).with_context(|| format!("plan {}", plan_path.display()))?;
     let points = plan.points();
     if a.list {
-        println!("index\tkey\tpressure\tamplitude\tfriction\tfrequency\tgrains\tseed");
-        for (k, p) in points.iter().enumerate() {
-            println!("{k}\t{}", point_fields(p, '\t'));
-        }
-        return Ok(());
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
+        let written = writeln!(
+            out,
+            "index\tkey\tpressure\tamplitude\tfriction\tfrequency\tgrains\tseed"
+        )
+        .and_then(|()| {
+            points
+                .iter()
+                .enumerate()
+                .try_for_each(|(k, p)| writeln!(out, "{k}\t{}", point_fields(p, '\t')))
+        })
+        .and_then(|()| out.flush());
+        // Piped into `head`, the reader may leave early: that is not an error.
+        return match written {
+            Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+            _ => Ok(()),
+        };
     }
     let out = a
         .out
@@ -125,7 +138,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         None => (0..points.len()).collect(),
     };
     prepare_folder(&out, &plan, &text)?;
-    rewrite_results(&out)?;
+    rewrite_results(&out, Some(&points))?;
     let todo: Vec<usize> = selected
         .into_iter()
         .filter(|&k| !is_finished(&out, &points[k]))
@@ -221,7 +234,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         });
     });
     bar.finish_and_clear();
-    rewrite_results(&out)?;
+    rewrite_results(&out, Some(&points))?;
     let failures = failures.into_inner().unwrap_or_default();
     let finished = done.load(Ordering::Relaxed);
     if !a.quiet {
@@ -457,10 +470,26 @@ fn finished_points(out: &Path) -> anyhow::Result<Vec<(usize, Point, serde_json::
 }
 
 /// Rewrites `results.csv` from the finished point folders (the source of
-/// truth): no duplicate and no lost row whatever happened before.
-fn rewrite_results(out: &Path) -> anyhow::Result<()> {
+/// truth): no duplicate and no lost row whatever happened before. With the
+/// plan's points, a point is numbered as the plan numbers it now (a grown
+/// plan renumbers the points after the new ones); a point the plan no
+/// longer holds keeps the index it was run with.
+fn rewrite_results(out: &Path, plan: Option<&[Point]>) -> anyhow::Result<()> {
+    let current: std::collections::HashMap<String, usize> = plan
+        .unwrap_or_default()
+        .iter()
+        .enumerate()
+        .map(|(k, p)| (p.key(), k))
+        .collect();
+    let mut rows = finished_points(out)?;
+    for r in &mut rows {
+        if let Some(&k) = current.get(&r.1.key()) {
+            r.0 = k;
+        }
+    }
+    rows.sort_by_key(|r| (r.0, r.1.key()));
     let mut text = header();
-    for (index, p, summary) in finished_points(out)? {
+    for (index, p, summary) in rows {
         text.push_str(&row(index, &p, &summary));
     }
     let tmp = out.join(".results.csv.partial");
@@ -515,7 +544,12 @@ fn merge(out: &Path, sources: &[PathBuf]) -> anyhow::Result<()> {
             std::fs::write(out.join("plan.toml"), text)?;
         }
     }
-    rewrite_results(out)?;
+    // Numbered as the merged folder's plan numbers them, if it has one.
+    let plan = std::fs::read_to_string(out.join("plan.toml"))
+        .ok()
+        .and_then(|t| Plan::parse(&t).ok())
+        .map(|p| p.points());
+    rewrite_results(out, plan.as_deref())?;
     println!("merged {copied} point(s) into {}", out.display());
     Ok(())
 }
