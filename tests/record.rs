@@ -529,3 +529,46 @@ fn a_recording_of_a_failed_run_still_verifies() {
     let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
     assert!(summary.contains("\"complete\": false"));
 }
+
+/// A viewer that is not there does not hold the process: the measurement's
+/// results are written and the recording gives up after its flush timeout
+/// with one line (it waited for ever, Ctrl-C or not).
+#[test]
+fn recording_to_an_absent_viewer_gives_up_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    // A port nobody listens on: bound, then released.
+    let url = format!("rerun+http://127.0.0.1:{}/proxy", free_port());
+    let mut child = granrheo()
+        .args([
+            "record",
+            "--grains",
+            "100",
+            "--warmup-cycles",
+            "1",
+            "--cycles",
+            "1",
+        ])
+        .args(["--quiet", "--connect", &url, "--out"])
+        .arg(&out)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t0.elapsed() > Duration::from_secs(120) {
+            child.kill().ok();
+            panic!("still waiting for the absent viewer after 120 s");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert!(!status.success());
+    assert!(err.contains("did not take the data"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(out.join("summary.json").exists(), "the results are kept");
+}

@@ -322,6 +322,9 @@ struct State {
     last_step: u64,
 }
 
+/// How long the end of a recording waits for a viewer to take what is left.
+const VIEWER_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
+
 fn record_loop(
     rec: RecordingStream,
     rx: Receiver<Msg>,
@@ -368,7 +371,22 @@ fn record_loop(
             Msg::Fabric(phase, f) => note(log_fabric(&rec, phase, &f, &st)),
         }
     }
-    rec.flush_blocking().map_err(|e| format!("flushing: {e}"))?;
+    match &options.target {
+        // A viewer that is not there (or went away) would keep the flush,
+        // and the process, waiting for ever, Ctrl-C or not.
+        Target::Connect(_) | Target::Spawn => {
+            if let Err(e) = rec.flush_with_timeout(VIEWER_FLUSH_TIMEOUT) {
+                // Dropping the stream would join its sender thread, which
+                // waits for the viewer for ever: let it go with the process.
+                std::mem::forget(rec);
+                return Err(format!(
+                    "the viewer did not take the data within {} s: {e}",
+                    VIEWER_FLUSH_TIMEOUT.as_secs()
+                ));
+            }
+        }
+        _ => rec.flush_blocking().map_err(|e| format!("flushing: {e}"))?,
+    }
     rec.disconnect();
     drop(rec);
     match first_error {
