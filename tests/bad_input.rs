@@ -69,6 +69,11 @@ fn prepare_flags_out_of_range_are_refused_by_name() {
     );
     assert_refused(&["prepare", "--dt", "NaN", "--out", out], "numerics.dt");
     assert_refused(&["prepare", "--dt", "-0.05", "--out", out], "numerics.dt");
+    // Valid for a step, too small for a preparation's step-counted jam test.
+    assert_refused(
+        &["prepare", "--dt", "1e-6", "--grains", "40", "--out", out],
+        "must be >= 1e-5 for a preparation",
+    );
     assert_refused(
         &["prepare", "--grains", "abc", "--out", out],
         "invalid value",

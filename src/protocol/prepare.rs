@@ -18,6 +18,12 @@ use crate::sim::world::{BoxSpec, World};
 /// Steps over which a relaxation must make progress before it counts as jammed.
 const JAM_WINDOW: u64 = 2000;
 
+/// The smallest Δt a preparation accepts. Measured with 40 grains: 1e-5
+/// prepares (17 M steps), 1e-6 blows up in the growth (the jam window of
+/// [`JAM_WINDOW`] steps is then too short for any relaxation to show, so a
+/// stage ends as jammed and the next one grows into the overlaps).
+pub const MIN_PREPARE_DT: f64 = 1e-5;
+
 /// The four diameters of the tetradisperse mixture, N/4 grains each.
 pub const DIAMETERS: [f64; 4] = [1.0, 0.9, 0.8, 0.7];
 
@@ -418,6 +424,18 @@ pub fn prepare_until(
     progress: &mut dyn FnMut(&PrepareEvent),
 ) -> Result<Prepared, PrepareError> {
     let stopped = || stop.load(Ordering::Relaxed);
+    let dt = sim.numerics.dt;
+    if dt < MIN_PREPARE_DT {
+        return Err(ParamError::new(
+            "numerics.dt",
+            format!(
+                "must be >= {MIN_PREPARE_DT:e} for a preparation (got {dt:e}): its jam test counts steps, \
+                 and below this the grains grow faster than they relax; prepare at a larger Δt and \
+                 measure with the small one"
+            ),
+        )
+        .into());
+    }
     let mut rng = Rng::seed_from_u64(prep.seed);
     let (mut world, finals) = random_placement(prep, sim, &mut rng)?;
     check_final_stick_dt(sim, &finals)?;
