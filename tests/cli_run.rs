@@ -138,6 +138,9 @@ fn the_bare_command_measures_the_default_scene_into_granrheo_out() {
     assert_eq!(summary["complete"], true, "{summary}");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("results in granrheo-out"), "{stdout}");
+    // One line per cycle (2 warm-up, 4 measured), also without a terminal.
+    let cycles = stdout.lines().filter(|l| l.starts_with("cycle ")).count();
+    assert_eq!(cycles, 6, "{stdout}");
 }
 
 #[test]

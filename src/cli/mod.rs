@@ -79,6 +79,20 @@ fn default_run_args() -> anyhow::Result<run::RunArgs> {
     Ok(run::RunArgs::from_arg_matches(&matches)?)
 }
 
+/// A line of progress (a cycle, a point, a stage) above the bar; without a
+/// terminal the bar draws nothing, and its `println` with it, so the line
+/// goes to stdout as it is: a log of a piped run keeps it.
+pub(crate) fn say(bar: &indicatif::ProgressBar, quiet: bool, line: String) {
+    if quiet {
+        return;
+    }
+    if bar.is_hidden() {
+        println!("{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
 /// Runs `f` on a rayon pool of `threads` workers (0 = all cores).
 pub(crate) fn with_threads<T: Send>(
     threads: usize,

@@ -110,9 +110,13 @@ pub fn run(a: PrepareArgs) -> anyhow::Result<()> {
                 ));
             }
             PrepareEvent::FrictionOff { stage } => {
-                bar.println(format!(
-                    "stage {stage}: frictional packing jammed, growing without friction from here"
-                ));
+                super::say(
+                    &bar,
+                    a.quiet,
+                    format!(
+                        "stage {stage}: frictional packing jammed, growing without friction from here"
+                    ),
+                );
             }
             PrepareEvent::Compress {
                 steps,

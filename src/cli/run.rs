@@ -511,16 +511,20 @@ fn rheometer(
             }
             RheometerEvent::Cycle(c) => {
                 let kind = if c.measured { "measured" } else { "warm-up" };
-                bar.println(format!(
-                "cycle {:>3}/{total_cycles} ({kind}): G' = {:.5e}  G'' = {:.5e}  G'_1 = {:.5e}  G''_1 = {:.5e}  phi = {:.5}  z = {:.3}",
-                c.cycle + 1,
-                c.moduli.storage,
-                c.moduli.loss,
-                c.moduli.storage_fourier,
-                c.moduli.loss_fourier,
-                c.packing_fraction,
-                c.coordination
-            ));
+                super::say(
+                    &bar,
+                    a.quiet,
+                    format!(
+                        "cycle {:>3}/{total_cycles} ({kind}): G' = {:.5e}  G'' = {:.5e}  G'_1 = {:.5e}  G''_1 = {:.5e}  phi = {:.5}  z = {:.3}",
+                        c.cycle + 1,
+                        c.moduli.storage,
+                        c.moduli.loss,
+                        c.moduli.storage_fourier,
+                        c.moduli.loss_fourier,
+                        c.packing_fraction,
+                        c.coordination
+                    ),
+                );
             }
             RheometerEvent::Sample(_) | RheometerEvent::Observed { .. } => {}
         }

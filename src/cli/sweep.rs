@@ -215,13 +215,17 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
                     }
                     let n = done.fetch_add(1, Ordering::Relaxed) + 1;
                     bar.set_position(n as u64);
-                    bar.println(format!(
-                        "point {k} {}: G' = {:.4e}  G'' = {:.4e}  ({:.1} s)",
-                        p.key(),
-                        summary["storage_modulus"].as_f64().unwrap_or(f64::NAN),
-                        summary["loss_modulus"].as_f64().unwrap_or(f64::NAN),
-                        t0.elapsed().as_secs_f64()
-                    ));
+                    super::say(
+                        &bar,
+                        a.quiet,
+                        format!(
+                            "point {k} {}: G' = {:.4e}  G'' = {:.4e}  ({:.1} s)",
+                            p.key(),
+                            summary["storage_modulus"].as_f64().unwrap_or(f64::NAN),
+                            summary["loss_modulus"].as_f64().unwrap_or(f64::NAN),
+                            t0.elapsed().as_secs_f64()
+                        ),
+                    );
                 }
                 Ok(None) => {}
                 Err(e) => {
