@@ -343,6 +343,16 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
     // seeds, one state point): the table, the CSV, the plot, and a rerun
     // that computes nothing.
     let dir = tempfile::tempdir().unwrap();
+    // A dry run lists the runs and creates nothing.
+    let dry = dir.path().join("dry");
+    let listed = granrheo()
+        .args(["bench", "accuracy", "--dry-run", "--out"])
+        .arg(&dry)
+        .output()
+        .unwrap();
+    assert!(listed.status.success());
+    assert!(String::from_utf8_lossy(&listed.stderr).contains("to compute"));
+    assert!(!dry.exists(), "a dry run created {}", dry.display());
     let run = || {
         granrheo()
             .args([

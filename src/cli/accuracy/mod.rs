@@ -422,8 +422,11 @@ pub fn run(a: AccuracyArgs) -> anyhow::Result<()> {
     validate(&a)?;
     let stop = super::stop_on_ctrl_c();
     let runs_dir = a.out.join("runs");
-    std::fs::create_dir_all(&runs_dir)
-        .with_context(|| format!("creating {}", runs_dir.display()))?;
+    // A dry run only reads the cache: it creates nothing.
+    if !a.dry_run {
+        std::fs::create_dir_all(&runs_dir)
+            .with_context(|| format!("creating {}", runs_dir.display()))?;
+    }
     let settings = settings(&a);
     let total_cycles = a.reference_warmup + a.reference_cycles;
     // Every run needed, once.
