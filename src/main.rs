@@ -39,7 +39,9 @@ fn usage_error(e: &clap::Error) -> ExitCode {
     ) {
         // Printing fails only if stdout is closed; nothing to report then.
         let _ = e.print();
-        return ExitCode::SUCCESS;
+        // 0 for --help and --version, 2 for a help shown in place of a
+        // missing subcommand.
+        return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2));
     }
     let text = e.render().to_string();
     let lines: Vec<&str> = text
