@@ -256,22 +256,14 @@ fn run_flags_of_the_other_mode_are_refused() {
     let p = packing.to_str().unwrap();
     let out = dir.path().join("never");
     let o = out.to_str().unwrap();
-    assert_refused(
-        &["run", "--packing", p, "--dump", "d.json", "--out", o],
-        "--dump",
-    );
-    assert_refused(
-        &["run", "--packing", p, "--steps", "10", "--out", o],
-        "--steps",
-    );
-    assert_refused(
-        &["run", "--packing", p, "--grains", "400", "--out", o],
-        "--grains",
-    );
-    assert_refused(
-        &["run", "--packing", p, "--seed", "7", "--out", o],
-        "--seed",
-    );
+    for (flag, value) in [
+        ("--dump", "d.json"),
+        ("--steps", "10"),
+        ("--grains", "400"),
+        ("--seed", "7"),
+    ] {
+        assert_refused(&["run", "--packing", p, flag, value, "--out", o], flag);
+    }
     // A negative Δt is named as Δt, not as the sample count derived from it.
     assert_refused(&["run", "--dt", "-0.05", "--out", o], "numerics.dt");
     assert!(!out.exists());

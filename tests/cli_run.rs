@@ -31,6 +31,22 @@ fn granrheo() -> Command {
     Command::new(env!("CARGO_BIN_EXE_granrheo"))
 }
 
+/// `cmd`'s output, after checking that it succeeded.
+fn succeed(cmd: &mut Command) -> std::process::Output {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// A JSON file's contents.
+fn read_json(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
 /// The shipped rolling demo does what its comment says: landing while it
 /// rolls without slip, the grain keeps vx and omega (no friction acts) and
 /// bounces; started without spin, it slides and friction trades vx for spin.
@@ -44,19 +60,14 @@ fn the_rolling_demo_keeps_its_spin_and_the_sliding_one_does_not() {
     std::fs::write(&sliding, text.replace("omega = -0.04", "omega = 0.0")).unwrap();
     let last_grain = |scene: &std::path::Path, name: &str| {
         let dump = dir.path().join(name);
-        let out = granrheo()
-            .args(["run", "--scene"])
-            .arg(scene)
-            .arg("--dump")
-            .arg(&dump)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        succeed(
+            granrheo()
+                .args(["run", "--scene"])
+                .arg(scene)
+                .arg("--dump")
+                .arg(&dump),
         );
-        let d: serde_json::Value = serde_json::from_slice(&std::fs::read(&dump).unwrap()).unwrap();
+        let d = read_json(&dump);
         let g = d["grains"].as_array().unwrap().last().unwrap().clone();
         let f = |k: &str| g[k].as_f64().unwrap();
         (f("vx"), f("vy"), f("omega"))
@@ -81,28 +92,22 @@ fn a_scene_measured_by_a_flag_keeps_its_walls_drive() {
     )
     .unwrap();
     let out = dir.path().join("out");
-    let run = granrheo()
-        .args([
-            "run",
-            "--cycles",
-            "1",
-            "--warmup-cycles",
-            "0",
-            "--quiet",
-            "--scene",
-        ])
-        .arg(&scene)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    succeed(
+        granrheo()
+            .args([
+                "run",
+                "--cycles",
+                "1",
+                "--warmup-cycles",
+                "0",
+                "--quiet",
+                "--scene",
+            ])
+            .arg(&scene)
+            .arg("--out")
+            .arg(&out),
     );
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let summary = read_json(&out.join("summary.json"));
     assert_eq!(
         summary["params"]["frequency"], 1e-3,
         "{}",
@@ -120,21 +125,13 @@ fn a_scene_measured_by_a_flag_keeps_its_walls_drive() {
 #[test]
 fn the_bare_command_measures_the_default_scene_into_granrheo_out() {
     let dir = tempfile::tempdir().unwrap();
-    let out = granrheo().current_dir(dir.path()).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = succeed(granrheo().current_dir(dir.path()));
     let entries: Vec<String> = std::fs::read_dir(dir.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     assert_eq!(entries, ["granrheo-out"]);
-    let summary: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(dir.path().join("granrheo-out/summary.json")).unwrap(),
-    )
-    .unwrap();
+    let summary = read_json(&dir.path().join("granrheo-out/summary.json"));
     assert_eq!(summary["complete"], true, "{summary}");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("results in granrheo-out"), "{stdout}");
@@ -171,8 +168,7 @@ fn a_measurement_writes_summary_timeseries_fabric_and_loops() {
         .status()
         .unwrap();
     assert!(status.success());
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary = read_json(&out.join("summary.json"));
     for key in [
         "storage_modulus",
         "loss_modulus",
@@ -262,8 +258,7 @@ fn ctrl_c_stops_cleanly_and_keeps_what_was_measured() {
         Duration::from_secs(60),
     );
     assert!(err.contains("interrupted"), "{err}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary = read_json(&out.join("summary.json"));
     assert_eq!(summary["complete"], false);
     assert!(out.join("timeseries.csv").exists());
 }
@@ -423,17 +418,12 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
 /// at `packing` (made on first use): its JSON, after checking that it
 /// succeeded.
 fn bench_json(packing: &std::path::Path, args: &str) -> serde_json::Value {
-    let out = granrheo()
-        .args(["bench", "throughput", "--grains", "200"])
-        .args(args.split_whitespace())
-        .arg("--packing")
-        .arg(packing)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = succeed(
+        granrheo()
+            .args(["bench", "throughput", "--grains", "200"])
+            .args(args.split_whitespace())
+            .arg("--packing")
+            .arg(packing),
     );
     serde_json::from_slice(&out.stdout).unwrap()
 }

@@ -208,6 +208,17 @@ pub fn bench_packing(grains: usize, path: Option<&std::path::Path>) -> anyhow::R
 /// steps at N = 4000 take 4–8 ms).
 const SWITCH_WARMUP_STEPS: u64 = 100;
 
+/// One round of `--capacity`.
+#[derive(serde::Serialize)]
+struct CapacityRound {
+    /// The copies' summed speed over the one-thread block's.
+    capacity: f64,
+    /// The one-thread block's time over the compared thread count's.
+    speedup: f64,
+    /// See [`handoff_ns`].
+    handoff_ns: f64,
+}
+
 /// A round counts as run on free cores when the host stepped the
 /// `--capacity` copies at this fraction of one job's speed or better.
 const FULL_CAPACITY: f64 = 0.95;
@@ -346,8 +357,7 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
             .collect();
     }
     let (mut secs, mut compare_secs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
-    // Per round: the host's capacity, the speed-up and the hand-off time.
-    let mut rounds: Vec<(f64, f64, f64)> = Vec::new();
+    let mut rounds: Vec<CapacityRound> = Vec::new();
     let mut rebuilds = 0;
     // Seconds for `per_block` steps on `pool`, counting their rebuilds.
     let mut timed = |world: &mut World, pool: &rayon::ThreadPool| -> anyhow::Result<f64> {
@@ -377,8 +387,11 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
             ratios.push(main / other);
             if !copies.is_empty() {
                 let each = concurrent_secs(&mut copies, switch_warmup, per_block)?;
-                let capacity = each.iter().map(|t| main / t).sum();
-                rounds.push((capacity, main / other, handoff_ns()));
+                rounds.push(CapacityRound {
+                    capacity: each.iter().map(|t| main / t).sum(),
+                    speedup: main / other,
+                    handoff_ns: handoff_ns(),
+                });
             }
         }
     }
@@ -414,27 +427,25 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         out["speedup_best"] = (secs[0] / compare_secs[0]).into();
     }
     if !rounds.is_empty() {
-        let t = copies.len() as f64;
-        let mut capacity: Vec<f64> = rounds.iter().map(|r| r.0).collect();
-        let mut efficiency: Vec<f64> = rounds.iter().map(|r| r.1 / r.0).collect();
+        let median =
+            |f: fn(&CapacityRound) -> f64| median_of(&mut rounds.iter().map(f).collect::<Vec<_>>());
+        let capacity = rounds.iter().map(|r| r.capacity);
+        let range = [
+            capacity.clone().fold(f64::INFINITY, f64::min),
+            capacity.fold(0.0, f64::max),
+        ];
         // Rounds in which the host ran the copies at full speed (within 5 %):
         // it had that many free cores then.
         let mut full: Vec<f64> = rounds
             .iter()
-            .filter(|r| r.0 >= FULL_CAPACITY * t)
-            .map(|r| r.1)
+            .filter(|r| r.capacity >= FULL_CAPACITY * copies.len() as f64)
+            .map(|r| r.speedup)
             .collect();
-        out["capacity_rounds"] = serde_json::json!(rounds
-            .iter()
-            .map(|&(capacity, speedup, handoff)| {
-                serde_json::json!({"capacity": capacity, "speedup": speedup, "handoff_ns": handoff})
-            })
-            .collect::<Vec<_>>());
-        out["capacity_median"] = median_of(&mut capacity).into();
-        out["capacity_range"] = serde_json::json!([capacity[0], capacity[capacity.len() - 1]]);
-        out["efficiency_median"] = median_of(&mut efficiency).into();
-        let mut handoff: Vec<f64> = rounds.iter().map(|r| r.2).collect();
-        out["handoff_ns_median"] = median_of(&mut handoff).into();
+        out["capacity_rounds"] = serde_json::to_value(&rounds)?;
+        out["capacity_median"] = median(|r| r.capacity).into();
+        out["capacity_range"] = serde_json::json!(range);
+        out["efficiency_median"] = median(|r| r.speedup / r.capacity).into();
+        out["handoff_ns_median"] = median(|r| r.handoff_ns).into();
         out["full_capacity_rounds"] = full.len().into();
         out["speedup_median_at_full_capacity"] = if full.is_empty() {
             serde_json::Value::Null

@@ -441,7 +441,8 @@ fn append_result(
     Ok(())
 }
 
-/// Every finished point of `out`, ordered by (index, key).
+/// Every finished point of `out`, with the index it was run with (in the
+/// folder's order).
 fn finished_points(out: &Path) -> anyhow::Result<Vec<(usize, Point, serde_json::Value)>> {
     let mut rows = Vec::new();
     let Ok(entries) = std::fs::read_dir(out.join("points")) else {
@@ -469,7 +470,6 @@ fn finished_points(out: &Path) -> anyhow::Result<Vec<(usize, Point, serde_json::
             rows.push((index as usize, point, summary));
         }
     }
-    rows.sort_by_key(|r| (r.0, r.1.key()));
     Ok(rows)
 }
 
