@@ -16,6 +16,30 @@
 //! round trip. Pair forces are never summed in a thread-dependent order
 //! (ARCHITECTURE.md, "Determinism and parallelism").
 
+/// `println!` that never panics: a reader that left early (`granrheo … |
+/// head -1`) closes the pipe, and the job goes on writing its files. Other
+/// write errors are reported once on stderr; the results on disk are what
+/// counts.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::write_stdout(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
+/// `print!` that never panics (see `outln!`).
+macro_rules! out {
+    ($($arg:tt)*) => {
+        $crate::write_stdout(format_args!($($arg)*))
+    };
+}
+
+/// `eprintln!` that never panics: a closed stderr loses the line, not the job.
+macro_rules! errln {
+    ($($arg:tt)*) => {
+        $crate::write_stderr(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
 pub mod cli;
 #[cfg(feature = "gui")]
 pub mod gui;
@@ -31,3 +55,23 @@ pub const DEFAULT_SCENE: &str = include_str!("../assets/scenes/default.toml");
 
 /// The crate version, written into checkpoints and summaries.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Writes to stdout for `outln!`/`out!`: a closed pipe is not an error.
+#[doc(hidden)]
+pub fn write_stdout(args: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_fmt(args).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            write_stderr(format_args!("warning: writing to stdout: {e}\n"));
+        }
+        _ => {}
+    }
+}
+
+/// Writes to stderr for `errln!`, ignoring failure (nowhere left to report it).
+#[doc(hidden)]
+pub fn write_stderr(args: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    let _ = std::io::stderr().lock().write_fmt(args);
+}

@@ -5,6 +5,13 @@ use std::process::ExitCode;
 use clap::Parser;
 use clap::error::ErrorKind;
 
+/// `eprintln!` that does not panic on a closed stderr (exit code 2 stays).
+macro_rules! eprintln_safe {
+    ($($arg:tt)*) => {
+        granrheo::write_stderr(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
 fn main() -> ExitCode {
     let cli = match granrheo::cli::Cli::try_parse() {
         Ok(cli) => cli,
@@ -22,7 +29,7 @@ fn main() -> ExitCode {
                     msg.push_str(&c);
                 }
             }
-            eprintln!("error: {msg}");
+            eprintln_safe!("error: {msg}");
             ExitCode::from(2)
         }
     }
@@ -83,8 +90,8 @@ fn usage_error(e: &clap::Error) -> ExitCode {
     );
     let possible = lines.iter().find(|l| l.starts_with("[possible values:"));
     match possible {
-        Some(p) => eprintln!("error: {line} {p}"),
-        None => eprintln!("error: {line} (see --help)"),
+        Some(p) => eprintln_safe!("error: {line} {p}"),
+        None => eprintln_safe!("error: {line} (see --help)"),
     }
     ExitCode::from(2)
 }

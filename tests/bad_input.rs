@@ -325,3 +325,47 @@ fn a_grain_pushed_through_a_wall_is_reported() {
         "{msg}"
     );
 }
+
+/// A reader that leaves before the output ends (`granrheo … | head -1`, or
+/// here a pipe closed at once) is no error: the job finishes, writes its
+/// files and exits 0, without the panic `println!` gives on a closed pipe.
+#[test]
+fn a_closed_stdout_pipe_neither_panics_nor_stops_the_job() {
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("p40.ckpt");
+    let ckpt_s = ckpt.to_str().unwrap().to_owned();
+    let out_dir = dir.path().join("run");
+    let out_s = out_dir.to_str().unwrap().to_owned();
+    let jobs: [Vec<&str>; 3] = [
+        vec!["prepare", "--grains", "40", "--seed", "3", "--out", &ckpt_s],
+        vec![
+            "run",
+            "--packing",
+            &ckpt_s,
+            "--warmup-cycles",
+            "0",
+            "--cycles",
+            "1",
+            "--out",
+            &out_s,
+        ],
+        vec!["sweep", "--plan", "assets/plans/seed.toml", "--list"],
+    ];
+    for args in jobs {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+            .args(&args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+        assert!(out.status.success(), "{args:?}: {err}");
+    }
+    assert!(ckpt.is_file());
+    assert!(out_dir.join("summary.json").is_file());
+}

@@ -453,7 +453,7 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
             median_of(&mut full).into()
         };
     }
-    println!("{out}");
+    outln!("{out}");
     Ok(())
 }
 
@@ -521,7 +521,7 @@ fn live(a: LiveArgs) -> anyhow::Result<()> {
         {
             let dt = last.0.duration_since(t0).as_secs_f64();
             let steps = last.1 - s0;
-            println!(
+            outln!(
                 "{{\"grains\": {}, \"threads\": {}, \"seconds\": {dt:.2}, \"steps\": {steps}, \"grain_steps_per_second\": {:.4e}, \"ns_per_grain_step\": {:.2}, \"frames\": {frames}}}",
                 a.grains,
                 a.threads,
@@ -621,7 +621,7 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
             });
         if let Some(msg) = refused {
             row.outcome = format!("refused: {msg}");
-            eprintln!("Δt = {dt:.5} ({ratio} of the bound): {}", row.outcome);
+            errln!("Δt = {dt:.5} ({ratio} of the bound): {}", row.outcome);
             rows.push(row);
             continue;
         }
@@ -644,7 +644,7 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
             }
             Err(MeasureError::Param(e)) => {
                 row.outcome = format!("refused: {e}");
-                eprintln!("Δt = {dt:.5} ({ratio} of the bound): {}", row.outcome);
+                errln!("Δt = {dt:.5} ({ratio} of the bound): {}", row.outcome);
                 rows.push(row);
                 continue;
             }
@@ -675,9 +675,13 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
                 row.mean_overlap = overlaps.iter().sum::<f64>() / overlaps.len() as f64;
             }
         }
-        eprintln!(
+        errln!(
             "Δt = {dt:.5} ({ratio} of the bound): {}, G' = {:.5e}, G'' = {:.5e}, imbalance {:.2e}, {:.1} s",
-            row.outcome, row.storage, row.loss, row.imbalance, row.seconds
+            row.outcome,
+            row.storage,
+            row.loss,
+            row.imbalance,
+            row.seconds
         );
         rows.push(row);
     }
@@ -741,7 +745,7 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
     }
     std::fs::write(a.out.join("stability.csv"), csv)?;
     std::fs::write(a.out.join("stability.md"), &md)?;
-    print!("{md}");
+    out!("{md}");
     Ok(())
 }
 
@@ -842,7 +846,7 @@ fn drift(a: DriftArgs) -> anyhow::Result<()> {
         Ok(())
     })??;
     let kinetic = observe::kinetic_energy(&gas);
-    println!(
+    outln!(
         "{}",
         serde_json::json!({
             "grains": a.grains,

@@ -87,7 +87,7 @@ pub(crate) fn say(bar: &indicatif::ProgressBar, quiet: bool, line: String) {
         return;
     }
     if bar.is_hidden() {
-        println!("{line}");
+        outln!("{line}");
     } else {
         bar.println(line);
     }

@@ -747,21 +747,24 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
     });
     std::fs::write(&fits_path, serde_json::to_string_pretty(&fits)?)
         .with_context(|| format!("writing {}", fits_path.display()))?;
-    println!(
+    outln!(
         "figures in {}; fits in {}",
         out.display(),
         fits_path.display()
     );
     if let Some((b, e)) = b1 {
-        println!("beta' = {b:.3} ± {e:.3}");
+        outln!("beta' = {b:.3} ± {e:.3}");
     }
     if let Some((b, e)) = b2 {
-        println!("beta'' = {b:.3} ± {e:.3}");
+        outln!("beta'' = {b:.3} ± {e:.3}");
     }
     if let Some(f) = res_fit {
-        println!(
+        outln!(
             "G'_res = G'_1 + a P^1/2: G'_1 = {:.4e} ± {:.1e}, a = {:.4} ± {:.1e}",
-            f.intercept, f.intercept_error, f.slope, f.slope_error
+            f.intercept,
+            f.intercept_error,
+            f.slope,
+            f.slope_error
         );
     }
     Ok(())

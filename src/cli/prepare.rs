@@ -140,19 +140,23 @@ pub fn run(a: PrepareArgs) -> anyhow::Result<()> {
         .save(&a.out, &sim)
         .with_context(|| format!("writing {}", a.out.display()))?;
     print_report(r, secs);
-    println!("checkpoint: {}", a.out.display());
+    outln!("checkpoint: {}", a.out.display());
     Ok(())
 }
 
 /// Prints what a preparation did and reached.
 pub fn print_report(r: &PrepareReport, secs: f64) {
     let c = &r.compression;
-    println!(
+    outln!(
         "prepared {} grains, P̂ = {:e}, μ = {} in {:.1} s ({} steps)",
-        r.params.grains, r.params.pressure, r.friction_coeff, secs, r.total_steps
+        r.params.grains,
+        r.params.pressure,
+        r.friction_coeff,
+        secs,
+        r.total_steps
     );
-    println!("growth: {}", r.growth_path);
-    println!(
+    outln!("growth: {}", r.growth_path);
+    outln!(
         "compression: {} after {} steps (|ΔV_n|/V_n = {:.2e} over {} steps, tol {:e}; wall pressure tol {:e}; E_kin/V_n < {:e})",
         if c.converged {
             "converged"
@@ -166,11 +170,12 @@ pub fn print_report(r: &PrepareReport, secs: f64) {
         r.params.compress_pressure_tol,
         r.params.compress_kinetic_ratio
     );
-    println!("phi = {:.5}", r.packing_fraction);
-    println!("z = {:.4}", r.coordination);
-    println!("L_y = {:.5}  (L_0 = {:.5})", r.height, r.box_length);
-    println!(
+    outln!("phi = {:.5}", r.packing_fraction);
+    outln!("z = {:.4}", r.coordination);
+    outln!("L_y = {:.5}  (L_0 = {:.5})", r.height, r.box_length);
+    outln!(
         "wall pressure = {:.6e} (bottom), {:.6e} (top)",
-        c.wall_pressure[0], c.wall_pressure[1]
+        c.wall_pressure[0],
+        c.wall_pressure[1]
     );
 }

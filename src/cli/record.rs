@@ -177,7 +177,7 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
 /// `granrheo serve`.
 pub fn serve(a: ServeArgs) -> anyhow::Result<()> {
     if a.bind != "127.0.0.1" && a.bind != "localhost" {
-        eprintln!(
+        errln!(
             "warning: serving on {} — reachable from other machines",
             a.bind
         );
@@ -229,14 +229,14 @@ pub fn serve(a: ServeArgs) -> anyhow::Result<()> {
                     c => c.to_string(),
                 })
                 .collect();
-            println!("web viewer: http://{bind}:{web_port}/?url={encoded}");
-            println!("gRPC stream: {url}  (native viewer: rerun --connect {url})");
+            outln!("web viewer: http://{bind}:{web_port}/?url={encoded}");
+            outln!("gRPC stream: {url}  (native viewer: rerun --connect {url})");
             web.detach();
             let sink: Box<dyn Sink> = Box::new(rec);
             Ok(Some(sink))
         },
         move |stop| {
-            println!(
+            outln!(
                 "run finished; serving until Ctrl-C{}",
                 linger.map_or(String::new(), |l| format!(" or {l} s"))
             );

@@ -209,7 +209,7 @@ pub(crate) fn run_with_sink(
     if let Some(Ok(msg)) = &finished
         && !a.quiet
     {
-        println!("{msg}");
+        outln!("{msg}");
     }
     result?;
     if let Some(Err(e)) = finished {
@@ -401,7 +401,7 @@ fn measurement_world(
         if let Some(p) = a.point.preset {
             let n = Preset::from(p).settings().grains;
             if n != world.n_grains() && !a.quiet {
-                eprintln!(
+                errln!(
                     "note: the packing has {} grains; the preset's N = {n} applies to generated packings only",
                     world.n_grains()
                 );
@@ -481,7 +481,7 @@ fn rheometer(
             s.request().chains,
         );
         if !a.quiet {
-            println!(
+            outln!(
                 "recording to {}: {frames} frames, {samples} samples, about {:.1} MB",
                 s.describe(),
                 est as f64 / 1e6
@@ -559,7 +559,7 @@ fn rheometer(
     if !a.quiet {
         let (g1, s1) = report.stat(|c| c.moduli.storage);
         let (g2, s2) = report.stat(|c| c.moduli.loss);
-        println!(
+        outln!(
             "G' = {g1:.5e} ± {s1:.1e}, G'' = {g2:.5e} ± {s2:.1e} over {} measured cycles ({:.1} s, {} steps); results in {}",
             report.measured().count(),
             wall_seconds,
@@ -609,7 +609,7 @@ fn integrate(scene: &Scene, a: &RunArgs, threads: usize, stop: &AtomicBool) -> a
         write_dump(path, &world)?;
     }
     outcome?;
-    println!(
+    outln!(
         "ran {} steps of {} grains in {:.2} s: t = {:.3}, E_kin = {:.4e}, E_el = {:.4e}, z = {:.3}, phi = {:.4}",
         world.step,
         world.n_grains(),
@@ -621,7 +621,7 @@ fn integrate(scene: &Scene, a: &RunArgs, threads: usize, stop: &AtomicBool) -> a
         observe::packing_fraction(&world),
     );
     if let Some(p) = &a.dump {
-        println!("state written to {}", p.display());
+        outln!("state written to {}", p.display());
     }
     Ok(())
 }

@@ -104,24 +104,11 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     let plan = Plan::parse(&text).with_context(|| format!("plan {}", plan_path.display()))?;
     let points = plan.points();
     if a.list {
-        use std::io::Write;
-        let mut out = std::io::stdout().lock();
-        let written = writeln!(
-            out,
-            "index\tkey\tpressure\tamplitude\tfriction\tfrequency\tgrains\tseed"
-        )
-        .and_then(|()| {
-            points
-                .iter()
-                .enumerate()
-                .try_for_each(|(k, p)| writeln!(out, "{k}\t{}", point_fields(p, '\t')))
-        })
-        .and_then(|()| out.flush());
-        // Piped into `head`, the reader may leave early: that is not an error.
-        return match written {
-            Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
-            _ => Ok(()),
-        };
+        outln!("index\tkey\tpressure\tamplitude\tfriction\tfrequency\tgrains\tseed");
+        for (k, p) in points.iter().enumerate() {
+            outln!("{k}\t{}", point_fields(p, '\t'));
+        }
+        return Ok(());
     }
     let out = a
         .out
@@ -159,7 +146,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     if todo.is_empty() {
         bar.finish_and_clear();
         if !a.quiet {
-            println!(
+            outln!(
                 "all {} selected points are finished in {}",
                 points.len(),
                 out.display()
@@ -242,7 +229,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     let failures = failures.into_inner().unwrap_or_default();
     let finished = done.load(Ordering::Relaxed);
     if !a.quiet {
-        println!(
+        outln!(
             "{finished} point(s) finished now; results in {}",
             out.join("results.csv").display()
         );
@@ -554,7 +541,7 @@ fn merge(out: &Path, sources: &[PathBuf]) -> anyhow::Result<()> {
         .and_then(|t| Plan::parse(&t).ok())
         .map(|p| p.points());
     rewrite_results(out, plan.as_deref())?;
-    println!("merged {copied} point(s) into {}", out.display());
+    outln!("merged {copied} point(s) into {}", out.display());
     Ok(())
 }
 

@@ -298,7 +298,7 @@ impl GranrheoApp {
                     self.history.grains as f64 * steps as f64 / dt,
                     self.frames_taken
                 );
-                println!("{report}");
+                outln!("{report}");
                 self.bench_report = Some(report);
             }
             ctx.request_repaint();
@@ -311,8 +311,8 @@ impl GranrheoApp {
         let repaint = ctx.clone();
         ctx.request_screenshot(move |img| {
             match save_png(&img, &path) {
-                Ok(()) => eprintln!("screenshot written to {}", path.display()),
-                Err(e) => eprintln!("error: screenshot {}: {e}", path.display()),
+                Ok(()) => errln!("screenshot written to {}", path.display()),
+                Err(e) => errln!("error: screenshot {}: {e}", path.display()),
             }
             if close {
                 done.store(true, Ordering::Relaxed);

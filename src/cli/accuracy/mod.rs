@@ -465,7 +465,7 @@ pub fn run(a: AccuracyArgs) -> anyhow::Result<()> {
     // Longest first, so the two workers finish together.
     todo.sort_by(|x, y| y.grain_steps().total_cmp(&x.grain_steps()));
     let work: f64 = todo.iter().map(RunKey::grain_steps).sum();
-    eprintln!(
+    errln!(
         "{} runs needed, {} cached, {} to compute ({:.2e} grain-steps)",
         keys.len(),
         results.len(),
@@ -474,7 +474,7 @@ pub fn run(a: AccuracyArgs) -> anyhow::Result<()> {
     );
     if a.dry_run {
         for k in &todo {
-            eprintln!("  {} ({:.2e} grain-steps)", k.file_name(), k.grain_steps());
+            errln!("  {} ({:.2e} grain-steps)", k.file_name(), k.grain_steps());
         }
         return Ok(());
     }

@@ -265,6 +265,6 @@ pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::
             &series,
         )?;
     }
-    print!("{md}");
+    out!("{md}");
     Ok(())
 }
