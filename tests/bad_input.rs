@@ -369,3 +369,44 @@ fn a_closed_stdout_pipe_neither_panics_nor_stops_the_job() {
     assert!(ckpt.is_file());
     assert!(out_dir.join("summary.json").is_file());
 }
+
+/// In a parallel run each chunk's thread checks its own grains and pairs
+/// (the step's blow-up check); a fault among the helper thread's grains is
+/// found there and named exactly as a one-thread run names it.
+#[test]
+fn a_fault_in_the_helper_threads_chunk_is_named_as_on_one_thread() {
+    let mut w = common::small_packing().world.clone();
+    w.parallel_min_pairs = 0;
+    let n = w.grains.n_grains;
+    // A contact between two of the last grains (the last chunk's), pressed
+    // 0.05 deeper: less than half the skin (no rebuild), past a limit of
+    // 0.03 that every other contact is far below.
+    let g = &w.grains;
+    let (i, push) = w
+        .neighbors()
+        .pairs
+        .iter()
+        .rev()
+        .filter(|p| (p.j as usize) < n && (p.i as usize) > 3 * n / 4)
+        .find_map(|p| {
+            let (i, j) = (p.i as usize, p.j as usize);
+            let rij = g.pos[i] - g.pos[j] + p.image;
+            (rij.length() < 0.5 * (g.diameter[i] + g.diameter[j]))
+                .then(|| (i, -0.05 * rij.normalize()))
+        })
+        .expect("a contact among the last grains");
+    w.grains.pos[i] += push;
+    w.params.numerics.max_overlap_fraction = 0.03;
+    let fault = |threads: usize| {
+        let mut w = w.clone();
+        let e = common::on_threads(threads, || w.step().unwrap_err());
+        w.release_threads();
+        e
+    };
+    let one = fault(1);
+    assert!(
+        matches!(one, SimError::Overlap { i: k, .. } | SimError::Overlap { j: k, .. } if k == i),
+        "{one}"
+    );
+    assert_eq!(fault(2), one);
+}

@@ -53,7 +53,8 @@
 //! Everything is monomorphised on `FRICTION`, so μ = 0 runs carry no history,
 //! tangential force or torque code at all.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::ops::Range;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
 use glam::DVec2;
@@ -137,16 +138,23 @@ impl Partition {
         let mut cumulative = 0.0;
         for c in 1..chunks {
             cumulative += self.weights[c - 1];
-            let target = (np as f64 * cumulative) as u32;
-            let b = nl.pair_start[..=n_grains]
-                .partition_point(|&s| s < target)
-                .min(n_grains);
-            let b = b.max(*self.bounds.last().unwrap_or(&0));
+            let b = share_bound(nl, n_grains, cumulative, self.bounds[c - 1]);
             self.bounds.push(b);
         }
         self.bounds.push(n_grains);
-        // 1 + the chunk of grain k (bounds[0] = 0 ≤ k).
-        let chunk_of = |k: usize, bounds: &[usize]| bounds.partition_point(|&b| b <= k);
+        // Pair e's i is below grain b exactly when e < pair_start[b] (pairs
+        // in i order): the pairs themselves are not read, since in a
+        // parallel run their lines sit, freshly written, in the other
+        // cores' caches (a rebalance that read them all took ~280 µs with
+        // distant cores).
+        let first_pair = |b: usize| nl.pair_start[b];
+        // The chunk of pair e (of its i end).
+        let chunk_of_pair = |e: u32, bounds: &[usize]| {
+            bounds[1..chunks]
+                .iter()
+                .take_while(|&&b| first_pair(b) <= e)
+                .count()
+        };
         self.halo_grains.clear();
         self.cross_pairs.clear();
         self.cross_bounds.clear();
@@ -159,7 +167,7 @@ impl Partition {
                 self.cross_pairs.extend(
                     run.iter()
                         .copied()
-                        .take_while(|&e| (nl.pairs[e as usize].i as usize) < self.bounds[c]),
+                        .take_while(|&e| e < first_pair(self.bounds[c])),
                 );
                 if self.cross_pairs.len() > before {
                     self.halo_grains.push(k as u32);
@@ -207,7 +215,7 @@ impl Partition {
         let home = |k: usize| {
             let mut chunks = nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize]
                 .iter()
-                .map(|&e| chunk_of(nl.pairs[e as usize].i as usize, &self.bounds) - 1);
+                .map(|&e| chunk_of_pair(e, &self.bounds));
             let first = chunks.next().unwrap_or(0);
             chunks.all(|c| c == first).then_some(first)
         };
@@ -230,6 +238,28 @@ impl Partition {
         );
         self.key = (nl.rebuilds, chunks, n_grains, n);
     }
+
+    /// Whether the shares give the bounds this partition has (then `build`
+    /// would make it again as it is).
+    fn shares_give_its_bounds(&self, nl: &NeighborList, n_grains: usize) -> bool {
+        let chunks = self.weights.len();
+        let mut cumulative = 0.0;
+        self.bounds.len() == chunks + 1
+            && (1..chunks).all(|c| {
+                cumulative += self.weights[c - 1];
+                share_bound(nl, n_grains, cumulative, self.bounds[c - 1]) == self.bounds[c]
+            })
+    }
+}
+
+/// The end of the chunk that ends `cumulative` of the way through the
+/// pairs (a grain bound, not before the previous bound `last`).
+fn share_bound(nl: &NeighborList, n_grains: usize, cumulative: f64, last: usize) -> usize {
+    let target = (nl.pairs.len() as f64 * cumulative) as u32;
+    nl.pair_start[..=n_grains]
+        .partition_point(|&s| s < target)
+        .min(n_grains)
+        .max(last)
 }
 
 /// Makes room for at least `want` elements, and then a quarter more, so
@@ -472,7 +502,11 @@ impl Scratch {
         samples.fill(0);
         let total: f64 = w.iter().sum();
         w.iter_mut().for_each(|x| *x /= total);
-        self.partition.build(nl, n_grains, n, chunks);
+        // Most rebalances move no bound: the partition is kept, and the
+        // other cores keep its lines.
+        if !self.partition.shares_give_its_bounds(nl, n_grains) {
+            self.partition.build(nl, n_grains, n, chunks);
+        }
     }
 }
 
@@ -761,6 +795,31 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
         .iter()
         .map(|f| *f.lock().unwrap_or_else(|e| e.into_inner()))
         .fold(StepFlags::default(), |a, b| a | b)
+}
+
+/// Runs `check(grains, pairs)` for every chunk of the current partition,
+/// each on the thread that steps the chunk (where its grains' and pairs'
+/// lines are), and tells whether all passed; `None` when the pass has no
+/// team for that partition (a serial run, rayon's join, a stale partition).
+pub(crate) fn on_pass_threads(
+    scratch: &Scratch,
+    nl: &NeighborList,
+    (n_grains, n): (usize, usize),
+    check: &(dyn Fn(Range<usize>, Range<usize>) -> bool + Sync),
+) -> Option<bool> {
+    let part = &scratch.partition;
+    let team = scratch.team.as_ref()?;
+    let chunks = part.bounds.len().checked_sub(1)?;
+    if part.key != (nl.rebuilds, chunks, n_grains, n) || team.helpers() + 1 != chunks {
+        return None;
+    }
+    let passed: [AtomicBool; MAX_TEAM_CHUNKS] = Default::default();
+    team.run(&|c| {
+        let (a, b) = (part.bounds[c], part.bounds[c + 1]);
+        let pairs = nl.pair_start[a] as usize..nl.pair_start[b] as usize;
+        passed[c].store(check(a..b, pairs), Ordering::Relaxed);
+    });
+    Some(passed[..chunks].iter().all(|p| p.load(Ordering::Relaxed)))
 }
 
 /// The lock of a piece (a poisoned lock still holds its piece).
@@ -1382,6 +1441,39 @@ mod tests {
         // Half the correction: 0.5 · sqrt(mean / time), renormalised.
         let (a, b) = (0.5 * (50.0f64 / 40.0).sqrt(), 0.5 * (50.0f64 / 60.0).sqrt());
         assert!((slower[0] - a / (a + b)).abs() < 1e-12, "{slower:?}");
+    }
+
+    #[test]
+    fn a_rebalance_keeps_the_lists_where_no_bound_moves_and_makes_them_anew_where_one_does() {
+        let (g, nl) = packed_list();
+        let (ng, n) = (g.n_grains, g.len());
+        let fresh = |weights: Vec<f64>| {
+            let mut p = Partition {
+                weights,
+                ..Partition::default()
+            };
+            p.build(&nl, ng, n, 2);
+            p
+        };
+        let per_chunk = BALANCE_INTERVAL as usize;
+        let mut scratch = Scratch {
+            partition: fresh(vec![0.5, 0.5]),
+            ..Scratch::default()
+        };
+        let before = scratch.partition.clone();
+        // Chunks that finish together keep their shares, bounds and lists.
+        scratch.end_samples = vec![40_000; 2 * per_chunk];
+        scratch.rebalance(&nl, ng, n);
+        assert!(scratch.partition.shares_give_its_bounds(&nl, ng));
+        assert_eq!(scratch.partition, before);
+        // A late chunk 0 gives pairs away: its bound moves down, and every
+        // list is what a fresh build with the new shares makes.
+        scratch.end_samples = (0..2 * per_chunk)
+            .map(|s| if s < per_chunk { 90_000 } else { 30_000 })
+            .collect();
+        scratch.rebalance(&nl, ng, n);
+        assert!(scratch.partition.bounds[1] < before.bounds[1]);
+        assert_eq!(scratch.partition, fresh(scratch.partition.weights.clone()));
     }
 
     #[test]

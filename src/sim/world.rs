@@ -9,11 +9,13 @@
 //! exactly the configuration, list and histories the next force evaluation
 //! will use.
 
+use std::ops::Range;
+
 use glam::DVec2;
 
 use super::contact::ContactLaw;
 use super::error::{ParamError, SimError};
-use super::forces::{Scratch, forces_and_integrate, headroom};
+use super::forces::{self, Scratch, forces_and_integrate, headroom};
 use super::grains::{GrainSpec, Grains};
 use super::neighbors::{Geometry, NeighborList, RebuildError};
 use super::params::{SimParams, stable_dt_bound, tangential_dt_bound};
@@ -618,7 +620,7 @@ impl World {
                 .step
                 .is_multiple_of(self.params.numerics.health_interval)
         {
-            self.check_health()?;
+            self.check_health_in_pass()?;
         }
         Ok(())
     }
@@ -626,25 +628,46 @@ impl World {
     /// Full blow-up check: finite state, grains between the walls, overlaps
     /// below `numerics.max_overlap_fraction` of d_ij.
     pub fn check_health(&self) -> Result<(), SimError> {
+        let all = (0..self.grains.n_grains, 0..self.neighbors.pairs.len());
+        self.fault_in(all.0, all.1).map_or(Ok(()), Err)
+    }
+
+    /// The periodic check of the step loop: in a parallel run each chunk's
+    /// thread checks its own grains and pairs (the serial check read the
+    /// other cores' lines, all of them, every `health_interval` steps: ~280
+    /// µs with distant cores); the serial check then only names a fault.
+    fn check_health_in_pass(&self) -> Result<(), SimError> {
+        let (ng, n) = (self.grains.n_grains, self.grains.len());
+        let healthy =
+            |grains: Range<usize>, pairs: Range<usize>| self.fault_in(grains, pairs).is_none();
+        match forces::on_pass_threads(&self.scratch, &self.neighbors, (ng, n), &healthy) {
+            Some(true) => Ok(()),
+            _ => self.check_health(),
+        }
+    }
+
+    /// The first fault among `grains` and `pairs`, in the order of
+    /// [`World::check_health`].
+    fn fault_in(&self, grains: Range<usize>, pairs: Range<usize>) -> Option<SimError> {
         let g = &self.grains;
         let step = self.step;
-        for i in 0..g.n_grains {
+        for i in grains.clone() {
             if !g.pos[i].is_finite() {
-                return Err(SimError::NonFinite {
+                return Some(SimError::NonFinite {
                     step,
                     grain: i,
                     quantity: "position",
                 });
             }
             if !g.vel[i].is_finite() {
-                return Err(SimError::NonFinite {
+                return Some(SimError::NonFinite {
                     step,
                     grain: i,
                     quantity: "velocity",
                 });
             }
             if !g.omega[i].is_finite() {
-                return Err(SimError::NonFinite {
+                return Some(SimError::NonFinite {
                     step,
                     grain: i,
                     quantity: "angular velocity",
@@ -657,27 +680,27 @@ impl World {
                 && w.vy[0].is_finite()
                 && w.vy[1].is_finite())
             {
-                return Err(SimError::NonFinite {
+                return Some(SimError::NonFinite {
                     step,
                     grain: g.n_grains,
                     quantity: "wall",
                 });
             }
-            for i in 0..g.n_grains {
+            for i in grains {
                 let y = g.pos[i].y;
                 if g.is_mobile(i) && !(y > w.y[0] && y < w.y[1]) {
-                    return Err(escaped(step, i, y, Some(w)));
+                    return Some(escaped(step, i, y, Some(w)));
                 }
             }
         }
         let limit = self.params.numerics.max_overlap_fraction;
-        for p in &self.neighbors.pairs {
+        for p in &self.neighbors.pairs[pairs] {
             let (i, j) = (p.i as usize, p.j as usize);
             let dij = 0.5 * (g.diameter[i] + g.diameter[j]);
             let r = (g.pos[i] - g.pos[j] + p.image).length();
             let fraction = (dij - r) / dij;
             if fraction > limit {
-                return Err(SimError::Overlap {
+                return Some(SimError::Overlap {
                     step,
                     i,
                     j,
@@ -686,7 +709,7 @@ impl World {
                 });
             }
         }
-        Ok(())
+        None
     }
 
     /// FNV-1a hash of the full dynamical state (bit patterns), for
