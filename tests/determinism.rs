@@ -43,6 +43,21 @@ fn sheared_frictional_packing_is_bitwise_identical_for_1_2_3_and_16_threads() {
     assert_eq!(one.walls, two.walls);
 }
 
+/// The energy books too: each chunk sums its blocks of grains, and the
+/// blocks never straddle chunks, so the books do not depend on the chunking.
+#[test]
+fn energy_books_are_bitwise_identical_for_1_2_3_and_16_threads() {
+    let mut base = sheared_packing();
+    base.budget.enabled = true;
+    let one = run_on(1, base.clone(), 1500);
+    assert!(one.budget.dissipated() > 0.0 && one.budget.wall_work != 0.0);
+    for threads in [2, 3, 16] {
+        let other = run_on(threads, base.clone(), 1500);
+        assert_eq!(other.budget, one.budget, "{threads} threads");
+        assert_eq!(other.state_hash(), one.state_hash(), "{threads} threads");
+    }
+}
+
 #[test]
 fn frictionless_gas_is_bitwise_identical_for_1_and_2_threads() {
     let mut params = SimParams::default();

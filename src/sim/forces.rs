@@ -256,10 +256,8 @@ impl Partition {
 /// pairs (a grain bound, not before the previous bound `last`).
 fn share_bound(nl: &NeighborList, n_grains: usize, cumulative: f64, last: usize) -> usize {
     let target = (nl.pairs.len() as f64 * cumulative) as u32;
-    nl.pair_start[..=n_grains]
-        .partition_point(|&s| s < target)
-        .min(n_grains)
-        .max(last)
+    let b = nl.pair_start[..=n_grains].partition_point(|&s| s < target);
+    (b / BUDGET_BLOCK * BUDGET_BLOCK).min(n_grains).max(last)
 }
 
 /// Makes room for at least `want` elements, and then a quarter more, so
@@ -430,6 +428,10 @@ pub struct Scratch {
     /// [normal dashpot, tangential (sticking), Coulomb sliding, spring
     /// energy forgotten when a contact opens] (budget runs only).
     pub dissipation: Vec<[f64; 4]>,
+    /// The same summed over each block of [`BUDGET_BLOCK`] grains (in grain
+    /// order, from zero) by the chunk that holds the block: the step's books
+    /// add these in block order, so that no core reads another's grains.
+    pub dissipation_blocks: Vec<[f64; 4]>,
     /// Per homed wall disk (see `Partition::homed_walls`): its force and
     /// torque, formed by its chunk.
     pub homed_force: Vec<(DVec2, f64)>,
@@ -454,6 +456,7 @@ impl Clone for Scratch {
             pair_force: self.pair_force.clone(),
             exports: Exports::default(),
             dissipation: self.dissipation.clone(),
+            dissipation_blocks: self.dissipation_blocks.clone(),
             homed_force: self.homed_force.clone(),
             // A clone's buffers hold their lengths only: partitioned afresh
             // at its first step, it reserves what its rebalances need.
@@ -471,6 +474,13 @@ impl Clone for Scratch {
 
 /// Steps between two load-balance adjustments of a parallel partition.
 const BALANCE_INTERVAL: u32 = 128;
+
+/// Grains per block of the energy books' sums. Chunk bounds are multiples
+/// of it, so that every block lies in one chunk and its sum, hence the
+/// books, are the same bits for any chunking. Small, so that the load
+/// balance keeps its resolution (16 grains: under 1 % of a chunk at
+/// N = 4000).
+pub const BUDGET_BLOCK: usize = 16;
 
 impl Scratch {
     /// Moves pairs from chunks that finish late to chunks that finish early
@@ -634,6 +644,8 @@ struct PassChunk<'a> {
     force: &'a mut [DVec2],
     torque: &'a mut [f64],
     dissipation: &'a mut [[f64; 4]],
+    /// The chunk's blocks of `dissipation` (its first grain starts one).
+    dissipation_blocks: &'a mut [[f64; 4]],
     pairs: &'a mut [Pair],
     out: &'a mut [PairForce],
     homed: &'a [u32],
@@ -657,10 +669,15 @@ impl PassChunk<'_> {
         let (fa, fb) = self.force.split_at_mut(g);
         let (ta, tb) = self.torque.split_at_mut(g);
         // Empty when the energy budget is off.
-        let (da, db) = if self.dissipation.is_empty() {
-            (Default::default(), Default::default())
+        let ((da, db), (ka, kb)) = if self.dissipation.is_empty() {
+            Default::default()
         } else {
-            self.dissipation.split_at_mut(g)
+            // `at` starts a block, or ends the grains (and the last one).
+            let blocks = at.div_ceil(BUDGET_BLOCK) - self.first / BUDGET_BLOCK;
+            (
+                self.dissipation.split_at_mut(g),
+                self.dissipation_blocks.split_at_mut(blocks),
+            )
         };
         let (qa, qb) = self.pairs.split_at_mut(p);
         let (oa, ob) = self.out.split_at_mut(p);
@@ -676,6 +693,7 @@ impl PassChunk<'_> {
             force: fa,
             torque: ta,
             dissipation: da,
+            dissipation_blocks: ka,
             pairs: qa,
             out: oa,
         };
@@ -691,6 +709,7 @@ impl PassChunk<'_> {
             force: fb,
             torque: tb,
             dissipation: db,
+            dissipation_blocks: kb,
             pairs: qb,
             out: ob,
         };
@@ -948,6 +967,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         force,
         torque,
         dissipation,
+        dissipation_blocks,
         pairs,
         out,
         homed,
@@ -960,6 +980,10 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
     }
     force.fill(DVec2::ZERO);
     torque.fill(0.0);
+    if BUDGET {
+        // Grains without pairs (k, ·) dissipate nothing through them.
+        dissipation.fill([0.0; 4]);
+    }
     if chunk > 0 {
         cross_terms::<FRICTION>(inp, chunk, first, (pos, vel, omega), (force, torque));
     }
@@ -1005,6 +1029,17 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             (sums.acc_f, sums.acc_t, sums.acc_e),
             &mut *dissipation,
         );
+    }
+
+    if BUDGET {
+        for (block, sum) in dissipation
+            .chunks(BUDGET_BLOCK)
+            .zip(dissipation_blocks.iter_mut())
+        {
+            *sum = block.iter().fold([0.0; 4], |a, d| {
+                [a[0] + d[0], a[1] + d[1], a[2] + d[2], a[3] + d[3]]
+            });
+        }
     }
 
     // Every grain of the chunk is complete now.
@@ -1274,10 +1309,12 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     scratch.steps_since_balance += 1;
     let np = nl.pairs.len();
     scratch.pair_force.resize(np, PairForce::default());
-    if BUDGET {
-        // Grains without pairs (k, ·) dissipate nothing through them.
-        scratch.dissipation.clear();
-        scratch.dissipation.resize(n, [0.0; 4]);
+    if BUDGET && scratch.dissipation.len() != ng {
+        // Zeroed by each chunk in its task.
+        scratch.dissipation.resize(ng, [0.0; 4]);
+        scratch
+            .dissipation_blocks
+            .resize(ng.div_ceil(BUDGET_BLOCK), [0.0; 4]);
     }
     scratch.exports.passes += 1;
     let on_team = matches!(&scratch.team, Some(t) if t.helpers() + 1 == chunks);
@@ -1337,6 +1374,11 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             torque: &mut g.torque[..ng],
             dissipation: if BUDGET {
                 &mut scratch.dissipation[..ng]
+            } else {
+                &mut []
+            },
+            dissipation_blocks: if BUDGET {
+                &mut scratch.dissipation_blocks
             } else {
                 &mut []
             },

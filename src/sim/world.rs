@@ -585,8 +585,9 @@ impl World {
         let ng = self.grains.n_grains;
         if BUDGET {
             let b = &mut self.budget;
-            // Grain order, whatever the chunking: the same bits for any thread count.
-            for d in &self.scratch.dissipation[..ng] {
+            // Block order, each block summed in grain order by the chunk
+            // holding it: the same bits for any thread count.
+            for d in &self.scratch.dissipation_blocks {
                 b.normal_damping += d[0];
                 b.tangential_damping += d[1];
                 b.sliding += d[2];
