@@ -16,10 +16,10 @@
 //! round trip. Pair forces are never summed in a thread-dependent order
 //! (ARCHITECTURE.md, "Determinism and parallelism").
 
-/// `println!` that never panics: a reader that left early (`granrheo … |
-/// head -1`) closes the pipe, and the job goes on writing its files. Other
-/// write errors are reported once on stderr; the results on disk are what
-/// counts.
+/// `println!` that never panics, for lines that report progress: a reader
+/// that left early (`granrheo … | head -1`) closes the pipe, and the job
+/// goes on writing its files. Other write errors are reported on stderr;
+/// the results on disk are what counts.
 macro_rules! outln {
     ($($arg:tt)*) => {
         $crate::write_stdout(format_args!("{}\n", format_args!($($arg)*)))
@@ -30,6 +30,15 @@ macro_rules! outln {
 macro_rules! out {
     ($($arg:tt)*) => {
         $crate::write_stdout(format_args!($($arg)*))
+    };
+}
+
+/// A line that *is* the command's result (a JSON report, a listing):
+/// `io::Result`, so that a failed write (a full disk) fails the command.
+/// A reader that left early is still no error.
+macro_rules! result_line {
+    ($($arg:tt)*) => {
+        $crate::write_result(format_args!("{}\n", format_args!($($arg)*)))
     };
 }
 
@@ -59,13 +68,19 @@ pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 /// Writes to stdout for `outln!`/`out!`: a closed pipe is not an error.
 #[doc(hidden)]
 pub fn write_stdout(args: std::fmt::Arguments<'_>) {
+    if let Err(e) = write_result(args) {
+        write_stderr(format_args!("warning: writing to stdout: {e}\n"));
+    }
+}
+
+/// Writes to stdout for `result_line!`: any error but a closed pipe.
+#[doc(hidden)]
+pub fn write_result(args: std::fmt::Arguments<'_>) -> std::io::Result<()> {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     match out.write_fmt(args).and_then(|()| out.flush()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
-            write_stderr(format_args!("warning: writing to stdout: {e}\n"));
-        }
-        _ => {}
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => r,
     }
 }
 

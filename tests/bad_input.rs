@@ -326,9 +326,11 @@ fn a_grain_pushed_through_a_wall_is_reported() {
     );
 }
 
-/// A reader that leaves before the output ends (`granrheo … | head -1`, or
-/// here a pipe closed at once) is no error: the job finishes, writes its
-/// files and exits 0, without the panic `println!` gives on a closed pipe.
+/// A reader that leaves before the output ends (`granrheo … | head -1`;
+/// here a pipe whose reader is closed before the command starts) is no
+/// error: the job finishes, writes its files and exits 0, without the panic
+/// `println!` gives on a closed pipe. A failed write of a result to stdout
+/// (a full disk) fails the command with one line.
 #[test]
 fn a_closed_stdout_pipe_neither_panics_nor_stops_the_job() {
     use std::process::Stdio;
@@ -337,7 +339,7 @@ fn a_closed_stdout_pipe_neither_panics_nor_stops_the_job() {
     let ckpt_s = ckpt.to_str().unwrap().to_owned();
     let out_dir = dir.path().join("run");
     let out_s = out_dir.to_str().unwrap().to_owned();
-    let jobs: [Vec<&str>; 3] = [
+    let jobs: [Vec<&str>; 4] = [
         vec!["prepare", "--grains", "40", "--seed", "3", "--out", &ckpt_s],
         vec![
             "run",
@@ -351,23 +353,40 @@ fn a_closed_stdout_pipe_neither_panics_nor_stops_the_job() {
             &out_s,
         ],
         vec!["sweep", "--plan", "assets/plans/seed.toml", "--list"],
+        vec!["bench", "throughput", "--grains", "40", "--steps", "20"],
     ];
     for args in jobs {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let out = Command::new(env!("CARGO_BIN_EXE_granrheo"))
             .args(&args)
             .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .stdout(Stdio::piped())
+            .stdout(Stdio::from(writer))
             .stderr(Stdio::piped())
-            .spawn()
+            .output()
             .unwrap();
-        drop(child.stdout.take());
-        let out = child.wait_with_output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
         assert!(out.status.success(), "{args:?}: {err}");
     }
     assert!(ckpt.is_file());
     assert!(out_dir.join("summary.json").is_file());
+    {
+        let full = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .expect("/dev/full (Linux)");
+        let out = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+            .args(["sweep", "--plan", "assets/plans/seed.toml", "--list"])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(Stdio::from(full))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains("writing the list to stdout"), "{err}");
+    }
 }
 
 /// In a parallel run each chunk's thread checks its own grains and pairs

@@ -29,7 +29,8 @@ fn sheared_frictional_packing_is_bitwise_identical_for_1_2_3_and_16_threads() {
     let one = run_on(1, base.clone(), 3000);
     let two = run_on(2, base.clone(), 3000);
     let three = run_on(3, base.clone(), 3000);
-    // 16 chunks of ~12 grains: nearly every grain has pairs in other chunks.
+    // 16 chunks of 200 grains, bounds on multiples of 16: up to 12 chunks
+    // of 16 grains and some empty; most grains have pairs in other chunks.
     let sixteen = run_on(16, base.clone(), 3000);
     assert_eq!(one.state_hash(), sixteen.state_hash());
     assert!(

@@ -453,7 +453,7 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
             median_of(&mut full).into()
         };
     }
-    outln!("{out}");
+    result_line!("{out}").context("writing the report to stdout")?;
     Ok(())
 }
 
@@ -521,13 +521,14 @@ fn live(a: LiveArgs) -> anyhow::Result<()> {
         {
             let dt = last.0.duration_since(t0).as_secs_f64();
             let steps = last.1 - s0;
-            outln!(
+            result_line!(
                 "{{\"grains\": {}, \"threads\": {}, \"seconds\": {dt:.2}, \"steps\": {steps}, \"grain_steps_per_second\": {:.4e}, \"ns_per_grain_step\": {:.2}, \"frames\": {frames}}}",
                 a.grains,
                 a.threads,
                 a.grains as f64 * steps as f64 / dt,
                 dt * 1e9 / (a.grains as f64 * steps as f64)
-            );
+            )
+            .context("writing the report to stdout")?;
             return Ok(());
         }
         std::thread::sleep(std::time::Duration::from_millis(16));
@@ -846,7 +847,7 @@ fn drift(a: DriftArgs) -> anyhow::Result<()> {
         Ok(())
     })??;
     let kinetic = observe::kinetic_energy(&gas);
-    outln!(
+    result_line!(
         "{}",
         serde_json::json!({
             "grains": a.grains,
@@ -872,6 +873,7 @@ fn drift(a: DriftArgs) -> anyhow::Result<()> {
                 "seconds": t1.elapsed().as_secs_f64(),
             },
         })
-    );
+    )
+    .context("writing the report to stdout")?;
     Ok(())
 }

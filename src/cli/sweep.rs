@@ -104,9 +104,11 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     let plan = Plan::parse(&text).with_context(|| format!("plan {}", plan_path.display()))?;
     let points = plan.points();
     if a.list {
-        outln!("index\tkey\tpressure\tamplitude\tfriction\tfrequency\tgrains\tseed");
+        let context = "writing the list to stdout";
+        result_line!("index\tkey\tpressure\tamplitude\tfriction\tfrequency\tgrains\tseed")
+            .context(context)?;
         for (k, p) in points.iter().enumerate() {
-            outln!("{k}\t{}", point_fields(p, '\t'));
+            result_line!("{k}\t{}", point_fields(p, '\t')).context(context)?;
         }
         return Ok(());
     }

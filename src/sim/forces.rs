@@ -143,7 +143,8 @@ impl Partition {
         }
         self.bounds.push(n_grains);
         // Pair e's i is below grain b exactly when e < pair_start[b] (pairs
-        // in i order): the pairs themselves are not read, since in a
+        // in i order): the pairs themselves are not read but for the cross
+        // pairs (the earlier chunk's, mostly on this core), since in a
         // parallel run their lines sit, freshly written, in the other
         // cores' caches (a rebalance that read them all took ~280 µs with
         // distant cores).
@@ -673,7 +674,8 @@ impl PassChunk<'_> {
             Default::default()
         } else {
             // `at` starts a block, or ends the grains (and the last one).
-            let blocks = at.div_ceil(BUDGET_BLOCK) - self.first / BUDGET_BLOCK;
+            debug_assert!(at.is_multiple_of(BUDGET_BLOCK) || at == inp.n_grains);
+            let blocks = at.div_ceil(BUDGET_BLOCK) - self.first.div_ceil(BUDGET_BLOCK);
             (
                 self.dissipation.split_at_mut(g),
                 self.dissipation_blocks.split_at_mut(blocks),
@@ -1309,7 +1311,10 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     scratch.steps_since_balance += 1;
     let np = nl.pairs.len();
     scratch.pair_force.resize(np, PairForce::default());
-    if BUDGET && scratch.dissipation.len() != ng {
+    if BUDGET
+        && (scratch.dissipation.len() != ng
+            || scratch.dissipation_blocks.len() != ng.div_ceil(BUDGET_BLOCK))
+    {
         // Zeroed by each chunk in its task.
         scratch.dissipation.resize(ng, [0.0; 4]);
         scratch
@@ -1519,6 +1524,115 @@ mod tests {
     }
 
     #[test]
+    fn each_chunk_is_checked_on_its_own_thread_and_a_stale_partition_is_not() {
+        use std::sync::Mutex;
+        let (g, nl) = packed_list();
+        let (ng, n) = (g.n_grains, g.len());
+        let mut scratch = Scratch::default();
+        scratch.partition.weights = vec![0.5, 0.5];
+        scratch.partition.build(&nl, ng, n, 2);
+        // No team: the caller checks serially.
+        assert_eq!(on_pass_threads(&scratch, &nl, (ng, n), &|_, _| true), None);
+        scratch.team = Team::within(1, usize::MAX);
+        assert!(scratch.team.is_some(), "a helper thread");
+        let seen = Mutex::new(Vec::new());
+        let record = |grains: Range<usize>, pairs: Range<usize>| {
+            let me = std::thread::current().id();
+            seen.lock().unwrap().push((grains.clone(), pairs, me));
+            !grains.contains(&(ng - 1))
+        };
+        // The last grain (the helper's chunk) fails: so does the check.
+        assert_eq!(
+            on_pass_threads(&scratch, &nl, (ng, n), &record),
+            Some(false)
+        );
+        let mut seen = seen.into_inner().unwrap();
+        seen.sort_by_key(|s| s.0.start);
+        let bounds = &scratch.partition.bounds;
+        let np = nl.pairs.len();
+        assert_eq!(seen.len(), 2);
+        assert_eq!(
+            (seen[0].0.clone(), seen[1].0.clone()),
+            (0..bounds[1], bounds[1]..ng)
+        );
+        assert_eq!(seen[0].1.start, 0);
+        assert_eq!(seen[0].1.end, seen[1].1.start);
+        assert_eq!(seen[1].1.end, np);
+        assert_ne!(seen[0].2, seen[1].2, "the chunks on two threads");
+        assert_eq!(
+            on_pass_threads(&scratch, &nl, (ng, n), &|_, _| true),
+            Some(true)
+        );
+        // A list rebuilt since the partition: not this partition's chunks.
+        let mut rebuilt = nl.clone();
+        rebuilt.rebuilds += 1;
+        assert_eq!(
+            on_pass_threads(&scratch, &rebuilt, (ng, n), &|_, _| true),
+            None
+        );
+    }
+
+    /// Wall disks go to the chunk that holds every pair they have (or to
+    /// chunk 0 with none), or are shared: as a brute-force scan of the
+    /// pairs' i ends finds.
+    #[test]
+    fn wall_disks_are_homed_in_the_chunk_of_all_their_pairs_or_shared() {
+        use crate::sim::params::WallParams;
+        use crate::sim::walls::Walls;
+        let specs: Vec<GrainSpec> = (0..120)
+            .map(|k| {
+                let (x, y) = ((k % 10) as f64 + 0.05 * (k % 3) as f64, (k / 10) as f64);
+                GrainSpec::at_rest(DVec2::new(x, y), 0.98)
+            })
+            .collect();
+        let mut walls = Walls::new(10.0, -0.95, 11.95, &WallParams::default());
+        let mut g = Grains::new(&specs, 2 * walls.n_disks, 1.0);
+        let ng = g.n_grains;
+        let n = g.len();
+        walls.write_disks(&mut g.pos[ng..], &mut g.vel[ng..]);
+        let mut nl = NeighborList::default();
+        let geo = Geometry {
+            lx: 10.0,
+            ly_period: None,
+        };
+        nl.rebuild(&mut g, Some(&mut walls), geo, 0.3)
+            .expect("rebuild");
+        assert!(nl.pairs.iter().any(|p| p.j as usize >= ng), "wall pairs");
+        for (chunks, weights) in [
+            (2, vec![0.5, 0.5]),
+            (3, vec![0.3, 0.3, 0.4]),
+            (3, vec![0.1, 0.8, 0.1]),
+        ] {
+            let mut part = Partition {
+                weights,
+                ..Partition::default()
+            };
+            part.build(&nl, ng, n, chunks);
+            let chunk_of = |i: usize| part.bounds.partition_point(|&b| b <= i) - 1;
+            let (mut homed, mut shared) = (vec![Vec::new(); chunks], Vec::new());
+            for k in ng..n {
+                let mut of: Vec<usize> = nl
+                    .pairs
+                    .iter()
+                    .filter(|p| p.j as usize == k)
+                    .map(|p| chunk_of(p.i as usize))
+                    .collect();
+                of.dedup();
+                match of.as_slice() {
+                    [] => homed[0].push(k as u32),
+                    [c] => homed[*c].push(k as u32),
+                    _ => shared.push(k as u32),
+                }
+            }
+            for (c, want) in homed.iter().enumerate() {
+                let got = &part.homed_walls[part.homed_bounds[c]..part.homed_bounds[c + 1]];
+                assert_eq!(got, want.as_slice(), "{chunks} chunks, chunk {c}");
+            }
+            assert_eq!(part.shared_walls, shared, "{chunks} chunks");
+        }
+    }
+
+    #[test]
     fn cross_pairs_are_every_pair_between_chunks_once_in_the_order_of_k_sums() {
         let (g, nl) = packed_list();
         let ng = g.n_grains;
@@ -1533,6 +1647,14 @@ mod tests {
                 ..Partition::default()
             };
             part.build(&nl, ng, g.len(), chunks);
+            // Inner bounds start blocks of the energy books.
+            assert!(
+                part.bounds[1..chunks]
+                    .iter()
+                    .all(|&b| b.is_multiple_of(BUDGET_BLOCK) || b == ng),
+                "{:?}",
+                part.bounds
+            );
             let chunk_of = |k: usize| part.bounds.partition_point(|&b| b <= k) - 1;
             // By brute force: (k, e) for every grain pair across chunks.
             let mut want: Vec<(usize, u32)> = nl

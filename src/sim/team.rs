@@ -99,7 +99,7 @@ impl Team {
     }
 
     /// As [`Team::new`], with at most `limit` helpers alive in the process.
-    fn within(helpers: usize, limit: usize) -> Option<Self> {
+    pub(crate) fn within(helpers: usize, limit: usize) -> Option<Self> {
         if !reserve(&HELPERS_ALIVE, helpers, limit) {
             return None;
         }
