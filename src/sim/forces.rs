@@ -425,14 +425,14 @@ pub struct Scratch {
     pub pair_force: Vec<PairForce>,
     /// What the chunks export to each other in a pass.
     pub exports: Exports,
-    /// Per grain, the energy its pairs (k, ·) dissipated this step:
-    /// [normal dashpot, tangential (sticking), Coulomb sliding, spring
-    /// energy forgotten when a contact opens] (budget runs only).
+    /// Per block of [`BUDGET_BLOCK`] grains, the energy their pairs (k, ·)
+    /// dissipated this step: [normal dashpot, tangential (sticking), Coulomb
+    /// sliding, spring energy forgotten when a contact opens] (budget runs
+    /// only). Each grain's sums are added to its block in grain order by the
+    /// chunk that holds the block, so that the step's books (the blocks in
+    /// order) are the same bits for any chunking and no core reads another's
+    /// grains.
     pub dissipation: Vec<[f64; 4]>,
-    /// The same summed over each block of [`BUDGET_BLOCK`] grains (in grain
-    /// order, from zero) by the chunk that holds the block: the step's books
-    /// add these in block order, so that no core reads another's grains.
-    pub dissipation_blocks: Vec<[f64; 4]>,
     /// Per homed wall disk (see `Partition::homed_walls`): its force and
     /// torque, formed by its chunk.
     pub homed_force: Vec<(DVec2, f64)>,
@@ -457,7 +457,6 @@ impl Clone for Scratch {
             pair_force: self.pair_force.clone(),
             exports: Exports::default(),
             dissipation: self.dissipation.clone(),
-            dissipation_blocks: self.dissipation_blocks.clone(),
             homed_force: self.homed_force.clone(),
             // A clone's buffers hold their lengths only: partitioned afresh
             // at its first step, it reserves what its rebalances need.
@@ -644,9 +643,8 @@ struct PassChunk<'a> {
     omega: &'a mut [f64],
     force: &'a mut [DVec2],
     torque: &'a mut [f64],
+    /// The chunk's blocks of the dissipation (its first grain starts one).
     dissipation: &'a mut [[f64; 4]],
-    /// The chunk's blocks of `dissipation` (its first grain starts one).
-    dissipation_blocks: &'a mut [[f64; 4]],
     pairs: &'a mut [Pair],
     out: &'a mut [PairForce],
     homed: &'a [u32],
@@ -670,16 +668,13 @@ impl PassChunk<'_> {
         let (fa, fb) = self.force.split_at_mut(g);
         let (ta, tb) = self.torque.split_at_mut(g);
         // Empty when the energy budget is off.
-        let ((da, db), (ka, kb)) = if self.dissipation.is_empty() {
+        let (da, db) = if self.dissipation.is_empty() {
             Default::default()
         } else {
             // `at` starts a block, or ends the grains (and the last one).
             debug_assert!(at.is_multiple_of(BUDGET_BLOCK) || at == inp.n_grains);
             let blocks = at.div_ceil(BUDGET_BLOCK) - self.first.div_ceil(BUDGET_BLOCK);
-            (
-                self.dissipation.split_at_mut(g),
-                self.dissipation_blocks.split_at_mut(blocks),
-            )
+            self.dissipation.split_at_mut(blocks)
         };
         let (qa, qb) = self.pairs.split_at_mut(p);
         let (oa, ob) = self.out.split_at_mut(p);
@@ -695,7 +690,6 @@ impl PassChunk<'_> {
             force: fa,
             torque: ta,
             dissipation: da,
-            dissipation_blocks: ka,
             pairs: qa,
             out: oa,
         };
@@ -711,7 +705,6 @@ impl PassChunk<'_> {
             force: fb,
             torque: tb,
             dissipation: db,
-            dissipation_blocks: kb,
             pairs: qb,
             out: ob,
         };
@@ -860,8 +853,10 @@ fn flush<const BUDGET: bool>(
 ) {
     *at_mut(force, k) += acc_f;
     *at_mut(torque, k) += acc_t;
-    if BUDGET && let Some(d) = dissipation.get_mut(k) {
-        *d = acc_e;
+    if BUDGET && let Some(d) = dissipation.get_mut(k / BUDGET_BLOCK) {
+        for (d, e) in d.iter_mut().zip(acc_e) {
+            *d += e;
+        }
     }
 }
 
@@ -969,7 +964,6 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         force,
         torque,
         dissipation,
-        dissipation_blocks,
         pairs,
         out,
         homed,
@@ -983,7 +977,6 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
     force.fill(DVec2::ZERO);
     torque.fill(0.0);
     if BUDGET {
-        // Grains without pairs (k, ·) dissipate nothing through them.
         dissipation.fill([0.0; 4]);
     }
     if chunk > 0 {
@@ -1031,17 +1024,6 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             (sums.acc_f, sums.acc_t, sums.acc_e),
             &mut *dissipation,
         );
-    }
-
-    if BUDGET {
-        for (block, sum) in dissipation
-            .chunks(BUDGET_BLOCK)
-            .zip(dissipation_blocks.iter_mut())
-        {
-            *sum = block.iter().fold([0.0; 4], |a, d| {
-                [a[0] + d[0], a[1] + d[1], a[2] + d[2], a[3] + d[3]]
-            });
-        }
     }
 
     // Every grain of the chunk is complete now.
@@ -1311,14 +1293,10 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     scratch.steps_since_balance += 1;
     let np = nl.pairs.len();
     scratch.pair_force.resize(np, PairForce::default());
-    if BUDGET
-        && (scratch.dissipation.len() != ng
-            || scratch.dissipation_blocks.len() != ng.div_ceil(BUDGET_BLOCK))
-    {
+    if BUDGET && scratch.dissipation.len() != ng.div_ceil(BUDGET_BLOCK) {
         // Zeroed by each chunk in its task.
-        scratch.dissipation.resize(ng, [0.0; 4]);
         scratch
-            .dissipation_blocks
+            .dissipation
             .resize(ng.div_ceil(BUDGET_BLOCK), [0.0; 4]);
     }
     scratch.exports.passes += 1;
@@ -1378,12 +1356,7 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             force: &mut g.force[..ng],
             torque: &mut g.torque[..ng],
             dissipation: if BUDGET {
-                &mut scratch.dissipation[..ng]
-            } else {
-                &mut []
-            },
-            dissipation_blocks: if BUDGET {
-                &mut scratch.dissipation_blocks
+                &mut scratch.dissipation
             } else {
                 &mut []
             },

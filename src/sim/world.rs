@@ -587,7 +587,7 @@ impl World {
             let b = &mut self.budget;
             // Block order, each block summed in grain order by the chunk
             // holding it: the same bits for any thread count.
-            for d in &self.scratch.dissipation_blocks {
+            for d in &self.scratch.dissipation {
                 b.normal_damping += d[0];
                 b.tangential_damping += d[1];
                 b.sliding += d[2];
