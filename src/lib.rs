@@ -42,7 +42,10 @@ macro_rules! result_line {
     };
 }
 
-/// `eprintln!` that never panics: a closed stderr loses the line, not the job.
+/// `eprintln!` that never panics: a closed stderr loses the line, not the
+/// job. Exported for the binary's own error line.
+#[doc(hidden)]
+#[macro_export]
 macro_rules! errln {
     ($($arg:tt)*) => {
         $crate::write_stderr(format_args!("{}\n", format_args!($($arg)*)))

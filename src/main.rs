@@ -5,12 +5,7 @@ use std::process::ExitCode;
 use clap::Parser;
 use clap::error::ErrorKind;
 
-/// `eprintln!` that does not panic on a closed stderr (exit code 2 stays).
-macro_rules! eprintln_safe {
-    ($($arg:tt)*) => {
-        granrheo::write_stderr(format_args!("{}\n", format_args!($($arg)*)))
-    };
-}
+use granrheo::errln;
 
 fn main() -> ExitCode {
     let cli = match granrheo::cli::Cli::try_parse() {
@@ -29,7 +24,7 @@ fn main() -> ExitCode {
                     msg.push_str(&c);
                 }
             }
-            eprintln_safe!("error: {msg}");
+            errln!("error: {msg}");
             ExitCode::from(2)
         }
     }
@@ -90,8 +85,8 @@ fn usage_error(e: &clap::Error) -> ExitCode {
     );
     let possible = lines.iter().find(|l| l.starts_with("[possible values:"));
     match possible {
-        Some(p) => eprintln_safe!("error: {line} {p}"),
-        None => eprintln_safe!("error: {line} (see --help)"),
+        Some(p) => errln!("error: {line} {p}"),
+        None => errln!("error: {line} (see --help)"),
     }
     ExitCode::from(2)
 }

@@ -135,12 +135,8 @@ impl Partition {
         }
         self.bounds.clear();
         self.bounds.push(0);
-        let mut cumulative = 0.0;
-        for c in 1..chunks {
-            cumulative += self.weights[c - 1];
-            let b = share_bound(nl, n_grains, cumulative, self.bounds[c - 1]);
-            self.bounds.push(b);
-        }
+        self.bounds
+            .extend(inner_bounds(&self.weights[..chunks - 1], nl, n_grains));
         self.bounds.push(n_grains);
         // Pair e's i is below grain b exactly when e < pair_start[b] (pairs
         // in i order): the pairs themselves are not read but for the cross
@@ -243,22 +239,30 @@ impl Partition {
     /// Whether the shares give the bounds this partition has (then `build`
     /// would make it again as it is).
     fn shares_give_its_bounds(&self, nl: &NeighborList, n_grains: usize) -> bool {
-        let chunks = self.weights.len();
-        let mut cumulative = 0.0;
-        self.bounds.len() == chunks + 1
-            && (1..chunks).all(|c| {
-                cumulative += self.weights[c - 1];
-                share_bound(nl, n_grains, cumulative, self.bounds[c - 1]) == self.bounds[c]
-            })
+        let inner = self.weights.len().saturating_sub(1);
+        self.bounds.len() == inner + 2
+            && inner_bounds(&self.weights[..inner], nl, n_grains)
+                .eq(self.bounds[1..=inner].iter().copied())
     }
 }
 
-/// The end of the chunk that ends `cumulative` of the way through the
-/// pairs (a grain bound, not before the previous bound `last`).
-fn share_bound(nl: &NeighborList, n_grains: usize, cumulative: f64, last: usize) -> usize {
-    let target = (nl.pairs.len() as f64 * cumulative) as u32;
-    let b = nl.pair_start[..=n_grains].partition_point(|&s| s < target);
-    (b / BUDGET_BLOCK * BUDGET_BLOCK).min(n_grains).max(last)
+/// The bounds between chunks whose shares of the pairs are `shares` (all
+/// but the last chunk's): grain indices, ascending, each on a multiple of
+/// [`BUDGET_BLOCK`] or at `n_grains`.
+fn inner_bounds<'a>(
+    shares: &'a [f64],
+    nl: &'a NeighborList,
+    n_grains: usize,
+) -> impl Iterator<Item = usize> + 'a {
+    let mut cumulative = 0.0;
+    let mut last = 0;
+    shares.iter().map(move |&w| {
+        cumulative += w;
+        let target = (nl.pairs.len() as f64 * cumulative) as u32;
+        let b = nl.pair_start[..=n_grains].partition_point(|&s| s < target);
+        last = (b / BUDGET_BLOCK * BUDGET_BLOCK).min(n_grains).max(last);
+        last
+    })
 }
 
 /// Makes room for at least `want` elements, and then a quarter more, so

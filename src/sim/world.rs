@@ -629,8 +629,10 @@ impl World {
     /// Full blow-up check: finite state, grains between the walls, overlaps
     /// below `numerics.max_overlap_fraction` of d_ij.
     pub fn check_health(&self) -> Result<(), SimError> {
-        let all = (0..self.grains.n_grains, 0..self.neighbors.pairs.len());
-        self.fault_in(all.0, all.1).map_or(Ok(()), Err)
+        match self.fault_in(0..self.grains.n_grains, 0..self.neighbors.pairs.len()) {
+            Some(fault) => Err(fault),
+            None => Ok(()),
+        }
     }
 
     /// The periodic check of the step loop: in a parallel run each chunk's
