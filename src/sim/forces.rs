@@ -36,9 +36,15 @@
 //!   the stamped exports, and no grain waits for a serial phase after the
 //!   pass (which on two cores cost more in cache lines fetched from the
 //!   other core than in arithmetic).
-//! - A wall disk's sum (j side only) is formed by the chunk holding all its
-//!   pairs, inside that chunk's task; after the pass only when they span
-//!   chunks.
+//! - Wall disks own no pairs: their sums are the j side only. A wall row
+//!   whose pairs all lie in one chunk (the usual case: each row touches
+//!   only the grains next to it) is that chunk's: it forms the disks' sums
+//!   and the row's total in its task and writes them in place. Otherwise a
+//!   disk is summed in the chunk holding all its pairs, or after the pass
+//!   when they span chunks. The pair loop reads the wall disks from the
+//!   chunk's own copy, written at the start of its task from the rows'
+//!   motion ([`WallMotion`]): the disk arrays are rewritten every step by
+//!   the stepping thread, so that no wall line crosses between cores.
 //!
 //! The per-pair reads of the pass skip the bounds checks: every index is a
 //! pair end that `check_pair_tables` checks whenever the list changes, or an
@@ -63,6 +69,7 @@ use super::contact::{ContactLaw, PairState, evaluate};
 use super::grains::Grains;
 use super::neighbors::{NeighborList, Pair};
 use super::team::{Team, cores};
+use super::walls::{WallMotion, row_force};
 
 /// What a wall disk j needs of a pair's force.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -103,8 +110,15 @@ pub struct Partition {
     pub end_bounds: Vec<usize>,
     /// See `halo_bounds`.
     pub history_bounds: Vec<usize>,
-    /// Wall disks whose pairs all lie in one chunk (or that have none),
-    /// grouped by chunk: that chunk sums their forces inside its task.
+    /// Per wall row (bottom, top), the chunk that holds every pair of the
+    /// row's disks (any, when they have none): it forms the disks' sums and
+    /// the row's total inside its task and writes them in place, so that no
+    /// line of them leaves its core. `None`: the row's disks are homed or
+    /// shared one by one.
+    pub row_home: [Option<usize>; 2],
+    /// Wall disks of rows without a home whose pairs all lie in one chunk
+    /// (or that have none), grouped by chunk: that chunk sums their forces
+    /// inside its task.
     pub homed_walls: Vec<u32>,
     /// Chunk c's are `homed_walls[homed_bounds[c]..homed_bounds[c + 1]]`.
     pub homed_bounds: Vec<usize>,
@@ -216,6 +230,22 @@ impl Partition {
             let first = chunks.next().unwrap_or(0);
             chunks.all(|c| c == first).then_some(first)
         };
+        // The rows: bottom disks, then top (as many each).
+        let n_disks = (n - n_grains) / 2;
+        let row_of = |k: usize| usize::from(k - n_grains >= n_disks);
+        self.row_home = [0, 1].map(|side| {
+            if n_disks == 0 {
+                return None;
+            }
+            let disks = n_grains + side * n_disks..n_grains + (side + 1) * n_disks;
+            let mut of = disks
+                .flat_map(|k| &nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize])
+                .map(|&e| chunk_of_pair(e, &self.bounds));
+            // A row without pairs sums to zero anywhere: in its own side's chunk.
+            let first = of.next().unwrap_or(if side == 0 { 0 } else { chunks - 1 });
+            of.all(|c| c == first).then_some(first)
+        });
+        let by_disk = |k: &usize| self.row_home[row_of(*k)].is_none();
         self.homed_walls.clear();
         self.homed_bounds.clear();
         self.shared_walls.clear();
@@ -223,6 +253,7 @@ impl Partition {
             self.homed_bounds.push(self.homed_walls.len());
             self.homed_walls.extend(
                 (n_grains..n)
+                    .filter(by_disk)
                     .filter(|&k| home(k) == Some(c))
                     .map(|k| k as u32),
             );
@@ -230,6 +261,7 @@ impl Partition {
         self.homed_bounds.push(self.homed_walls.len());
         self.shared_walls.extend(
             (n_grains..n)
+                .filter(by_disk)
                 .filter(|&k| home(k).is_none())
                 .map(|k| k as u32),
         );
@@ -440,6 +472,14 @@ pub struct Scratch {
     /// Per homed wall disk (see `Partition::homed_walls`): its force and
     /// torque, formed by its chunk.
     pub homed_force: Vec<(DVec2, f64)>,
+    /// The contact force on each wall row (bottom, top) this step.
+    pub row_force: [DVec2; 2],
+    /// Per chunk, its copy of the wall disks' positions (all of them, in
+    /// order; it writes those of the rows it may meet at the start of its
+    /// task).
+    pub wall_copy_pos: Vec<DVec2>,
+    /// See `wall_copy_pos`.
+    pub wall_copy_vel: Vec<DVec2>,
     /// The current chunking.
     pub partition: Partition,
     /// Per chunk, the time from the start of this step's pass to the
@@ -462,6 +502,9 @@ impl Clone for Scratch {
             exports: Exports::default(),
             dissipation: self.dissipation.clone(),
             homed_force: self.homed_force.clone(),
+            row_force: self.row_force,
+            wall_copy_pos: self.wall_copy_pos.clone(),
+            wall_copy_vel: self.wall_copy_vel.clone(),
             // A clone's buffers hold their lengths only: partitioned afresh
             // at its first step, it reserves what its rebalances need.
             partition: Partition {
@@ -621,9 +664,8 @@ struct PassInputs<'a> {
     export_in_task: bool,
     /// Grains (the wall disks follow).
     n_grains: usize,
-    wall_pos: &'a [DVec2],
-    wall_vel: &'a [DVec2],
-    wall_omega: &'a [f64],
+    /// Where the wall disks are: the pass computes them from their rows.
+    walls: WallMotion<'a>,
     pair_start: &'a [u32],
     j_start: &'a [u32],
     j_pairs: &'a [u32],
@@ -653,6 +695,22 @@ struct PassChunk<'a> {
     out: &'a mut [PairForce],
     homed: &'a [u32],
     homed_out: &'a mut [(DVec2, f64)],
+    /// The wall rows whose home this chunk is (`Partition::row_home`).
+    rows: [Option<RowOut<'a>>; 2],
+    /// The chunk's own copy of the wall disks' positions and velocities
+    /// (`Scratch::wall_copies`), of the rows it has pairs with.
+    wall_pos: &'a mut [DVec2],
+    /// See `wall_pos`.
+    wall_vel: &'a mut [DVec2],
+}
+
+/// A wall row's disks' entries in the force and torque arrays, for the
+/// chunk that forms them.
+struct RowOut<'a> {
+    /// The row's first disk.
+    first: usize,
+    force: &'a mut [DVec2],
+    torque: &'a mut [f64],
 }
 
 impl PassChunk<'_> {
@@ -682,6 +740,18 @@ impl PassChunk<'_> {
         };
         let (qa, qb) = self.pairs.split_at_mut(p);
         let (oa, ob) = self.out.split_at_mut(p);
+        let nw = inp.walls.base_x.len();
+        let at_copy = (at_chunk - self.chunk) * nw;
+        let (wpa, wpb) = self.wall_pos.split_at_mut(at_copy);
+        let (wva, wvb) = self.wall_vel.split_at_mut(at_copy);
+        let (mut ra, mut rb) = ([None, None], [None, None]);
+        for (side, row) in self.rows.into_iter().enumerate() {
+            if inp.part.row_home[side].is_some_and(|c| c >= at_chunk) {
+                rb[side] = row;
+            } else {
+                ra[side] = row;
+            }
+        }
         let a = Self {
             chunk: self.chunk,
             homed: ha,
@@ -696,6 +766,9 @@ impl PassChunk<'_> {
             dissipation: da,
             pairs: qa,
             out: oa,
+            rows: ra,
+            wall_pos: wpa,
+            wall_vel: wva,
         };
         let b = Self {
             chunk: at_chunk,
@@ -711,6 +784,9 @@ impl PassChunk<'_> {
             dissipation: db,
             pairs: qb,
             out: ob,
+            rows: rb,
+            wall_pos: wpb,
+            wall_vel: wvb,
         };
         (a, b)
     }
@@ -735,13 +811,32 @@ impl std::ops::BitOr for StepFlags {
     }
 }
 
+/// What a chunk's task found and formed.
+#[derive(Clone, Copy, Debug, Default)]
+struct ChunkOutcome {
+    flags: StepFlags,
+    /// The contact force on each wall row whose home the chunk is.
+    row_force: [Option<DVec2>; 2],
+}
+
+impl std::ops::BitOr for ChunkOutcome {
+    type Output = Self;
+    fn bitor(self, o: Self) -> Self {
+        let [a, b] = self.row_force;
+        Self {
+            flags: self.flags | o.flags,
+            row_force: [a.or(o.row_force[0]), b.or(o.row_force[1])],
+        }
+    }
+}
+
 /// Runs the pass on chunks `c0..c1` (recursive halving with `rayon::join`).
 fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
     inp: &PassInputs,
     c0: usize,
     c1: usize,
     chunk: PassChunk,
-) -> StepFlags {
+) -> ChunkOutcome {
     if c1 - c0 == 1 {
         return run_chunk::<FRICTION, BUDGET>(inp, c0, chunk);
     }
@@ -759,7 +854,7 @@ fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
     inp: &PassInputs,
     c: usize,
     chunk: PassChunk,
-) -> StepFlags {
+) -> ChunkOutcome {
     // A chunk that fails before its export must not leave the others
     // waiting for it: the pass is lost anyway, and its failure is reported.
     struct ReleaseOnUnwind<'a>(Option<&'a Stamp>, u64);
@@ -776,11 +871,11 @@ fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
         inp.export_in_task.then(|| &inp.exports.stamps[c]),
         inp.stamp,
     );
-    let flags = pass_one::<FRICTION, BUDGET>(inp, chunk);
+    let outcome = pass_one::<FRICTION, BUDGET>(inp, chunk);
     if let Some(t) = inp.chunk_end_nanos.get(c) {
         t.store(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
     }
-    flags
+    outcome
 }
 
 /// Most chunks run on a [`Team`] (beyond, or beyond the cores, rayon's join).
@@ -792,10 +887,10 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
     inp: &PassInputs,
     chunks: usize,
     chunk: PassChunk,
-) -> StepFlags {
+) -> ChunkOutcome {
     use std::sync::Mutex;
     let pieces: [Mutex<Option<PassChunk>>; MAX_TEAM_CHUNKS] = Default::default();
-    let flags: [Mutex<StepFlags>; MAX_TEAM_CHUNKS] = Default::default();
+    let flags: [Mutex<ChunkOutcome>; MAX_TEAM_CHUNKS] = Default::default();
     let mut rest = chunk;
     for c in 1..chunks {
         let (a, b) = rest.split(c, inp);
@@ -812,7 +907,7 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
     flags[..chunks]
         .iter()
         .map(|f| *f.lock().unwrap_or_else(|e| e.into_inner()))
-        .fold(StepFlags::default(), |a, b| a | b)
+        .fold(ChunkOutcome::default(), |a, b| a | b)
 }
 
 /// Runs `check(grains, pairs)` for every chunk of the current partition,
@@ -955,9 +1050,12 @@ fn cross_terms<const FRICTION: bool>(
 
 /// One chunk: its boundary export, the cross pairs into it, one walk over
 /// its own pairs (paused before those with a halo j until their export is
-/// in), then the integration of its grains.
+/// in), then the integration of its grains and the sums of its wall disks.
 #[inline(never)]
-fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassChunk) -> StepFlags {
+fn pass_one<const FRICTION: bool, const BUDGET: bool>(
+    inp: &PassInputs,
+    c: PassChunk,
+) -> ChunkOutcome {
     let PassChunk {
         chunk,
         first,
@@ -972,6 +1070,9 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         out,
         homed,
         homed_out,
+        rows,
+        wall_pos,
+        wall_vel,
     } = c;
     let end = first + pos.len();
     let pair0 = inp.pair_start[first] as usize;
@@ -983,6 +1084,20 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
     if BUDGET {
         dissipation.fill([0.0; 4]);
     }
+    let nw = inp.walls.base_x.len();
+    let (wall_pos, wall_vel) = (&mut wall_pos[..nw], &mut wall_vel[..nw]);
+    // The wall disks this chunk may meet, where their rows put them: a copy
+    // of its own, as the disk arrays are rewritten every step by the
+    // stepping thread (reading them moved ~30 lines between cores a step).
+    for side in [0, 1] {
+        if inp.part.row_home[side].is_none_or(|home| home == chunk) {
+            let disks = side * inp.walls.n_disks..(side + 1) * inp.walls.n_disks;
+            for w in disks {
+                (wall_pos[w], wall_vel[w]) = inp.walls.disk(w);
+            }
+        }
+    }
+    let (wall_pos, wall_vel) = (&*wall_pos, &*wall_vel);
     if chunk > 0 {
         cross_terms::<FRICTION>(inp, chunk, first, (pos, vel, omega), (force, torque));
     }
@@ -1008,6 +1123,8 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
             pos,
             vel,
             omega,
+            wall_pos,
+            wall_vel,
             force,
             torque,
             dissipation,
@@ -1063,7 +1180,28 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(inp: &PassInputs, c: PassC
         let run = &inp.j_pairs[inp.j_start[k] as usize..inp.j_start[k + 1] as usize];
         *sum = j_side_sum::<FRICTION>(run, |e| out[e - pair0], inp.diameter[k]);
     }
-    StepFlags { moved, too_deep }
+    // The rows whose pairs are all here, disk by disk, then as rows.
+    let mut row_total = [None; 2];
+    for (side, row) in rows.into_iter().enumerate() {
+        let Some(RowOut {
+            first: k0,
+            force,
+            torque,
+        }) = row
+        else {
+            continue;
+        };
+        for (w, (f, t)) in force.iter_mut().zip(torque.iter_mut()).enumerate() {
+            let k = k0 + w;
+            let run = &inp.j_pairs[inp.j_start[k] as usize..inp.j_start[k + 1] as usize];
+            (*f, *t) = j_side_sum::<FRICTION>(run, |e| out[e - pair0], inp.diameter[k]);
+        }
+        row_total[side] = Some(row_force(force));
+    }
+    ChunkOutcome {
+        flags: StepFlags { moved, too_deep },
+        row_force: row_total,
+    }
 }
 
 /// The i-side sums in progress when a pair loop stops (it may resume).
@@ -1105,6 +1243,8 @@ fn pair_loop<const FRICTION: bool, const BUDGET: bool, const HALO: bool>(
     pos: &[DVec2],
     vel: &[DVec2],
     omega: &[f64],
+    wall_pos: &[DVec2],
+    wall_vel: &[DVec2],
     force: &mut [DVec2],
     torque: &mut [f64],
     dissipation: &mut [[f64; 4]],
@@ -1145,13 +1285,12 @@ fn pair_loop<const FRICTION: bool, const BUDGET: bool, const HALO: bool>(
             let lj = j - first;
             (at(pos, lj), at(vel, lj), at(omega, lj))
         } else if j >= inp.n_grains {
-            // Wall disks do not move in the pass: read in place.
+            // Wall disks, from the chunk's copy of them (they do not turn);
+            // w < n - n_grains = wall_pos.len() (`check_pair_tables`).
+            // (Computing them here from the rows, rather than reading them,
+            // costs the loop 4 % on one thread: it is compiled worse.)
             let w = j - inp.n_grains;
-            (
-                at(inp.wall_pos, w),
-                at(inp.wall_vel, w),
-                at(inp.wall_omega, w),
-            )
+            (at(wall_pos, w), at(wall_vel, w), 0.0)
         } else if HALO {
             // A grain beyond the chunk is a halo grain (`Partition::build`);
             // j < n_grains ≤ shadow.len().
@@ -1250,10 +1389,12 @@ fn j_side_sum<const FRICTION: bool>(
 
 /// Contact forces and grain integration for one step with `chunks` chunks
 /// (1 = serial). Fills `force` and `torque` of every disk, wall disks
-/// included.
+/// included, and `scratch.row_force` with each wall row's total (as
+/// [`row_force`] forms it). The wall disks are where `walls` puts them.
 #[allow(clippy::too_many_arguments)]
 pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     law: &ContactLaw,
+    walls: WallMotion,
     g: &mut Grains,
     nl: &mut NeighborList,
     scratch: &mut Scratch,
@@ -1289,6 +1430,12 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         scratch.team = None;
         scratch.team = Team::new(chunks - 1);
     }
+    let copies = chunks * (n - ng);
+    if scratch.wall_copy_pos.len() != copies {
+        // Only when the chunk or disk count changes.
+        scratch.wall_copy_pos.resize(copies, DVec2::ZERO);
+        scratch.wall_copy_vel.resize(copies, DVec2::ZERO);
+    }
     if scratch.chunk_end_nanos.len() != chunks {
         scratch.chunk_end_nanos = (0..chunks).map(|_| AtomicU64::new(0)).collect();
         scratch.end_samples = vec![0; chunks * BALANCE_INTERVAL as usize];
@@ -1306,13 +1453,19 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     scratch.exports.passes += 1;
     let on_team = matches!(&scratch.team, Some(t) if t.helpers() + 1 == chunks);
 
-    let mut flags = StepFlags::default();
+    let mut outcome = ChunkOutcome::default();
+    let n_disks = (n - ng) / 2;
+    assert!(
+        walls.n_disks == n_disks && walls.base_x.len() == n - ng,
+        "the walls do not match the wall disks"
+    );
     if ng > 0 {
         // Every per-disk array is sliced to n, so that the unchecked reads
         // of disk indices < n stay inside them.
-        let (pos, wall_pos) = g.pos[..n].split_at_mut(ng);
-        let (vel, wall_vel) = g.vel[..n].split_at_mut(ng);
-        let (omega, wall_omega) = g.omega[..n].split_at_mut(ng);
+        let pos = &mut g.pos[..ng];
+        let (vel, omega) = (&mut g.vel[..ng], &mut g.omega[..ng]);
+        let (force, wall_force) = g.force[..n].split_at_mut(ng);
+        let (torque, wall_torque) = g.torque[..n].split_at_mut(ng);
         let inp = PassInputs {
             law,
             diameter: &g.diameter[..n],
@@ -1327,9 +1480,7 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             stamp: scratch.exports.passes,
             export_in_task: on_team,
             n_grains: ng,
-            wall_pos,
-            wall_vel,
-            wall_omega,
+            walls,
             pair_start: &nl.pair_start,
             j_start: &nl.j_start,
             j_pairs: &nl.j_pairs,
@@ -1350,6 +1501,24 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
                 export_boundary(&inp, c, (0, 0), (pos, vel, omega), &nl.pairs);
             }
         }
+        let (bottom_force, top_force) = wall_force.split_at_mut(n_disks);
+        let (bottom_torque, top_torque) = wall_torque.split_at_mut(n_disks);
+        let rows = [
+            (ng, bottom_force, bottom_torque),
+            (ng + n_disks, top_force, top_torque),
+        ];
+        let mut rows = rows.map(|(first, force, torque)| {
+            Some(RowOut {
+                first,
+                force,
+                torque,
+            })
+        });
+        for (row, home) in rows.iter_mut().zip(scratch.partition.row_home) {
+            if home.is_none() {
+                *row = None;
+            }
+        }
         let chunk = PassChunk {
             chunk: 0,
             first: 0,
@@ -1357,8 +1526,8 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             vel,
             angle: &mut g.angle[..ng],
             omega,
-            force: &mut g.force[..ng],
-            torque: &mut g.torque[..ng],
+            force,
+            torque,
             dissipation: if BUDGET {
                 &mut scratch.dissipation
             } else {
@@ -1368,8 +1537,11 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             out: &mut scratch.pair_force,
             homed: &scratch.partition.homed_walls,
             homed_out: &mut scratch.homed_force,
+            rows,
+            wall_pos: &mut scratch.wall_copy_pos,
+            wall_vel: &mut scratch.wall_copy_vel,
         };
-        flags = match &scratch.team {
+        outcome = match &scratch.team {
             Some(team) if on_team => pass_on_team::<FRICTION, BUDGET>(team, &inp, chunks, chunk),
             _ => pass_chunks::<FRICTION, BUDGET>(&inp, 0, chunks, chunk),
         };
@@ -1398,7 +1570,17 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         g.force[k] = f;
         g.torque[k] = t;
     }
-    flags
+    for side in [0, 1] {
+        let disks = ng + side * n_disks..ng + (side + 1) * n_disks;
+        if ng == 0 {
+            // No pass, no contacts.
+            g.force[disks.clone()].fill(DVec2::ZERO);
+            g.torque[disks.clone()].fill(0.0);
+        }
+        scratch.row_force[side] =
+            outcome.row_force[side].unwrap_or_else(|| row_force(&g.force[disks]));
+    }
+    outcome.flags
 }
 
 #[cfg(test)]
@@ -1549,11 +1731,12 @@ mod tests {
         );
     }
 
-    /// Wall disks go to the chunk that holds every pair they have (or to
-    /// chunk 0 with none), or are shared: as a brute-force scan of the
-    /// pairs' i ends finds.
+    /// A wall row goes to the chunk that holds every pair of its disks;
+    /// where none does, each disk goes to the chunk that holds every pair
+    /// it has (or to chunk 0 with none), or is shared: as a brute-force
+    /// scan of the pairs' i ends finds.
     #[test]
-    fn wall_disks_are_homed_in_the_chunk_of_all_their_pairs_or_shared() {
+    fn wall_rows_and_disks_are_homed_in_the_chunk_of_all_their_pairs_or_shared() {
         use crate::sim::params::WallParams;
         use crate::sim::walls::Walls;
         let specs: Vec<GrainSpec> = (0..120)
@@ -1575,10 +1758,14 @@ mod tests {
         nl.rebuild(&mut g, Some(&mut walls), geo, 0.3)
             .expect("rebuild");
         assert!(nl.pairs.iter().any(|p| p.j as usize >= ng), "wall pairs");
+        let (mut seen_rows, mut seen_by_disk) = (0, 0);
         for (chunks, weights) in [
             (2, vec![0.5, 0.5]),
             (3, vec![0.3, 0.3, 0.4]),
             (3, vec![0.1, 0.8, 0.1]),
+            (4, vec![0.04, 0.32, 0.32, 0.32]),
+            (5, vec![0.02, 0.02, 0.3, 0.3, 0.36]),
+            (7, vec![0.02, 0.02, 0.02, 0.3, 0.3, 0.3, 0.04]),
         ] {
             let mut part = Partition {
                 weights,
@@ -1586,27 +1773,54 @@ mod tests {
             };
             part.build(&nl, ng, n, chunks);
             let chunk_of = |i: usize| part.bounds.partition_point(|&b| b <= i) - 1;
-            let (mut homed, mut shared) = (vec![Vec::new(); chunks], Vec::new());
-            for k in ng..n {
+            let chunks_of = |disks: Range<usize>| {
                 let mut of: Vec<usize> = nl
                     .pairs
                     .iter()
-                    .filter(|p| p.j as usize == k)
+                    .filter(|p| disks.contains(&(p.j as usize)))
                     .map(|p| chunk_of(p.i as usize))
                     .collect();
+                of.sort_unstable();
                 of.dedup();
-                match of.as_slice() {
-                    [] => homed[0].push(k as u32),
-                    [c] => homed[*c].push(k as u32),
-                    _ => shared.push(k as u32),
+                of
+            };
+            let nd = walls.n_disks;
+            let mut want_rows = [None; 2];
+            let (mut homed, mut shared) = (vec![Vec::new(); chunks], Vec::new());
+            for (side, want) in want_rows.iter_mut().enumerate() {
+                let disks = ng + side * nd..ng + (side + 1) * nd;
+                match chunks_of(disks.clone()).as_slice() {
+                    [] => *want = Some(if side == 0 { 0 } else { chunks - 1 }),
+                    [c] => *want = Some(*c),
+                    _ => {
+                        for k in disks {
+                            match chunks_of(k..k + 1).as_slice() {
+                                [] => homed[0].push(k as u32),
+                                [c] => homed[*c].push(k as u32),
+                                _ => shared.push(k as u32),
+                            }
+                        }
+                    }
                 }
             }
+            assert_eq!(
+                part.row_home, want_rows,
+                "{chunks} chunks, {:?}",
+                part.bounds
+            );
             for (c, want) in homed.iter().enumerate() {
                 let got = &part.homed_walls[part.homed_bounds[c]..part.homed_bounds[c + 1]];
                 assert_eq!(got, want.as_slice(), "{chunks} chunks, chunk {c}");
             }
             assert_eq!(part.shared_walls, shared, "{chunks} chunks");
+            seen_rows += part.row_home.iter().flatten().count();
+            seen_by_disk += part.homed_walls.len() + part.shared_walls.len();
         }
+        // Both ways were met.
+        assert!(
+            seen_rows > 0 && seen_by_disk > 0,
+            "{seen_rows} {seen_by_disk}"
+        );
     }
 
     #[test]

@@ -136,22 +136,51 @@ impl Walls {
         }
     }
 
-    /// Writes wall-disk positions and velocities into the arrays' tail.
-    pub fn write_disks(&self, pos: &mut [DVec2], vel: &mut [DVec2]) {
-        for (k, (p, v)) in pos.iter_mut().zip(vel.iter_mut()).enumerate() {
-            let side = k / self.n_disks;
-            *p = DVec2::new(self.base_x[k] + self.x_offset[side], self.y[side]);
-            *v = DVec2::new(self.vx[side], self.vy[side]);
+    /// Each row's rigid motion, from which every wall disk's state follows.
+    #[inline]
+    pub fn rows(&self) -> [RowMotion; 2] {
+        [BOTTOM, TOP].map(|side| RowMotion {
+            x_offset: self.x_offset[side],
+            y: self.y[side],
+            vx: self.vx[side],
+            vy: self.vy[side],
+        })
+    }
+
+    /// The wall disks' state as the rows `rows` (from [`Walls::rows`]) put them.
+    #[inline]
+    pub fn motion<'a>(&'a self, rows: &'a [RowMotion; 2]) -> WallMotion<'a> {
+        WallMotion {
+            n_disks: self.n_disks,
+            base_x: &self.base_x,
+            rows,
         }
     }
 
-    /// Sums the wall-disk forces per wall, then advances y under pressure
-    /// control with the same symplectic Euler as the grains.
-    pub fn integrate(&mut self, disk_force: &[DVec2], lx: f64, dt: f64) {
-        for side in [BOTTOM, TOP] {
-            let range = side * self.n_disks..(side + 1) * self.n_disks;
-            self.force[side] = disk_force[range].iter().fold(DVec2::ZERO, |a, &f| a + f);
+    /// Writes wall-disk positions and velocities into the arrays' tail.
+    pub fn write_disks(&self, pos: &mut [DVec2], vel: &mut [DVec2]) {
+        let rows = self.rows();
+        let m = self.motion(&rows);
+        for (k, (p, v)) in pos.iter_mut().zip(vel.iter_mut()).enumerate() {
+            (*p, *v) = m.disk(k);
         }
+    }
+
+    /// The contact force of the grains on each row: Σ over its disks, in
+    /// disk order from zero (the contact pass forms it where it can, in the
+    /// same order; see [`Walls::integrate`]).
+    pub fn row_forces(&self, disk_force: &[DVec2]) -> [DVec2; 2] {
+        [BOTTOM, TOP].map(|side| {
+            let range = side * self.n_disks..(side + 1) * self.n_disks;
+            row_force(&disk_force[range])
+        })
+    }
+
+    /// Takes the rows' contact forces `row_force` (as [`Walls::row_forces`]
+    /// forms them), then advances y under pressure control with the same
+    /// symplectic Euler as the grains.
+    pub fn integrate(&mut self, row_force: [DVec2; 2], lx: f64, dt: f64) {
+        self.force = row_force;
         if let WallControl::Pressure(target) = self.control {
             for side in [BOTTOM, TOP] {
                 let push = Self::outward(side) * (self.pressure_on(side, lx) - target) * lx;
@@ -160,5 +189,77 @@ impl Walls {
                 self.y[side] += dt * self.vy[side];
             }
         }
+    }
+}
+
+/// Σ of one row's disk forces, in disk order from zero.
+#[inline]
+pub fn row_force(disk_force: &[DVec2]) -> DVec2 {
+    disk_force.iter().fold(DVec2::ZERO, |a, &f| a + f)
+}
+
+/// One row's rigid motion.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RowMotion {
+    /// See [`Walls::x_offset`].
+    pub x_offset: f64,
+    /// See [`Walls::y`].
+    pub y: f64,
+    /// See [`Walls::vx`].
+    pub vx: f64,
+    /// See [`Walls::vy`].
+    pub vy: f64,
+}
+
+impl RowMotion {
+    /// The velocity of every disk of the row.
+    #[inline(always)]
+    pub fn velocity(&self) -> DVec2 {
+        DVec2::new(self.vx, self.vy)
+    }
+}
+
+/// What the contact pass needs of the walls: each row's rigid motion and
+/// the disks' unshifted x. The pass computes a wall disk's position and
+/// velocity from it instead of reading the disk arrays, which the stepping
+/// thread rewrites every step: with two threads, reading them moved some 30
+/// cache lines from core to core every step. Both ways give the same bits
+/// ([`Walls::write_disks`] uses [`WallMotion::disk`]). The rows are behind a
+/// reference, so that the pass's hot loop keeps one pointer to them in a
+/// register rather than eight numbers.
+#[derive(Clone, Copy, Debug)]
+pub struct WallMotion<'a> {
+    /// Disks per row (the bottom row's are `0..n_disks`).
+    pub n_disks: usize,
+    /// See [`Walls::base_x`].
+    pub base_x: &'a [f64],
+    /// Bottom row, top row.
+    pub rows: &'a [RowMotion; 2],
+}
+
+impl WallMotion<'static> {
+    /// No walls.
+    pub const NONE: Self = Self {
+        n_disks: 0,
+        base_x: &[],
+        rows: &[RowMotion {
+            x_offset: 0.0,
+            y: 0.0,
+            vx: 0.0,
+            vy: 0.0,
+        }; 2],
+    };
+}
+
+impl WallMotion<'_> {
+    /// Position and velocity of wall disk `w` (0-based among the wall
+    /// disks). Wall disks do not turn.
+    #[inline(always)]
+    pub fn disk(&self, w: usize) -> (DVec2, DVec2) {
+        let row = &self.rows[usize::from(w >= self.n_disks)];
+        (
+            DVec2::new(self.base_x[w] + row.x_offset, row.y),
+            row.velocity(),
+        )
     }
 }

@@ -19,7 +19,7 @@ use super::forces::{self, Scratch, forces_and_integrate, headroom};
 use super::grains::{GrainSpec, Grains};
 use super::neighbors::{Geometry, NeighborList, RebuildError};
 use super::params::{SimParams, stable_dt_bound, tangential_dt_bound};
-use super::walls::{ShearDrive, WallControl, Walls};
+use super::walls::{ShearDrive, WallControl, WallMotion, Walls};
 
 /// Pair-list length from which the parallel kernels are used.
 pub const PARALLEL_MIN_PAIRS: usize = 4096;
@@ -290,7 +290,7 @@ impl World {
     #[allow(clippy::too_many_arguments)]
     pub fn restore(
         params: SimParams,
-        grains: Grains,
+        mut grains: Grains,
         lx: f64,
         ly_period: Option<f64>,
         walls: Option<Walls>,
@@ -363,6 +363,12 @@ impl World {
             return bad("box is smaller than 2 × (largest diameter + skin)");
         }
         neighbors.build_gather(n);
+        // The wall disks are where their rows say (the pass computes them so).
+        if let Some(w) = &walls {
+            let ng = grains.n_grains;
+            w.write_disks(&mut grains.pos[ng..], &mut grains.vel[ng..]);
+            grains.omega[ng..].fill(0.0);
+        }
         let np = neighbors.pairs.len();
         Ok(Self {
             params,
@@ -571,8 +577,11 @@ impl World {
         let half_skin2 = half_skin * half_skin;
 
         // Contact forces, then grain integration.
+        let rows = self.walls.as_ref().map(Walls::rows).unwrap_or_default();
+        let walls = (self.walls.as_ref()).map_or(WallMotion::NONE, |w| w.motion(&rows));
         let flags = forces_and_integrate::<FRICTION, BUDGET>(
             &law,
+            walls,
             &mut self.grains,
             &mut self.neighbors,
             &mut self.scratch,
@@ -582,7 +591,6 @@ impl World {
             self.params.numerics.max_overlap_fraction,
         );
 
-        let ng = self.grains.n_grains;
         if BUDGET {
             let b = &mut self.budget;
             // Block order, each block summed in grain order by the chunk
@@ -593,15 +601,15 @@ impl World {
                 b.sliding += d[2];
                 b.opened_contacts += d[3];
             }
-            let g = &self.grains;
-            for k in ng..g.len() {
-                b.wall_work -= g.force[k].dot(g.vel[k]) * dt;
+            // Each row's disks move together: the row's force does the work.
+            for (f, row) in self.scratch.row_force.iter().zip(&rows) {
+                b.wall_work -= f.dot(row.velocity()) * dt;
             }
         }
 
         // Wall forces and pressure control.
         if let Some(w) = &mut self.walls {
-            w.integrate(&self.grains.force[ng..], self.lx, dt);
+            w.integrate(self.scratch.row_force, self.lx, dt);
         }
         self.step += 1;
 
