@@ -91,19 +91,20 @@ mod tests {
     #[test]
     fn big_blocks_are_aligned_and_keep_their_bytes_when_resized_across_the_threshold() {
         let a = LineAligned;
-        for &(from, to) in &[
+        let sizes = [
             (16, 100),
             (100, 5000),
             (5000, 60_000),
             (60_000, 200),
             (8192, 4096),
-        ] {
-            let l = Layout::from_size_align(from, 8).expect("layout");
+        ];
+        for (&(from, to), align) in sizes.iter().flat_map(|s| [(s, 8), (s, 256)]) {
+            let l = Layout::from_size_align(from, align).expect("layout");
             // SAFETY: non-zero sizes; each block is written within its size,
             // resized with the layout it has and freed with it.
             unsafe {
                 let p = a.alloc(l);
-                assert!(!p.is_null());
+                assert!(!p.is_null() && (p as usize).is_multiple_of(align));
                 if from >= BIG {
                     assert!((p as usize).is_multiple_of(ALIGN), "{from} bytes");
                 }
@@ -111,14 +112,14 @@ mod tests {
                     *p.add(k) = (k % 251) as u8;
                 }
                 let q = a.realloc(p, l, to);
-                assert!(!q.is_null());
+                assert!(!q.is_null() && (q as usize).is_multiple_of(align));
                 if to >= BIG {
                     assert!((q as usize).is_multiple_of(ALIGN), "{from} → {to} bytes");
                 }
                 for k in 0..from.min(to) {
                     assert_eq!(*q.add(k), (k % 251) as u8, "byte {k}, {from} → {to}");
                 }
-                a.dealloc(q, Layout::from_size_align(to, 8).expect("layout"));
+                a.dealloc(q, Layout::from_size_align(to, align).expect("layout"));
             }
         }
         // SAFETY: as above; zeroed blocks read back as zero.
@@ -127,7 +128,10 @@ mod tests {
             let p = a.alloc_zeroed(l);
             assert!(!p.is_null() && (p as usize).is_multiple_of(ALIGN));
             assert!((0..10_000).all(|k| *p.add(k) == 0));
-            a.dealloc(p, l);
+            let q = a.realloc(p, l, 20_000);
+            assert!(!q.is_null() && (q as usize).is_multiple_of(ALIGN));
+            assert!((0..10_000).all(|k| *q.add(k) == 0));
+            a.dealloc(q, Layout::from_size_align(20_000, 16).expect("layout"));
         }
     }
 }

@@ -296,6 +296,16 @@ fn a_non_finite_state_is_caught_in_the_step_it_appears() {
     assert!(e.to_string().contains("step 11"), "{e}");
 }
 
+/// `specs` between walls 6 apart in a box 6 wide (6 disks a row).
+fn walled_world(specs: &[GrainSpec]) -> World {
+    let walls = BoxSpec::Walls {
+        lx: 6.0,
+        y_bottom: -3.0,
+        y_top: 3.0,
+    };
+    World::new(SimParams::default(), walls, specs).unwrap()
+}
+
 #[test]
 fn a_grain_pushed_through_a_wall_is_reported() {
     let specs = [GrainSpec {
@@ -305,16 +315,7 @@ fn a_grain_pushed_through_a_wall_is_reported() {
         diameter: 1.0,
         fixed: false,
     }];
-    let mut w = World::new(
-        SimParams::default(),
-        BoxSpec::Walls {
-            lx: 6.0,
-            y_bottom: -3.0,
-            y_top: 3.0,
-        },
-        &specs,
-    )
-    .unwrap();
+    let mut w = walled_world(&specs);
     let e = w.run(200).unwrap_err();
     let msg = e.to_string();
     assert!(
@@ -324,6 +325,40 @@ fn a_grain_pushed_through_a_wall_is_reported() {
         ),
         "{msg}"
     );
+}
+
+/// The walls and the grain arrays are public: a world whose walls no
+/// longer match its wall disks stops with an error naming both counts, not
+/// a panic, and the state is left as it was.
+#[test]
+fn walls_changed_behind_the_worlds_back_are_refused_by_the_step() {
+    let specs = [GrainSpec::at_rest(DVec2::new(2.0, 0.0), 1.0)];
+    let walled = walled_world(&specs);
+    let mut w = walled.clone();
+    w.walls = None;
+    let e = w.step().unwrap_err();
+    assert!(
+        matches!(
+            e,
+            SimError::WallsMismatch {
+                walls: 0,
+                disks: 12,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(e.to_string().contains("12 wall disks"), "{e}");
+    assert_eq!(w.state_hash(), {
+        let mut before = walled.clone();
+        before.walls = None;
+        before.state_hash()
+    });
+    let mut w = walled.clone();
+    w.walls.as_mut().unwrap().base_x.pop();
+    assert!(matches!(w.step(), Err(SimError::WallsMismatch { .. })));
+    let mut w = walled;
+    w.step().unwrap();
 }
 
 /// A reader that leaves before the output ends (`granrheo … | head -1`;

@@ -72,4 +72,18 @@ pub enum SimError {
         /// Top wall line.
         y_top: f64,
     },
+    /// The walls and the wall disks of the arrays disagree (the public
+    /// `World::walls` or `World::grains` was changed from outside).
+    #[error(
+        "step {step}: the walls have {walls} disks but the arrays hold {disks} wall disks; \
+         change walls and grains together (World::new, World::restore)"
+    )]
+    WallsMismatch {
+        /// Step counter when detected.
+        step: u64,
+        /// Disks the walls have (both rows).
+        walls: usize,
+        /// Wall disks in the arrays.
+        disks: usize,
+    },
 }

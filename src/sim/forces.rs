@@ -43,8 +43,9 @@
 //!   disk is summed in the chunk holding all its pairs, or after the pass
 //!   when they span chunks. The pair loop reads the wall disks from the
 //!   chunk's own copy, written at the start of its task from the rows'
-//!   motion ([`WallMotion`]): the disk arrays are rewritten every step by
-//!   the stepping thread, so that no wall line crosses between cores.
+//!   motion ([`WallMotion`]), not from the disk arrays: the stepping thread
+//!   rewrites those every step (the drive), and with two threads ~30 lines
+//!   of them, and ~25 of the top row's sums, crossed between the cores.
 //!
 //! The per-pair reads of the pass skip the bounds checks: every index is a
 //! pair end that `check_pair_tables` checks whenever the list changes, or an
@@ -698,7 +699,8 @@ struct PassChunk<'a> {
     /// The wall rows whose home this chunk is (`Partition::row_home`).
     rows: [Option<RowOut<'a>>; 2],
     /// The chunk's own copy of the wall disks' positions and velocities
-    /// (`Scratch::wall_copies`), of the rows it has pairs with.
+    /// (`Scratch::wall_copy_pos`, `wall_copy_vel`), of the rows it may have
+    /// pairs with.
     wall_pos: &'a mut [DVec2],
     /// See `wall_pos`.
     wall_vel: &'a mut [DVec2],
@@ -1086,9 +1088,9 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     }
     let nw = inp.walls.base_x.len();
     let (wall_pos, wall_vel) = (&mut wall_pos[..nw], &mut wall_vel[..nw]);
-    // The wall disks this chunk may meet, where their rows put them: a copy
-    // of its own, as the disk arrays are rewritten every step by the
-    // stepping thread (reading them moved ~30 lines between cores a step).
+    // The wall disks this chunk may meet, where their rows put them, in a
+    // copy of its own: the stepping thread rewrites the disk arrays every
+    // step (the drive), so reading them moved ~30 lines between the cores.
     for side in [0, 1] {
         if inp.part.row_home[side].is_none_or(|home| home == chunk) {
             let disks = side * inp.walls.n_disks..(side + 1) * inp.walls.n_disks;
@@ -1821,6 +1823,96 @@ mod tests {
             seen_rows > 0 && seen_by_disk > 0,
             "{seen_rows} {seen_by_disk}"
         );
+    }
+
+    /// Every chunking (a team, rayon's join, rows with and without a home)
+    /// gives the serial run's bits for every disk, wall disks included, and
+    /// for the rows' totals, with the wall disks' entries of the arrays set
+    /// to NaN before every step: the pass neither reads them nor leaves one
+    /// unwritten.
+    #[test]
+    fn every_chunking_gives_the_serial_bits_without_reading_the_wall_disk_arrays() {
+        use crate::sim::params::{Material, WallParams};
+        use crate::sim::walls::{ShearDrive, Walls};
+        let specs: Vec<GrainSpec> = (0..120)
+            .map(|k| {
+                let (x, y) = ((k % 10) as f64 + 0.05 * (k % 3) as f64, (k / 10) as f64);
+                let mut s = GrainSpec::at_rest(DVec2::new(x, y), 1.03);
+                s.vel = DVec2::new(0.01 * (k % 7) as f64 - 0.03, 0.02 * (k % 5) as f64 - 0.04);
+                s.omega = 0.01 * (k % 4) as f64;
+                s
+            })
+            .collect();
+        let dt = 0.05;
+        let law = ContactLaw::new(&Material::default(), dt);
+        let run = |chunks: usize, weights: Vec<f64>| {
+            let mut walls = Walls::new(10.0, -0.9, 11.9, &WallParams::default());
+            walls.drive = ShearDrive {
+                amplitude: 0.2,
+                angular_freq: 0.05,
+                ..ShearDrive::NONE
+            };
+            walls.vy = [0.01, -0.02];
+            let mut g = Grains::new(&specs, 2 * walls.n_disks, 1.0);
+            let (ng, n) = (g.n_grains, g.len());
+            let mut nl = NeighborList::default();
+            let geo = Geometry {
+                lx: 10.0,
+                ly_period: None,
+            };
+            walls.write_disks(&mut g.pos[ng..], &mut g.vel[ng..]);
+            nl.rebuild(&mut g, Some(&mut walls), geo, 0.6)
+                .expect("rebuild");
+            let mut scratch = Scratch::default();
+            scratch.partition.weights = weights;
+            let mut seen = Vec::new();
+            for step in 0..20 {
+                walls.drive_to(walls.drive.phase_at(step, dt));
+                for k in ng..n {
+                    g.pos[k] = DVec2::NAN;
+                    g.vel[k] = DVec2::NAN;
+                    g.omega[k] = f64::NAN;
+                    g.force[k] = DVec2::NAN;
+                    g.torque[k] = f64::NAN;
+                }
+                forces_and_integrate::<true, false>(
+                    &law,
+                    walls.motion(),
+                    &mut g,
+                    &mut nl,
+                    &mut scratch,
+                    chunks,
+                    dt,
+                    1.0,
+                    0.5,
+                );
+                let bits = |v: DVec2| (v.x.to_bits(), v.y.to_bits());
+                seen.extend(g.pos[..ng].iter().map(|&v| bits(v)));
+                seen.extend(g.force.iter().map(|&v| bits(v)));
+                seen.extend(g.torque.iter().map(|&t| (t.to_bits(), 0)));
+                seen.extend(scratch.row_force.iter().map(|&v| bits(v)));
+            }
+            assert!(
+                scratch.row_force.iter().all(|f| f.y != 0.0),
+                "both rows in contact: {:?}",
+                scratch.row_force
+            );
+            (seen, scratch.partition.row_home)
+        };
+        let (serial, _) = run(1, Vec::new());
+        let mut homeless = 0;
+        for (chunks, weights) in [
+            (2, vec![0.5, 0.5]),
+            (2, vec![0.2, 0.8]),
+            (3, vec![0.3, 0.3, 0.4]),
+            (4, vec![0.04, 0.32, 0.32, 0.32]),
+            (7, vec![0.02, 0.02, 0.02, 0.3, 0.3, 0.3, 0.04]),
+        ] {
+            let (got, homes) = run(chunks, weights);
+            homeless += homes.iter().filter(|h| h.is_none()).count();
+            assert!(got == serial, "{chunks} chunks, rows at home in {homes:?}");
+        }
+        assert!(homeless > 0, "a row summed disk by disk was met");
     }
 
     #[test]

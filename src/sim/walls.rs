@@ -147,38 +147,27 @@ impl Walls {
         })
     }
 
-    /// The wall disks' state as the rows `rows` (from [`Walls::rows`]) put them.
+    /// Where the rows put the wall disks.
     #[inline]
-    pub fn motion<'a>(&'a self, rows: &'a [RowMotion; 2]) -> WallMotion<'a> {
+    pub fn motion(&self) -> WallMotion<'_> {
         WallMotion {
             n_disks: self.n_disks,
             base_x: &self.base_x,
-            rows,
+            rows: self.rows(),
         }
     }
 
     /// Writes wall-disk positions and velocities into the arrays' tail.
     pub fn write_disks(&self, pos: &mut [DVec2], vel: &mut [DVec2]) {
-        let rows = self.rows();
-        let m = self.motion(&rows);
+        let m = self.motion();
         for (k, (p, v)) in pos.iter_mut().zip(vel.iter_mut()).enumerate() {
             (*p, *v) = m.disk(k);
         }
     }
 
-    /// The contact force of the grains on each row: Σ over its disks, in
-    /// disk order from zero (the contact pass forms it where it can, in the
-    /// same order; see [`Walls::integrate`]).
-    pub fn row_forces(&self, disk_force: &[DVec2]) -> [DVec2; 2] {
-        [BOTTOM, TOP].map(|side| {
-            let range = side * self.n_disks..(side + 1) * self.n_disks;
-            row_force(&disk_force[range])
-        })
-    }
-
-    /// Takes the rows' contact forces `row_force` (as [`Walls::row_forces`]
-    /// forms them), then advances y under pressure control with the same
-    /// symplectic Euler as the grains.
+    /// Takes the rows' contact forces `row_force` (each as [`row_force`]
+    /// sums its disks'), then advances y under pressure control with the
+    /// same symplectic Euler as the grains.
     pub fn integrate(&mut self, row_force: [DVec2; 2], lx: f64, dt: f64) {
         self.force = row_force;
         if let WallControl::Pressure(target) = self.control {
@@ -219,14 +208,11 @@ impl RowMotion {
     }
 }
 
-/// What the contact pass needs of the walls: each row's rigid motion and
-/// the disks' unshifted x. The pass computes a wall disk's position and
-/// velocity from it instead of reading the disk arrays, which the stepping
-/// thread rewrites every step: with two threads, reading them moved some 30
-/// cache lines from core to core every step. Both ways give the same bits
-/// ([`Walls::write_disks`] uses [`WallMotion::disk`]). The rows are behind a
-/// reference, so that the pass's hot loop keeps one pointer to them in a
-/// register rather than eight numbers.
+/// Where the wall disks are, from each row's rigid motion and the disks'
+/// unshifted x: what the contact pass copies for each of its chunks (the
+/// disk arrays are rewritten by the stepping thread every step, and with two
+/// threads reading them moved ~30 lines between the cores). The same bits as
+/// the arrays: [`Walls::write_disks`] uses [`WallMotion::disk`].
 #[derive(Clone, Copy, Debug)]
 pub struct WallMotion<'a> {
     /// Disks per row (the bottom row's are `0..n_disks`).
@@ -234,7 +220,7 @@ pub struct WallMotion<'a> {
     /// See [`Walls::base_x`].
     pub base_x: &'a [f64],
     /// Bottom row, top row.
-    pub rows: &'a [RowMotion; 2],
+    pub rows: [RowMotion; 2],
 }
 
 impl WallMotion<'static> {
@@ -242,7 +228,7 @@ impl WallMotion<'static> {
     pub const NONE: Self = Self {
         n_disks: 0,
         base_x: &[],
-        rows: &[RowMotion {
+        rows: [RowMotion {
             x_offset: 0.0,
             y: 0.0,
             vx: 0.0,

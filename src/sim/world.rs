@@ -461,6 +461,8 @@ impl World {
             w.vy = [0.0; 2];
         }
         w.control = control;
+        let ng = self.grains.n_grains;
+        w.write_disks(&mut self.grains.pos[ng..], &mut self.grains.vel[ng..]);
         Ok(())
     }
 
@@ -577,8 +579,21 @@ impl World {
         let half_skin2 = half_skin * half_skin;
 
         // Contact forces, then grain integration.
-        let rows = self.walls.as_ref().map(Walls::rows).unwrap_or_default();
-        let walls = (self.walls.as_ref()).map_or(WallMotion::NONE, |w| w.motion(&rows));
+        // The pass reads the wall disks' copies unchecked: walls and arrays
+        // must agree (both are public).
+        let disks = self.grains.len() - self.grains.n_grains;
+        let agree = match &self.walls {
+            None => disks == 0,
+            Some(w) => 2 * w.n_disks == disks && w.base_x.len() == disks,
+        };
+        if !agree {
+            return Err(SimError::WallsMismatch {
+                step: self.step,
+                walls: self.walls.as_ref().map_or(0, |w| 2 * w.n_disks),
+                disks,
+            });
+        }
+        let walls = self.walls.as_ref().map_or(WallMotion::NONE, Walls::motion);
         let flags = forces_and_integrate::<FRICTION, BUDGET>(
             &law,
             walls,
@@ -602,7 +617,7 @@ impl World {
                 b.opened_contacts += d[3];
             }
             // Each row's disks move together: the row's force does the work.
-            for (f, row) in self.scratch.row_force.iter().zip(&rows) {
+            for (f, row) in self.scratch.row_force.iter().zip(&walls.rows) {
                 b.wall_work -= f.dot(row.velocity()) * dt;
             }
         }
