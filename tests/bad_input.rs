@@ -361,6 +361,29 @@ fn walls_changed_behind_the_worlds_back_are_refused_by_the_step() {
     w.step().unwrap();
 }
 
+/// A checkpoint whose wall disk could move (a non-zero inverse mass, here
+/// the smallest subnormal) is refused when it is read: a rebuild would give
+/// the disk pairs of its own, which the pass's tables forbid (found by the
+/// resealed-checkpoint fuzz, which now also steps what loads).
+#[test]
+fn a_checkpoint_with_a_movable_wall_disk_is_refused() {
+    let mut w = walled_world(&[GrainSpec::at_rest(DVec2::new(2.0, 0.0), 1.0)]);
+    let ng = w.grains.n_grains;
+    w.grains.inv_mass[ng] = 5e-324;
+    let bytes = granrheo::protocol::checkpoint::encode(&w, None, "{}");
+    let e = granrheo::protocol::checkpoint::decode(&bytes).unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("wall disk") && !msg.contains('\n'), "{msg}");
+    w.grains.inv_mass[ng] = 0.0;
+    w.grains.inv_inertia[ng + 3] = 1.0;
+    let bytes = granrheo::protocol::checkpoint::encode(&w, None, "{}");
+    assert!(granrheo::protocol::checkpoint::decode(&bytes).is_err());
+    w.grains.inv_inertia[ng + 3] = 0.0;
+    let bytes = granrheo::protocol::checkpoint::encode(&w, None, "{}");
+    let mut back = granrheo::protocol::checkpoint::decode(&bytes).expect("a sound world loads");
+    back.world.run(2).expect("and steps");
+}
+
 /// A reader that leaves before the output ends (`granrheo … | head -1`;
 /// here a pipe whose reader is closed before the command starts) is no
 /// error: the job finishes, writes its files and exits 0, without the panic

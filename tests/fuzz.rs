@@ -190,14 +190,26 @@ fn resealed_mutated_checkpoints_are_loaded_or_refused_in_one_line() {
     let good = checkpoint::encode(world, None, "{}");
     let header = 8 + 4 + 4 + 8;
     let payload = good[header..good.len() - 8].to_vec();
+    let stepped = std::sync::atomic::AtomicUsize::new(0);
     run("resealed checkpoints", vec![payload], |p| {
         let mut bytes = good[..header - 8].to_vec();
         bytes.extend_from_slice(&(p.len() as u64).to_le_bytes());
         bytes.extend_from_slice(p);
         bytes.extend_from_slice(&fnv(p).to_le_bytes());
         match checkpoint::decode(&bytes) {
-            Ok(c) => assert_eq!(c.world.n_grains(), c.world.grains.n_grains),
+            Ok(mut c) => {
+                assert_eq!(c.world.n_grains(), c.world.grains.n_grains);
+                // What loads must also step, or stop with a one-line error.
+                match c.world.run(2) {
+                    Ok(()) => _ = stepped.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+                    Err(e) => one_line(&e.to_string()),
+                }
+            }
             Err(e) => one_line(&e.to_string()),
         }
     });
+    eprintln!(
+        "resealed checkpoints: {} loaded and stepped",
+        stepped.into_inner()
+    );
 }

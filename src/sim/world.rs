@@ -342,13 +342,21 @@ impl World {
         if !finite {
             return bad("grain state holds non-finite or out-of-range values");
         }
+        // A wall disk that could move would be given pairs of its own (with
+        // the next disk of its row), which no kernel expects.
+        let ng = grains.n_grains;
+        if (ng..n).any(|k| grains.inv_mass[k] != 0.0 || grains.inv_inertia[k] != 0.0) {
+            return bad("a wall disk has a non-zero inverse mass or inertia");
+        }
         if neighbors.ref_pos.len() != n {
             return bad("neighbour reference positions do not match the arrays");
         }
         let mut last = None;
         for p in &neighbors.pairs {
             let key = (p.i, p.j);
+            // Wall disks own no pairs (they come last, and i < j).
             if p.i >= p.j
+                || p.i as usize >= grains.n_grains
                 || p.j as usize >= n
                 || last.is_some_and(|l| l >= key)
                 || !p.image.is_finite()
