@@ -200,7 +200,7 @@ fn resealed_mutated_checkpoints_are_loaded_or_refused_in_one_line() {
             Ok(mut c) => {
                 assert_eq!(c.world.n_grains(), c.world.grains.n_grains);
                 // What loads must also step, or stop with a one-line error.
-                match c.world.run(2) {
+                match c.world.run(30) {
                     Ok(()) => _ = stepped.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
                     Err(e) => one_line(&e.to_string()),
                 }
