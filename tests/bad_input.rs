@@ -177,6 +177,24 @@ fn scene_errors_name_the_offending_entry() {
     assert_refused(&["run", "--scene", &p], "scene");
     let (_d, p) = scene(base);
     assert_refused(&["run", "--scene", &p], "no grains");
+    // Boxes too large to size a grid or a wall row for: refused before
+    // anything is allocated (they aborted the process, out of memory).
+    let grain = "[[grain]]\nx = 1.0\ny = 1.0\n";
+    for (text, field) in [
+        ("kind = \"periodic\"\nlx = 1e12\nly = 10.0", "box.lx"),
+        ("kind = \"periodic\"\nlx = 10.0\nly = 1e12", "box.ly"),
+        ("kind = \"walls\"\nlx = 1e12\nly = 10.0", "box.lx"),
+        ("kind = \"walls\"\nlx = 10.0\nly = 1e12", "box.walls"),
+    ] {
+        let (_d, p) = scene(&format!("[box]\n{text}\n{grain}"));
+        assert_refused(&["run", "--scene", &p], field);
+    }
+    // The largest box allowed, nearly empty, runs (on a coarser grid).
+    let (_d, p) = scene(&format!(
+        "[box]\nkind = \"periodic\"\nlx = 1e5\nly = 1e5\n[run]\nsteps = 20\n{grain}"
+    ));
+    let (code, _, err) = granrheo(&["run", "--scene", &p]);
+    assert_eq!(code, 0, "{err}");
     assert_refused(
         &["run", "--scene", "/nonexistent/scene.toml"],
         "No such file",

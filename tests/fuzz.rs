@@ -124,6 +124,7 @@ fn files(dir: &str) -> Vec<Vec<u8>> {
 
 #[test]
 fn mutated_scene_files_are_parsed_or_refused_in_one_line() {
+    let stepped = std::sync::atomic::AtomicUsize::new(0);
     run("scenes", files("assets/scenes"), |bytes| {
         let text = String::from_utf8_lossy(bytes);
         match Scene::parse(&text, "fuzz") {
@@ -137,10 +138,25 @@ fn mutated_scene_files_are_parsed_or_refused_in_one_line() {
                 {
                     one_line(&e.to_string());
                 }
+                // Scenes of explicit grains are cheap to build: build them
+                // and step them, as `run --scene` would (a generated packing
+                // would be prepared first, which is too slow here).
+                if scene.packing.is_none() {
+                    match scene.build(&mut |_| {}) {
+                        Ok((mut world, _)) => match world.run(30) {
+                            Ok(()) => {
+                                _ = stepped.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+                            }
+                            Err(e) => one_line(&e.to_string()),
+                        },
+                        Err(e) => one_line(&e.to_string()),
+                    }
+                }
             }
             Err(e) => one_line(&e.to_string()),
         }
     });
+    eprintln!("scenes: {} built and stepped", stepped.into_inner());
 }
 
 #[test]

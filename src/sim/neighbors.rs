@@ -153,6 +153,17 @@ impl NeighborList {
             }
         };
         let ncy = ((ny_span / cutoff_max).floor() as usize).clamp(1, 1 << 20);
+        // A sparse box (a few grains in a large one) needs no cell per
+        // cutoff²: larger cells are as correct, and many more cells than
+        // disks only cost memory (10⁵ × 10⁵ would be 24 GB of them).
+        let most = (64 * grains.len()).max(1 << 16);
+        let (ncx, ncy) = if ncx * ncy > most {
+            let shrink = ((ncx * ncy) as f64 / most as f64).sqrt();
+            let fewer = |c: usize| ((c as f64 / shrink).floor() as usize).max(1);
+            (fewer(ncx), fewer(ncy))
+        } else {
+            (ncx, ncy)
+        };
         let cw = geo.lx / ncx as f64;
         let ch = ny_span / ncy as f64;
         let ncell = ncx * ncy;

@@ -24,6 +24,10 @@ use super::walls::{ShearDrive, WallControl, WallMotion, Walls};
 /// Pair-list length from which the parallel kernels are used.
 pub const PARALLEL_MIN_PAIRS: usize = 4096;
 
+/// Longest box side in d0 (a million grains fill a strip 10⁵ long and 10
+/// high): the wall rows and the cell grid are sized by the box.
+pub const MAX_BOX_LENGTH: f64 = 1e5;
+
 /// The box: x is always periodic.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum BoxSpec {
@@ -200,8 +204,17 @@ impl World {
                 ));
             }
         }
+        // Before anything is sized by it (the wall rows, the cell grid).
+        let too_long = |field: &'static str, v: f64| {
+            ParamError::new(field, format!("must be at most {MAX_BOX_LENGTH} (got {v})"))
+        };
         let (lx, ly_period, walls) = match box_spec {
-            BoxSpec::Periodic { lx, ly } => (lx, Some(ly), None),
+            BoxSpec::Periodic { lx, ly } => {
+                if ly > MAX_BOX_LENGTH {
+                    return Err(too_long("box.ly", ly));
+                }
+                (lx, Some(ly), None)
+            }
             BoxSpec::Walls {
                 lx,
                 y_bottom,
@@ -212,6 +225,12 @@ impl World {
                         "box.walls",
                         format!("need finite y_bottom < y_top (got {y_bottom}, {y_top})"),
                     ));
+                }
+                if y_top - y_bottom > MAX_BOX_LENGTH {
+                    return Err(too_long("box.walls (y_top − y_bottom)", y_top - y_bottom));
+                }
+                if lx > MAX_BOX_LENGTH {
+                    return Err(too_long("box.lx", lx));
                 }
                 (
                     lx,
@@ -225,10 +244,12 @@ impl World {
         // Minimum image must be unique: no disk may see two images of another.
         let reach =
             2.0 * (grains.max_diameter().max(params.walls.disk_diameter) + params.numerics.skin);
-        if !(lx.is_finite() && lx >= reach) {
+        if !(lx.is_finite() && lx >= reach && lx <= MAX_BOX_LENGTH) {
             return Err(ParamError::new(
                 "box.lx",
-                format!("must be >= {reach:.3} (2 × (largest diameter + skin)); got {lx}"),
+                format!(
+                    "must be in [{reach:.3}, {MAX_BOX_LENGTH}] (at least 2 × (largest diameter + skin)); got {lx}"
+                ),
             ));
         }
         if let Some(ly) = ly_period
@@ -369,6 +390,13 @@ impl World {
         let reach = 2.0 * (grains.max_diameter() + params.numerics.skin);
         if lx < reach || ly_period.is_some_and(|ly| ly < reach) {
             return bad("box is smaller than 2 × (largest diameter + skin)");
+        }
+        let height = walls.as_ref().map_or(0.0, |w| w.height());
+        if lx > MAX_BOX_LENGTH
+            || ly_period.is_some_and(|ly| ly > MAX_BOX_LENGTH)
+            || height > MAX_BOX_LENGTH
+        {
+            return bad("box is longer than 1e5 d0 on a side");
         }
         neighbors.build_gather(n);
         // The wall disks are where their rows say (the pass computes them so).
