@@ -614,7 +614,6 @@ impl World {
         let half_skin = 0.5 * self.params.numerics.skin;
         let half_skin2 = half_skin * half_skin;
 
-        // Contact forces, then grain integration.
         // The pass reads the wall disks' copies unchecked: walls and arrays
         // must agree (both are public).
         let disks = self.grains.len() - self.grains.n_grains;
@@ -630,6 +629,7 @@ impl World {
             });
         }
         let walls = self.walls.as_ref().map_or(WallMotion::NONE, Walls::motion);
+        // Contact forces, then grain integration.
         let flags = forces_and_integrate::<FRICTION, BUDGET>(
             &law,
             walls,
