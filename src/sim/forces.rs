@@ -224,27 +224,23 @@ impl Partition {
         runs(&mut self.history_bounds, &self.cross_by_pair, &pair_start);
         // A wall disk owns no pairs (i < j, walls last): its sum is the
         // j side only, and a chunk holding all of it can form it in its task.
-        let home = |k: usize| {
-            let mut chunks = nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize]
-                .iter()
-                .map(|&e| chunk_of_pair(e, &self.bounds));
-            let first = chunks.next().unwrap_or(0);
-            chunks.all(|c| c == first).then_some(first)
-        };
-        // The rows: bottom disks, then top (as many each).
-        let n_disks = (n - n_grains) / 2;
-        let row_of = |k: usize| usize::from(k - n_grains >= n_disks);
-        self.row_home = [0, 1].map(|side| {
-            if n_disks == 0 {
-                return None;
-            }
-            let disks = n_grains + side * n_disks..n_grains + (side + 1) * n_disks;
+        // The one chunk holding every pair (·, k) of the disks `disks`: None
+        // when they span chunks, `empty` when they have none.
+        let home_of = |disks: Range<usize>, empty: usize| {
             let mut of = disks
                 .flat_map(|k| &nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize])
                 .map(|&e| chunk_of_pair(e, &self.bounds));
-            // A row without pairs sums to zero anywhere: in its own side's chunk.
-            let first = of.next().unwrap_or(if side == 0 { 0 } else { chunks - 1 });
+            let first = of.next().unwrap_or(empty);
             of.all(|c| c == first).then_some(first)
+        };
+        let home = |k: usize| home_of(k..k + 1, 0);
+        // The rows: bottom disks, then top (as many each). A row without
+        // pairs sums to zero anywhere: in its own side's chunk.
+        let n_disks = (n - n_grains) / 2;
+        let row_of = |k: usize| usize::from(k - n_grains >= n_disks);
+        self.row_home = [(0, 0), (1, chunks - 1)].map(|(side, empty)| {
+            let disks = n_grains + side * n_disks..n_grains + (side + 1) * n_disks;
+            (n_disks > 0).then(|| home_of(disks, empty)).flatten()
         });
         let by_disk = |k: &usize| self.row_home[row_of(*k)].is_none();
         self.homed_walls.clear();
@@ -1177,10 +1173,12 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
         moved |= m;
     }
     // The wall disks whose pairs are all here.
-    for (&k, sum) in homed.iter().zip(homed_out.iter_mut()) {
-        let k = k as usize;
+    let wall_sum = |k: usize| {
         let run = &inp.j_pairs[inp.j_start[k] as usize..inp.j_start[k + 1] as usize];
-        *sum = j_side_sum::<FRICTION>(run, |e| out[e - pair0], inp.diameter[k]);
+        j_side_sum::<FRICTION>(run, |e| out[e - pair0], inp.diameter[k])
+    };
+    for (&k, sum) in homed.iter().zip(homed_out.iter_mut()) {
+        *sum = wall_sum(k as usize);
     }
     // The rows whose pairs are all here, disk by disk, then as rows.
     let mut row_total = [None; 2];
@@ -1194,9 +1192,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
             continue;
         };
         for (w, (f, t)) in force.iter_mut().zip(torque.iter_mut()).enumerate() {
-            let k = k0 + w;
-            let run = &inp.j_pairs[inp.j_start[k] as usize..inp.j_start[k + 1] as usize];
-            (*f, *t) = j_side_sum::<FRICTION>(run, |e| out[e - pair0], inp.diameter[k]);
+            (*f, *t) = wall_sum(k0 + w);
         }
         row_total[side] = Some(row_force(force));
     }
@@ -1505,22 +1501,16 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         }
         let (bottom_force, top_force) = wall_force.split_at_mut(n_disks);
         let (bottom_torque, top_torque) = wall_torque.split_at_mut(n_disks);
-        let rows = [
-            (ng, bottom_force, bottom_torque),
-            (ng + n_disks, top_force, top_torque),
-        ];
-        let mut rows = rows.map(|(first, force, torque)| {
-            Some(RowOut {
-                first,
-                force,
-                torque,
-            })
-        });
-        for (row, home) in rows.iter_mut().zip(scratch.partition.row_home) {
-            if home.is_none() {
-                *row = None;
-            }
-        }
+        let row_home = scratch.partition.row_home;
+        let rows = [(0, bottom_force, bottom_torque), (1, top_force, top_torque)].map(
+            |(side, force, torque)| {
+                row_home[side].map(|_| RowOut {
+                    first: ng + side * n_disks,
+                    force,
+                    torque,
+                })
+            },
+        );
         let chunk = PassChunk {
             chunk: 0,
             first: 0,

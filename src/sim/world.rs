@@ -28,6 +28,18 @@ pub const PARALLEL_MIN_PAIRS: usize = 4096;
 /// high): the wall rows and the cell grid are sized by the box.
 pub const MAX_BOX_LENGTH: f64 = 1e5;
 
+/// The first side of a box (x period, y period, wall separation) longer
+/// than [`MAX_BOX_LENGTH`], with its field name.
+fn overlong_side((lx, ly, height): (f64, Option<f64>, Option<f64>)) -> Option<(&'static str, f64)> {
+    [
+        ("box.lx", Some(lx)),
+        ("box.ly", ly),
+        ("box.walls (y_top − y_bottom)", height),
+    ]
+    .into_iter()
+    .find_map(|(field, v)| v.filter(|&v| v > MAX_BOX_LENGTH).map(|v| (field, v)))
+}
+
 /// The box: x is always periodic.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum BoxSpec {
@@ -204,17 +216,24 @@ impl World {
                 ));
             }
         }
-        // Before anything is sized by it (the wall rows, the cell grid).
-        let too_long = |field: &'static str, v: f64| {
-            ParamError::new(field, format!("must be at most {MAX_BOX_LENGTH} (got {v})"))
+        // Before anything is sized by the box (the wall rows, the cell grid).
+        let sides = match box_spec {
+            BoxSpec::Periodic { lx, ly } => (lx, Some(ly), None),
+            BoxSpec::Walls {
+                lx,
+                y_bottom,
+                y_top,
+                ..
+            } => (lx, None, Some(y_top - y_bottom)),
         };
+        if let Some((field, v)) = overlong_side(sides) {
+            return Err(ParamError::new(
+                field,
+                format!("must be at most {MAX_BOX_LENGTH} (got {v})"),
+            ));
+        }
         let (lx, ly_period, walls) = match box_spec {
-            BoxSpec::Periodic { lx, ly } => {
-                if ly > MAX_BOX_LENGTH {
-                    return Err(too_long("box.ly", ly));
-                }
-                (lx, Some(ly), None)
-            }
+            BoxSpec::Periodic { lx, ly } => (lx, Some(ly), None),
             BoxSpec::Walls {
                 lx,
                 y_bottom,
@@ -225,12 +244,6 @@ impl World {
                         "box.walls",
                         format!("need finite y_bottom < y_top (got {y_bottom}, {y_top})"),
                     ));
-                }
-                if y_top - y_bottom > MAX_BOX_LENGTH {
-                    return Err(too_long("box.walls (y_top − y_bottom)", y_top - y_bottom));
-                }
-                if lx > MAX_BOX_LENGTH {
-                    return Err(too_long("box.lx", lx));
                 }
                 (
                     lx,
@@ -244,7 +257,7 @@ impl World {
         // Minimum image must be unique: no disk may see two images of another.
         let reach =
             2.0 * (grains.max_diameter().max(params.walls.disk_diameter) + params.numerics.skin);
-        if !(lx.is_finite() && lx >= reach && lx <= MAX_BOX_LENGTH) {
+        if !(lx.is_finite() && lx >= reach) {
             return Err(ParamError::new(
                 "box.lx",
                 format!(
@@ -377,7 +390,7 @@ impl World {
             let key = (p.i, p.j);
             // Wall disks own no pairs (they come last, and i < j).
             if p.i >= p.j
-                || p.i as usize >= grains.n_grains
+                || p.i as usize >= ng
                 || p.j as usize >= n
                 || last.is_some_and(|l| l >= key)
                 || !p.image.is_finite()
@@ -391,17 +404,12 @@ impl World {
         if lx < reach || ly_period.is_some_and(|ly| ly < reach) {
             return bad("box is smaller than 2 × (largest diameter + skin)");
         }
-        let height = walls.as_ref().map_or(0.0, |w| w.height());
-        if lx > MAX_BOX_LENGTH
-            || ly_period.is_some_and(|ly| ly > MAX_BOX_LENGTH)
-            || height > MAX_BOX_LENGTH
-        {
+        if overlong_side((lx, ly_period, walls.as_ref().map(Walls::height))).is_some() {
             return bad("box is longer than 1e5 d0 on a side");
         }
         neighbors.build_gather(n);
         // The wall disks are where their rows say (the pass computes them so).
         if let Some(w) = &walls {
-            let ng = grains.n_grains;
             w.write_disks(&mut grains.pos[ng..], &mut grains.vel[ng..]);
             grains.omega[ng..].fill(0.0);
         }
