@@ -2,7 +2,6 @@
 
 use std::process::ExitCode;
 
-use clap::Parser;
 use clap::error::ErrorKind;
 
 use granrheo::errln;
@@ -13,7 +12,7 @@ use granrheo::errln;
 static ALLOCATOR: granrheo::memory::LineAligned = granrheo::memory::LineAligned;
 
 fn main() -> ExitCode {
-    let cli = match granrheo::cli::Cli::try_parse() {
+    let cli = match granrheo::cli::Cli::try_parse_args() {
         Ok(cli) => cli,
         Err(e) => return usage_error(&e),
     };
@@ -29,7 +28,9 @@ fn main() -> ExitCode {
                     msg.push_str(&c);
                 }
             }
-            errln!("error: {msg}");
+            // Some libraries' messages span lines (install hints): one line.
+            let msg = msg.lines().map(str::trim).filter(|l| !l.is_empty());
+            errln!("error: {}", msg.collect::<Vec<_>>().join(" "));
             ExitCode::from(2)
         }
     }
@@ -68,22 +69,7 @@ fn usage_error(e: &clap::Error) -> ExitCode {
     {
         line = format!("{line} {what}");
     }
-    // A negative number after a flag that takes none is read as an unknown
-    // flag: name the flag it was meant for.
-    let args: Vec<String> = std::env::args().collect();
-    if e.kind() == ErrorKind::UnknownArgument
-        && let Some(k) = args.iter().position(|a| {
-            a.starts_with('-') && a.parse::<f64>().is_ok() && line.contains(a.as_str())
-        })
-        && k > 0
-        && args[k - 1].starts_with("--")
-    {
-        line = format!(
-            "invalid value '{}' for '{}': must be a whole number >= 0",
-            args[k],
-            args[k - 1]
-        );
-    }
+    // (Negative numbers reach their flags' parsers: `Cli::try_parse_args`.)
     let line = line.replace(
         "invalid digit found in string",
         "must be a whole number >= 0",

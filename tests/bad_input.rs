@@ -173,6 +173,16 @@ fn scene_errors_name_the_offending_entry() {
         "{base}[numerics]\ndt = 0\n[[grain]]\nx = 1.0\ny = 1.0\n"
     ));
     assert_refused(&["run", "--scene", &p], "numerics.dt");
+    // A grain that would cross half its diameter in one step could pass
+    // through another unseen; one spun past a radian per step likewise.
+    let (_d, p) = scene(&format!(
+        "{base}[[grain]]\nx = 1.0\ny = 1.0\nvx = 100.0\n[[grain]]\nx = 5.0\ny = 1.0\nvx = -1.0\n"
+    ));
+    assert_refused(&["run", "--scene", &p], "grain[0].vx");
+    let (_d, p) = scene(&format!(
+        "{base}[[grain]]\nx = 1.0\ny = 1.0\n[[grain]]\nx = 5.0\ny = 1.0\nomega = 1e300\n"
+    ));
+    assert_refused(&["run", "--scene", &p], "grain[1].omega");
     let (_d, p) = scene("this is = not [valid toml");
     assert_refused(&["run", "--scene", &p], "scene");
     let (_d, p) = scene(base);
@@ -245,7 +255,7 @@ fn bad_checkpoints_and_bench_flags_are_refused() {
 fn command_line_errors_are_one_line_naming_the_flag() {
     assert_refused(
         &["run", "--grains", "-4"],
-        "'--grains': must be a whole number >= 0",
+        "for '--grains <GRAINS>': must be a whole number >= 0",
     );
     assert_refused(&["run", "--seed", "abc"], "--seed");
     assert_refused(&["run", "--preset", "bogus"], "possible values: quick");
@@ -328,7 +338,8 @@ fn walled_world(specs: &[GrainSpec]) -> World {
 fn a_grain_pushed_through_a_wall_is_reported() {
     let specs = [GrainSpec {
         pos: DVec2::new(2.0, 0.0),
-        vel: DVec2::new(0.0, -30.0),
+        // Just below the speed limit (half a diameter per step).
+        vel: DVec2::new(0.0, -9.5),
         omega: 0.0,
         diameter: 1.0,
         fixed: false,
@@ -343,6 +354,25 @@ fn a_grain_pushed_through_a_wall_is_reported() {
         ),
         "{msg}"
     );
+}
+
+/// A grain set moving faster than half its diameter per step (from
+/// outside, where the scene's check cannot see it) is stopped by the health
+/// check, named, before it can pass through another unseen.
+#[test]
+fn a_grain_too_fast_for_the_step_is_reported() {
+    let specs = [GrainSpec {
+        pos: DVec2::new(2.0, 0.0),
+        vel: DVec2::ZERO,
+        omega: 0.0,
+        diameter: 1.0,
+        fixed: false,
+    }];
+    let mut w = walled_world(&specs);
+    w.grains.vel[0] = DVec2::new(1e3, 0.0);
+    let e = w.run(200).unwrap_err();
+    assert!(matches!(e, SimError::TooFast { grain: 0, .. }), "{e}");
+    assert!(e.to_string().contains("half its diameter per step"), "{e}");
 }
 
 /// The walls and the grain arrays are public: a world whose walls no

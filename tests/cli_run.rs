@@ -7,9 +7,19 @@ use std::time::{Duration, Instant};
 /// Sends SIGINT after `delay`, waits (at most `limit`) for a non-zero exit
 /// and returns the child's stderr.
 fn interrupt_after(child: &mut std::process::Child, delay: Duration, limit: Duration) -> String {
+    signal_after(child, "-INT", delay, limit)
+}
+
+/// [`interrupt_after`] with another signal (`-TERM`, as `timeout` sends).
+fn signal_after(
+    child: &mut std::process::Child,
+    signal: &str,
+    delay: Duration,
+    limit: Duration,
+) -> String {
     std::thread::sleep(delay);
     let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([signal, &child.id().to_string()])
         .status()
         .unwrap();
     assert!(killed.success());
@@ -261,6 +271,121 @@ fn ctrl_c_stops_cleanly_and_keeps_what_was_measured() {
     let summary = read_json(&out.join("summary.json"));
     assert_eq!(summary["complete"], false);
     assert!(out.join("timeseries.csv").exists());
+}
+
+#[test]
+fn sigterm_stops_a_measurement_as_ctrl_c_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut child = granrheo()
+        .args([
+            "run",
+            "--grains",
+            "120",
+            "--amplitude",
+            "1e-3",
+            "--frequency",
+            "1e-4",
+            "--cycles",
+            "50",
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let err = signal_after(
+        &mut child,
+        "-TERM",
+        Duration::from_millis(2500),
+        Duration::from_secs(60),
+    );
+    assert!(err.contains("interrupted"), "{err}");
+    let summary = read_json(&out.join("summary.json"));
+    assert_eq!(summary["complete"], false);
+}
+
+#[test]
+fn ctrl_c_stops_an_integration_soon_and_writes_its_state() {
+    let dir = tempfile::tempdir().unwrap();
+    let dump = dir.path().join("state.json");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/two_grains.toml");
+    let mut child = granrheo()
+        .args([
+            "run",
+            "--scene",
+            scene,
+            "--steps",
+            "100000000000",
+            "--quiet",
+            "--dump",
+        ])
+        .arg(&dump)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // It looked at the flag every steps/200 steps: here 5·10⁸ steps, ~45 s,
+    // and then reported success.
+    let err = interrupt_after(
+        &mut child,
+        Duration::from_millis(1500),
+        Duration::from_secs(20),
+    );
+    assert!(err.contains("interrupted after"), "{err}");
+    let state = read_json(&dump);
+    assert!(
+        state["grains"].as_array().is_some_and(|g| g.len() == 2),
+        "{state}"
+    );
+}
+
+#[test]
+fn an_output_that_names_an_input_is_refused_and_the_input_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("p.ckpt");
+    succeed(
+        granrheo()
+            .args(["prepare", "--grains", "40", "--quiet", "--out"])
+            .arg(&ckpt),
+    );
+    let before = std::fs::read(&ckpt).unwrap();
+    // Another path to the same file.
+    let alias = dir.path().join(".").join("p.ckpt");
+    let out = granrheo()
+        .args(["run", "--cycles", "1", "--quiet", "--packing"])
+        .arg(&ckpt)
+        .arg("--out")
+        .arg(dir.path().join("run"))
+        .arg("--record")
+        .arg(&alias)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--record") && err.contains("--packing"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert_eq!(std::fs::read(&ckpt).unwrap(), before);
+    let scene = dir.path().join("s.toml");
+    std::fs::copy(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/two_grains.toml"),
+        &scene,
+    )
+    .unwrap();
+    let text = std::fs::read(&scene).unwrap();
+    let out = granrheo()
+        .args(["run", "--quiet", "--scene"])
+        .arg(&scene)
+        .arg("--dump")
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--dump"));
+    assert_eq!(std::fs::read(&scene).unwrap(), text);
 }
 
 #[test]

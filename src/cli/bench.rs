@@ -34,7 +34,8 @@ pub enum BenchKind {
     Live(LiveArgs),
     /// A Δt scan up to and past the stability bound on one state point:
     /// moduli, energy books and overlaps against Δt, and where blow-up is
-    /// detected (never a NaN in the results). Writes DIR/stability.csv and
+    /// detected (a Δt that blows up or is refused says so in its outcome
+    /// column, its figures NaN). Writes DIR/stability.csv and
     /// DIR/stability.md.
     Stability(StabilityArgs),
     /// A long run: drift of the energy books and of the walls' position

@@ -24,6 +24,30 @@ pub struct Cli {
     pub command: Option<Command>,
 }
 
+impl Cli {
+    /// Parses the process's arguments, with a value that reads as a
+    /// negative number taken as a value (so that `--seconds -0.5` reaches
+    /// the flag's range check instead of being read as an unknown flag).
+    pub fn try_parse_args() -> Result<Self, clap::Error> {
+        use clap::{CommandFactory, FromArgMatches};
+        let cmd = allow_negative_numbers(Self::command());
+        Self::from_arg_matches(&cmd.try_get_matches()?)
+    }
+}
+
+/// `cmd` and all its subcommands with negative numbers allowed as values.
+fn allow_negative_numbers(cmd: clap::Command) -> clap::Command {
+    let names: Vec<String> = cmd
+        .get_subcommands()
+        .map(|s| s.get_name().to_owned())
+        .collect();
+    names
+        .into_iter()
+        .fold(cmd.allow_negative_numbers(true), |c, n| {
+            c.mut_subcommand(n, allow_negative_numbers)
+        })
+}
+
 /// Subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -122,8 +146,51 @@ pub(crate) fn resolve_threads(threads: usize) -> usize {
     }
 }
 
-/// A flag that Ctrl-C sets (the handler only sets it, so the work polls it
-/// and stops cleanly, writing what it has).
+/// Refuses an output that is one of the inputs (the same file by any path:
+/// writing it would destroy the input, often before it is read). Paths
+/// that do not exist yet cannot be an input.
+pub(crate) fn refuse_overwriting_inputs(
+    inputs: &[(&str, Option<&std::path::Path>)],
+    outputs: &[(&str, Option<&std::path::Path>)],
+) -> anyhow::Result<()> {
+    for &(out_flag, out) in outputs {
+        let Some(out) = out else { continue };
+        for &(in_flag, input) in inputs {
+            if let Some(input) = input
+                && same_file(out, input)
+            {
+                anyhow::bail!(
+                    "invalid {out_flag}: {} is the {in_flag} input and would be overwritten; give another file",
+                    out.display()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether two existing paths name the same file.
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (std::fs::metadata(a), std::fs::metadata(b)) {
+            (Ok(x), Ok(y)) => (x.dev(), x.ino()) == (y.dev(), y.ino()),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => false,
+        }
+    }
+}
+
+/// A flag that Ctrl-C, SIGTERM or SIGHUP sets (the handler only sets it, so
+/// the work polls it and stops cleanly, writing what it has: `timeout`,
+/// `kill` and batch schedulers send SIGTERM).
 pub(crate) fn stop_on_ctrl_c() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let flag = stop.clone();

@@ -154,6 +154,10 @@ pub(crate) fn file_sink(
 
 /// `granrheo record`.
 pub fn record(a: RecordArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        a.run.record.is_none(),
+        "invalid --record: a flag of `run`; `record` writes to --save (or --spawn, --connect)"
+    );
     let target = if a.spawn {
         Target::Spawn
     } else if let Some(url) = &a.connect {
@@ -161,9 +165,19 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
     } else {
         Target::File(a.save.clone().unwrap_or_else(|| default_path(&a.run)))
     };
+    if let Target::File(path) = &target {
+        super::refuse_overwriting_inputs(
+            &[
+                ("--scene", a.run.scene.as_deref()),
+                ("--packing", a.run.packing.as_deref()),
+            ],
+            &[("--save", Some(path))],
+        )?;
+    }
     let content = a.content.clone();
     super::run::run_with_sink(
         a.run,
+        Some("record"),
         move |scene, params, run| {
             let o = options(target, &content, scene, params, run)?;
             let sink: Box<dyn Sink> =
@@ -176,6 +190,10 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
 
 /// `granrheo serve`.
 pub fn serve(a: ServeArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        a.run.record.is_none(),
+        "invalid --record: a flag of `run`; `serve` streams to its viewers"
+    );
     if a.bind != "127.0.0.1" && a.bind != "localhost" {
         errln!(
             "warning: serving on {} — reachable from other machines",
@@ -200,6 +218,7 @@ pub fn serve(a: ServeArgs) -> anyhow::Result<()> {
     let url = grpc_url.clone();
     super::run::run_with_sink(
         a.run,
+        Some("serve"),
         move |scene, params, run| {
             let o = options(
                 Target::Serve {

@@ -139,6 +139,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     let record = a.record.clone();
     run_with_sink(
         a,
+        None,
         move |scene, params, run| match &record {
             Some(path) => Ok(Some(super::record_sink(path, scene, params, run)?)),
             None => Ok(None),
@@ -149,9 +150,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
 
 /// `run` with an optional sink made once the settings are known, and
 /// `after` called (with the Ctrl-C flag) when the run ended, before the
-/// sink is finalised.
+/// sink is finalised. `command` names a caller that needs a measurement
+/// (`record`, `serve`): it refuses a scene to integrate.
 pub(crate) fn run_with_sink(
     a: RunArgs,
+    command: Option<&str>,
     make_sink: impl FnOnce(&Scene, &RheometerParams, &RunArgs) -> anyhow::Result<Option<Box<dyn Sink>>>,
     after: impl FnOnce(&AtomicBool),
 ) -> anyhow::Result<()> {
@@ -163,9 +166,24 @@ pub(crate) fn run_with_sink(
         ),
     };
     apply_overrides(&mut scene, &a);
+    super::refuse_overwriting_inputs(
+        &[
+            ("--scene", a.scene.as_deref()),
+            ("--packing", a.packing.as_deref()),
+        ],
+        &[
+            ("--record", a.record.as_deref()),
+            ("--dump", a.dump.as_deref()),
+        ],
+    )?;
     let threads = a.threads.unwrap_or(scene.run.threads);
     let stop = super::stop_on_ctrl_c();
     if scene.rheometer.is_none() && a.packing.is_none() {
+        if let Some(command) = command {
+            anyhow::bail!(
+                "granrheo {command} needs a measurement: a scene with [rheometer] or a --packing (`run --scene ... --dump` integrates a scene)"
+            );
+        }
         anyhow::ensure!(
             a.record.is_none(),
             "--record needs a measurement: a scene with [rheometer] or a --packing"
@@ -588,9 +606,12 @@ fn integrate(scene: &Scene, a: &RunArgs, threads: usize, stop: &AtomicBool) -> a
         "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} steps",
     );
     let t0 = Instant::now();
-    let (world, outcome) = super::with_threads(threads, || -> anyhow::Result<_> {
+    let (world, outcome, ran) = super::with_threads(threads, || -> anyhow::Result<_> {
         let (mut world, _) = scene.build(&mut |_| bar.tick())?;
-        let chunk = (steps / 200).max(1);
+        // A bar step, and a look at the stop flag, at least every ~2·10⁶
+        // grain-steps (a fraction of a second).
+        let most = (2_000_000 / world.grains.len().max(1) as u64).max(1);
+        let chunk = (steps / 200).clamp(1, most);
         let mut done = 0;
         let mut outcome = Ok(());
         while done < steps && !stop.load(Ordering::Relaxed) {
@@ -602,13 +623,24 @@ fn integrate(scene: &Scene, a: &RunArgs, threads: usize, stop: &AtomicBool) -> a
             done += k;
             bar.set_position(done);
         }
-        Ok((world, outcome))
+        Ok((world, outcome, done))
     })??;
     bar.finish_and_clear();
     if let Some(path) = &a.dump {
         write_dump(path, &world)?;
     }
     outcome?;
+    anyhow::ensure!(
+        ran >= steps,
+        "interrupted after {ran} of {steps} steps: {}",
+        a.dump
+            .as_ref()
+            .map_or("nothing written (no --dump)".to_owned(), |p| format!(
+                "the state at step {} written to {}",
+                world.step,
+                p.display()
+            ))
+    );
     outln!(
         "ran {} steps of {} grains in {:.2} s: t = {:.3}, E_kin = {:.4e}, E_el = {:.4e}, z = {:.3}, phi = {:.4}",
         world.step,

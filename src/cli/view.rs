@@ -65,6 +65,12 @@ fn window_size(s: &str) -> anyhow::Result<[f32; 2]> {
 
 pub fn run(a: ViewArgs) -> anyhow::Result<()> {
     let size = window_size(&a.window)?;
+    if let Some(p) = &a.screenshot {
+        // Found out now, not after the window has run its cycles.
+        std::fs::File::create(p).map_err(|e| {
+            anyhow::anyhow!("invalid --screenshot: cannot write {}: {e}", p.display())
+        })?;
+    }
     if let Some(s) = a.bench_seconds {
         anyhow::ensure!(
             s.is_finite() && s > 0.0,

@@ -503,9 +503,15 @@ pub fn save(
         path: path.display().to_string(),
         source,
     };
+    let bytes = encode(world, rng, metadata);
+    if std::fs::metadata(path).is_ok_and(|m| !m.is_file()) {
+        // A device or a pipe (/dev/stdout, a FIFO): written to, not
+        // replaced by a renamed file.
+        return std::fs::write(path, bytes).map_err(io);
+    }
     // Unique per process: jobs of an array may write the same packing.
     let tmp = path.with_extension(format!("ckpt.{}.partial", std::process::id()));
-    std::fs::write(&tmp, encode(world, rng, metadata)).map_err(io)?;
+    std::fs::write(&tmp, bytes).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(io)
 }
 

@@ -86,7 +86,9 @@ impl RheometerParams {
             ));
         }
         let steps_per_cycle = 1.0 / (self.frequency * dt);
-        if steps_per_cycle < f64::from(m) {
+        // 1/(0.1 · 0.05) is 199.99999999999997: a whole number of steps
+        // within rounding counts as that number.
+        if steps_per_cycle * (1.0 + 1e-12) < f64::from(m) {
             return Err(ParamError::new(
                 "samples_per_cycle",
                 format!(

@@ -14,6 +14,27 @@ pub struct ParamError {
     pub message: String,
 }
 
+/// `x` for a message: four significant digits, in scientific notation
+/// when it is very small or very large (a bound of 3e-6 is not "0.0000",
+/// nor is 1e308 written out in 309 digits).
+pub fn fmt_value(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() || (1e-3..1e6).contains(&x.abs()) {
+        let s = format!("{x:.4}");
+        let s = if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_owned()
+        } else {
+            s
+        };
+        if s.is_empty() || s == "-" {
+            "0".to_owned()
+        } else {
+            s
+        }
+    } else {
+        format!("{x:.3e}")
+    }
+}
+
 impl ParamError {
     /// A new error for `field`.
     pub fn new(field: impl Into<Cow<'static, str>>, message: impl Into<String>) -> Self {
@@ -54,6 +75,22 @@ pub enum SimError {
         /// overlap / d_ij.
         fraction: f64,
         /// The configured limit.
+        limit: f64,
+    },
+    /// A grain moves more than half its diameter in one step: it may pass
+    /// through another without the contact being seen.
+    #[error(
+        "blow-up at step {step}: grain {grain} moves at speed {speed:.4e}, more than half its \
+         diameter per step (limit {limit:.4e}); reduce numerics.dt or check the velocities"
+    )]
+    TooFast {
+        /// Step counter when detected.
+        step: u64,
+        /// Grain index.
+        grain: usize,
+        /// Its speed |v|.
+        speed: f64,
+        /// d / (2 Δt).
         limit: f64,
     },
     /// A grain left the region between the walls.

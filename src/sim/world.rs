@@ -215,6 +215,30 @@ impl World {
                     format!("must be in (0, 10] (got {})", s.diameter),
                 ));
             }
+            // Faster, a grain could pass through another between two steps;
+            // spun faster, its surface would.
+            let dt = params.numerics.dt;
+            let limit = 0.5 * s.diameter / dt;
+            if s.vel.length() > limit {
+                return Err(ParamError::new(
+                    format!("grain[{k}].vx, vy"),
+                    format!(
+                        "the speed must be at most half the diameter per step, d/(2 Δt) = {} (got {})",
+                        super::error::fmt_value(limit),
+                        super::error::fmt_value(s.vel.length())
+                    ),
+                ));
+            }
+            if s.omega.abs() > 1.0 / dt {
+                return Err(ParamError::new(
+                    format!("grain[{k}].omega"),
+                    format!(
+                        "must be at most one radian per step, 1/Δt = {} (got {})",
+                        super::error::fmt_value(1.0 / dt),
+                        super::error::fmt_value(s.omega)
+                    ),
+                ));
+            }
         }
         // Before anything is sized by the box (the wall rows, the cell grid).
         let sides = match box_spec {
@@ -291,8 +315,9 @@ impl World {
             return Err(ParamError::new(
                 "numerics.dt",
                 format!(
-                    "must be in (0, {bound:.4}): the symplectic Euler stability bound of the stiffest pair (got {})",
-                    params.numerics.dt
+                    "must be in (0, {}): the symplectic Euler stability bound of the stiffest pair (got {})",
+                    super::error::fmt_value(bound),
+                    super::error::fmt_value(params.numerics.dt)
                 ),
             ));
         }
@@ -741,6 +766,16 @@ impl World {
                     step,
                     grain: i,
                     quantity: "angular velocity",
+                });
+            }
+            let limit = 0.5 * g.diameter[i] / self.params.numerics.dt;
+            let speed = g.vel[i].length();
+            if g.is_mobile(i) && speed > limit {
+                return Some(SimError::TooFast {
+                    step,
+                    grain: i,
+                    speed,
+                    limit,
                 });
             }
         }
