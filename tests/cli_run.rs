@@ -240,11 +240,9 @@ fn bad_run_flags_are_refused_by_name() {
     }
 }
 
-#[test]
-fn ctrl_c_stops_cleanly_and_keeps_what_was_measured() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
-    let mut child = granrheo()
+/// A measurement of 50 slow cycles into `out`, stderr piped.
+fn long_measurement(out: &std::path::Path) -> std::process::Child {
+    granrheo()
         .args([
             "run",
             "--grains",
@@ -258,10 +256,17 @@ fn ctrl_c_stops_cleanly_and_keeps_what_was_measured() {
             "--quiet",
         ])
         .arg("--out")
-        .arg(&out)
+        .arg(out)
         .stderr(Stdio::piped())
         .spawn()
-        .unwrap();
+        .unwrap()
+}
+
+#[test]
+fn ctrl_c_stops_cleanly_and_keeps_what_was_measured() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut child = long_measurement(&out);
     let err = interrupt_after(
         &mut child,
         Duration::from_millis(2500),
@@ -277,24 +282,7 @@ fn ctrl_c_stops_cleanly_and_keeps_what_was_measured() {
 fn sigterm_stops_a_measurement_as_ctrl_c_does() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let mut child = granrheo()
-        .args([
-            "run",
-            "--grains",
-            "120",
-            "--amplitude",
-            "1e-3",
-            "--frequency",
-            "1e-4",
-            "--cycles",
-            "50",
-            "--quiet",
-        ])
-        .arg("--out")
-        .arg(&out)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = long_measurement(&out);
     let err = signal_after(
         &mut child,
         "-TERM",
