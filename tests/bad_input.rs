@@ -258,6 +258,18 @@ fn command_line_errors_are_one_line_naming_the_flag() {
         "for '--grains <GRAINS>': must be a whole number >= 0",
     );
     assert_refused(&["run", "--seed", "abc"], "--seed");
+    // A negative number reaches the flag's own range check (it read as an
+    // unknown flag).
+    assert_refused(
+        &["bench", "live", "--seconds", "-0.5"],
+        "invalid --seconds: must be > 0 (got -0.5)",
+    );
+    // Port 0 would bind a port the printed addresses do not name.
+    assert_refused(&["serve", "--grpc-port", "0"], "invalid --grpc-port");
+    assert_refused(
+        &["plot", "nowhere", "--bootstrap", "1000000000"],
+        "invalid --bootstrap: must be in [2, 100000]",
+    );
     assert_refused(&["run", "--preset", "bogus"], "possible values: quick");
     assert_refused(&["prepare"], "--out");
     assert_refused(&["run", "--no-such-flag"], "--no-such-flag");

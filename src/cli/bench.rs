@@ -179,7 +179,8 @@ pub fn bench_packing(grains: usize, path: Option<&std::path::Path>) -> anyhow::R
     if let Some(p) = path
         && p.exists()
     {
-        let c = checkpoint::load(p)?;
+        let c =
+            checkpoint::load(p).with_context(|| format!("reading the packing {}", p.display()))?;
         anyhow::ensure!(
             c.world.n_grains() == grains,
             "{} holds {} grains, not {grains}",

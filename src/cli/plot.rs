@@ -328,8 +328,8 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
         a.plateau_ratio
     );
     anyhow::ensure!(
-        a.bootstrap >= 2,
-        "invalid --bootstrap: must be >= 2 resamples (got {})",
+        (2..=100_000).contains(&a.bootstrap),
+        "invalid --bootstrap: must be in [2, 100000] resamples (got {})",
         a.bootstrap
     );
     let rows = read_rows(&a.dir)?;
@@ -759,12 +759,21 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
         outln!("beta'' = {b:.3} ± {e:.3}");
     }
     if let Some(f) = res_fit {
+        // Two pressures fix the line and leave nothing to estimate its
+        // errors from.
+        let err = |e: f64| {
+            if e.is_finite() {
+                format!(" ± {e:.1e}")
+            } else {
+                " (no error estimate from two pressures)".to_owned()
+            }
+        };
         outln!(
-            "G'_res = G'_1 + a P^1/2: G'_1 = {:.4e} ± {:.1e}, a = {:.4} ± {:.1e}",
+            "G'_res = G'_1 + a P^1/2: G'_1 = {:.4e}{}, a = {:.4}{}",
             f.intercept,
-            f.intercept_error,
+            err(f.intercept_error),
             f.slope,
-            f.slope_error
+            err(f.slope_error)
         );
     }
     Ok(())

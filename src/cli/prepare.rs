@@ -139,20 +139,23 @@ pub fn run(a: PrepareArgs) -> anyhow::Result<()> {
     prepared
         .save(&a.out, &sim)
         .with_context(|| format!("writing {}", a.out.display()))?;
-    print_report(r, secs);
+    print_report(r, Some(secs));
     outln!("checkpoint: {}", a.out.display());
     Ok(())
 }
 
-/// Prints what a preparation did and reached.
-pub fn print_report(r: &PrepareReport, secs: f64) {
+/// Prints what a preparation did and reached; `secs` is its wall time, when
+/// it ran in this process (not for a packing read from a checkpoint).
+pub fn print_report(r: &PrepareReport, secs: Option<f64>) {
     let c = &r.compression;
     outln!(
-        "prepared {} grains, P̂ = {:e}, μ = {} in {:.1} s ({} steps)",
+        "prepared {} grains, P̂ = {:e}, μ = {} {} ({} steps)",
         r.params.grains,
         r.params.pressure,
         r.friction_coeff,
-        secs,
+        secs.map_or("earlier (read from the packing)".to_owned(), |s| format!(
+            "in {s:.1} s"
+        )),
         r.total_steps
     );
     outln!("growth: {}", r.growth_path);

@@ -209,6 +209,11 @@ pub fn serve(a: ServeArgs) -> anyhow::Result<()> {
             "invalid --linger: must be >= 0 seconds (got {l})"
         );
     }
+    // Port 0 would bind some free port that the printed addresses could
+    // not name.
+    for (port, flag) in [(a.grpc_port, "--grpc-port"), (a.web_port, "--web-port")] {
+        anyhow::ensure!(port != 0, "invalid {flag}: must be in [1, 65535] (got 0)");
+    }
     let grpc_url = format!("rerun+http://{}:{}/proxy", a.bind, a.grpc_port);
     let content = a.content.clone();
     let grpc_port = a.grpc_port;

@@ -478,7 +478,8 @@ fn rheometer(
     if let Some(r) = &prep_report
         && !a.quiet
     {
-        super::prepare::print_report(r, t_prep.elapsed().as_secs_f64());
+        let secs = a.packing.is_none().then(|| t_prep.elapsed().as_secs_f64());
+        super::prepare::print_report(r, secs);
     }
     let n = world.n_grains();
     let total_cycles = params.total_cycles();
@@ -648,7 +649,8 @@ fn integrate(scene: &Scene, a: &RunArgs, threads: usize, stop: &AtomicBool) -> a
         t0.elapsed().as_secs_f64(),
         world.time(),
         observe::kinetic_energy(&world),
-        observe::elastic_energy(&world),
+        // + 0.0: no "-0.0000e0" for a world without contacts.
+        observe::elastic_energy(&world) + 0.0,
         observe::mean_coordination(&world),
         observe::packing_fraction(&world),
     );

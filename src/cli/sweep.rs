@@ -508,14 +508,17 @@ fn merge(out: &Path, sources: &[PathBuf]) -> anyhow::Result<()> {
         fingerprint = Some(fp);
     }
     let fp = fingerprint.context("invalid sources: give at least one sweep folder")?;
-    std::fs::create_dir_all(out.join("points"))?;
+    let writing = || format!("writing {}", out.display());
+    std::fs::create_dir_all(out.join("points")).with_context(writing)?;
     match std::fs::read_to_string(out.join("fingerprint")) {
         Ok(old) => anyhow::ensure!(
             old.trim() == fp,
             "cannot merge into {}: other run settings",
             out.display()
         ),
-        Err(_) => std::fs::write(out.join("fingerprint"), format!("{fp}\n"))?,
+        Err(_) => {
+            std::fs::write(out.join("fingerprint"), format!("{fp}\n")).with_context(writing)?
+        }
     }
     let mut copied = 0;
     for s in sources {

@@ -14,6 +14,15 @@ pub struct ParamError {
     pub message: String,
 }
 
+/// "grains 3 and 7", or "grain 3 and wall disk 4012".
+fn pair_name(i: &usize, j: &usize, n_grains: &usize) -> String {
+    if j < n_grains {
+        format!("grains {i} and {j}")
+    } else {
+        format!("grain {i} and wall disk {j}")
+    }
+}
+
 /// `x` for a message: four significant digits, in scientific notation
 /// when it is very small or very large (a bound of 3e-6 is not "0.0000",
 /// nor is 1e308 written out in 309 digits).
@@ -62,8 +71,9 @@ pub enum SimError {
     },
     /// Two disks overlap by more than the allowed fraction of d_ij.
     #[error(
-        "blow-up at step {step}: grains {i} and {j} overlap by {fraction:.3} of their contact \
-         diameter (limit {limit}); reduce numerics.dt or check the parameters"
+        "blow-up at step {step}: {} overlap by {fraction:.3} of their contact diameter (limit \
+         {limit}); reduce numerics.dt or check the parameters",
+        pair_name(.i, .j, .n_grains)
     )]
     Overlap {
         /// Step counter when detected.
@@ -76,6 +86,8 @@ pub enum SimError {
         fraction: f64,
         /// The configured limit.
         limit: f64,
+        /// Disks from this index on are wall disks.
+        n_grains: usize,
     },
     /// A grain moves more than half its diameter in one step: it may pass
     /// through another without the contact being seen.

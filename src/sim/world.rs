@@ -811,6 +811,7 @@ impl World {
                     j,
                     fraction,
                     limit,
+                    n_grains: g.n_grains,
                 });
             }
         }

@@ -252,7 +252,8 @@ fn packing(a: &AccuracyArgs, grains: usize, seed: u64, stop: &AtomicBool) -> any
         a.pressure, a.friction
     ));
     if path.exists() {
-        let c = checkpoint::load(&path)?;
+        let c = checkpoint::load(&path)
+            .with_context(|| format!("reading the packing {}", path.display()))?;
         anyhow::ensure!(
             c.world.n_grains() == grains && c.world.params.material.friction_coeff == a.friction,
             "{} is not a packing of {grains} grains at μ = {} (delete it to prepare it again)",
