@@ -23,11 +23,11 @@ fn pair_name(i: &usize, j: &usize, n_grains: &usize) -> String {
     }
 }
 
-/// `x` for a message: four significant digits, in scientific notation
-/// when it is very small or very large (a bound of 3e-6 is not "0.0000",
-/// nor is 1e308 written out in 309 digits).
+/// `x` for a message: up to four decimals between 0.01 and 10⁶, four
+/// significant digits in scientific notation beyond (a bound of 3e-6 is
+/// not "0.0000", nor is 1e308 written out in 309 digits).
 pub fn fmt_value(x: f64) -> String {
-    if x == 0.0 || !x.is_finite() || (1e-3..1e6).contains(&x.abs()) {
+    if x == 0.0 || !x.is_finite() || (1e-2..1e6).contains(&x.abs()) {
         let s = format!("{x:.4}");
         let s = if s.contains('.') {
             s.trim_end_matches('0').trim_end_matches('.').to_owned()
@@ -135,4 +135,20 @@ pub enum SimError {
         /// Wall disks in the arrays.
         disks: usize,
     },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fmt_value;
+
+    #[test]
+    fn values_in_messages_keep_their_digits_at_any_scale() {
+        assert_eq!(fmt_value(0.0863), "0.0863");
+        assert_eq!(fmt_value(10.0), "10");
+        assert_eq!(fmt_value(0.0), "0");
+        assert_eq!(fmt_value(3.2e-6), "3.200e-6");
+        assert_eq!(fmt_value(0.00123), "1.230e-3");
+        assert_eq!(fmt_value(1e308), "1.000e308");
+        assert_eq!(fmt_value(-0.5), "-0.5");
+    }
 }
