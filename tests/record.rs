@@ -180,8 +180,8 @@ fn a_recording_verifies_and_holds_the_run() {
         "/series/energy/kinetic",
         "/moduli/storage",
         "/moduli/loss",
-        "/lissajous/cycle_0001",
-        "/lissajous/cycle_0003",
+        "/lissajous/cycle_0000",
+        "/lissajous/cycle_0002",
         "/fabric/phase_0.250",
         "/run/parameters",
     ] {

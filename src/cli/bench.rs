@@ -765,6 +765,8 @@ fn drift(a: DriftArgs) -> anyhow::Result<()> {
     // 1. Sheared packing between walls, energy books over the whole run.
     let mut world = super::with_threads(0, || bench_packing(a.grains, a.packing.as_deref()))??;
     start_shear(&mut world, 2e-3, 1e-3)?;
+    // A packing's count includes its preparation's rebuilds.
+    let rebuilds_before = world.neighbors.rebuilds;
     let e0 = observe::kinetic_energy(&world) + observe::elastic_energy(&world);
     world.budget = EnergyBudget {
         enabled: true,
@@ -863,7 +865,7 @@ fn drift(a: DriftArgs) -> anyhow::Result<()> {
                 "relative_imbalance": imbalance,
                 "max_wall_disk_position_error": wall_error,
                 "max_wall_offset_error": offset_error,
-                "neighbor_rebuilds": world.neighbors.rebuilds,
+                "neighbor_rebuilds": world.neighbors.rebuilds - rebuilds_before,
                 "seconds": sheared_seconds,
             },
             "periodic": {

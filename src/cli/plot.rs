@@ -752,11 +752,20 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
         out.display(),
         fits_path.display()
     );
+    // The collapse exponent is searched in [0, 2]: at an end of it, no
+    // collapse was found inside.
+    let edge = |b: f64| {
+        if b <= 1e-6 || b >= 2.0 - 1e-6 {
+            " (at the end of the searched range [0, 2]: no collapse found inside it)"
+        } else {
+            ""
+        }
+    };
     if let Some((b, e)) = b1 {
-        outln!("beta' = {b:.3} ± {e:.3}");
+        outln!("beta' = {b:.3} ± {e:.3}{}", edge(b));
     }
     if let Some((b, e)) = b2 {
-        outln!("beta'' = {b:.3} ± {e:.3}");
+        outln!("beta'' = {b:.3} ± {e:.3}{}", edge(b));
     }
     if let Some(f) = res_fit {
         // Two pressures fix the line and leave nothing to estimate its

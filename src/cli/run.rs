@@ -578,9 +578,19 @@ fn rheometer(
     if !a.quiet {
         let (g1, s1) = report.stat(|c| c.moduli.storage);
         let (g2, s2) = report.stat(|c| c.moduli.loss);
+        let measured = report.measured().count();
+        // One cycle has no spread to quote.
+        let spread = |s: f64| {
+            if measured > 1 {
+                format!(" ± {s:.1e}")
+            } else {
+                String::new()
+            }
+        };
         outln!(
-            "G' = {g1:.5e} ± {s1:.1e}, G'' = {g2:.5e} ± {s2:.1e} over {} measured cycles ({:.1} s, {} steps); results in {}",
-            report.measured().count(),
+            "G' = {g1:.5e}{}, G'' = {g2:.5e}{} over {measured} measured cycles ({:.1} s, {} steps); results in {}",
+            spread(s1),
+            spread(s2),
             wall_seconds,
             report.steps,
             a.out.display()

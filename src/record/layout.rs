@@ -16,7 +16,8 @@ pub const BOX: &str = "packing/box";
 pub const SERIES: &str = "series";
 /// Moduli per cycle, one entity each, under this prefix.
 pub const MODULI: &str = "moduli";
-/// One Lissajous loop per cycle, (γ/γ0, σ̃/max|σ̃|): `lissajous/cycle_0007`.
+/// One Lissajous loop per cycle, (γ/γ0, σ̃/max|σ̃|): `lissajous/cycle_0007`
+/// (numbered from 0, as in the CSV files).
 pub const LISSAJOUS: &str = "lissajous";
 /// ζ_N(θ) polar curves: `fabric/phase_0.25` (measured) or `fabric/now`.
 pub const FABRIC: &str = "fabric";

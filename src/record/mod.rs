@@ -694,7 +694,8 @@ fn log_cycle(rec: &RecordingStream, c: &LiveCycle, st: &mut State) -> Result<(),
         )
         .map_err(err)?;
         rec.log(
-            format!("{}/cycle_{:04}", layout::LISSAJOUS, c.cycle + 1),
+            // Numbered from 0, as in the CSV files.
+            format!("{}/cycle_{:04}", layout::LISSAJOUS, c.cycle),
             &LineStrips2D::new([st.loop_points.clone()])
                 .with_radii([0.004])
                 .with_colors([Rgba32::from_rgb(200, 40, 40)]),
