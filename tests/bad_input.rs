@@ -264,6 +264,39 @@ fn command_line_errors_are_one_line_naming_the_flag() {
         &["bench", "live", "--seconds", "-0.5"],
         "invalid --seconds: must be > 0 (got -0.5)",
     );
+    // The viewer's inputs are checked before its window opens (they hung
+    // --screenshot and --bench-seconds, the failure shown only in the window).
+    let rolling = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/rolling.toml");
+    assert_refused(&["view", "--scene", rolling], "has no walls");
+    // A state-point flag with --packing was silently ignored by the viewer.
+    assert_refused(
+        &[
+            "view",
+            "--packing",
+            "/nonexistent.ckpt",
+            "--frequency",
+            "1e-2",
+        ],
+        "invalid --frequency: not applied to a --packing",
+    );
+    assert_refused(
+        &["view", "--pressure", "0", "--bench-seconds", "2"],
+        "invalid pressure",
+    );
+    assert_refused(
+        &["view", "--paused", "--bench-seconds", "2"],
+        "invalid --paused",
+    );
+    assert_refused(
+        &[
+            "view",
+            "--packing",
+            "/nonexistent.ckpt",
+            "--bench-seconds",
+            "2",
+        ],
+        "reading the packing /nonexistent.ckpt",
+    );
     // Port 0 would bind a port the printed addresses do not name.
     assert_refused(&["serve", "--grpc-port", "0"], "invalid --grpc-port");
     assert_refused(

@@ -65,12 +65,6 @@ fn window_size(s: &str) -> anyhow::Result<[f32; 2]> {
 
 pub fn run(a: ViewArgs) -> anyhow::Result<()> {
     let size = window_size(&a.window)?;
-    if let Some(p) = &a.screenshot {
-        // Found out now, not after the window has run its cycles.
-        std::fs::File::create(p).map_err(|e| {
-            anyhow::anyhow!("invalid --screenshot: cannot write {}: {e}", p.display())
-        })?;
-    }
     if let Some(s) = a.bench_seconds {
         anyhow::ensure!(
             s.is_finite() && s > 0.0,
@@ -82,7 +76,35 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         "invalid --threads: must be in [0, 1024] (got {})",
         a.threads
     );
+    // Found out now: once the window is open a failure only shows in it, and
+    // `--screenshot` / `--bench-seconds` would wait for it forever.
+    anyhow::ensure!(
+        !(a.paused && (a.screenshot.is_some() || a.bench_seconds.is_some())),
+        "invalid --paused: --screenshot and --bench-seconds need the run going"
+    );
     let source = if let Some(p) = &a.packing {
+        let pt = &a.point;
+        for (given, flag) in [
+            (pt.preset.is_some(), "--preset"),
+            (pt.pressure.is_some(), "--pressure"),
+            (pt.amplitude.is_some(), "--amplitude"),
+            (pt.friction.is_some(), "--friction"),
+            (pt.frequency.is_some(), "--frequency"),
+            (pt.grains.is_some(), "--grains"),
+            (pt.seed.is_some(), "--seed"),
+        ] {
+            anyhow::ensure!(
+                !given,
+                "invalid {flag}: not applied to a --packing in the viewer (it starts from the packing and the sliders' defaults); set it with the sliders, or use --scene"
+            );
+        }
+        let c = crate::protocol::checkpoint::load(p)
+            .map_err(|e| anyhow::anyhow!("reading the packing {}: {e}", p.display()))?;
+        anyhow::ensure!(
+            c.world.walls.is_some(),
+            "invalid --packing: {} has no walls; the live rheometer needs a packing between walls",
+            p.display()
+        );
         Source::Checkpoint(p.clone())
     } else {
         let (mut scene, origin) = match &a.scene {
@@ -93,6 +115,23 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
             ),
         };
         super::run::apply_state_point(&mut scene, &a.point);
+        let walled = scene.packing.is_some()
+            || scene
+                .box_
+                .is_some_and(|b| b.kind == crate::protocol::scene::BoxKind::Walls);
+        anyhow::ensure!(
+            walled,
+            "invalid --scene: {origin} has no walls; the live rheometer needs a packing between walls (`granrheo run --scene FILE --dump OUT.json` integrates it)"
+        );
+        if let Some(p) = scene.packing {
+            crate::protocol::prepare::PrepareParams {
+                grains: p.grains,
+                seed: p.seed,
+                pressure: p.pressure,
+                ..Default::default()
+            }
+            .validate()?;
+        }
         let r = scene.rheometer.get_or_insert_with(Default::default);
         let r = r.clone();
         scene.sim_params().validate()?;
@@ -102,6 +141,12 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
             origin,
         }
     };
+    if let Some(p) = &a.screenshot {
+        // Found out now, not after the window has run its cycles.
+        std::fs::File::create(p).map_err(|e| {
+            anyhow::anyhow!("invalid --screenshot: cannot write {}: {e}", p.display())
+        })?;
+    }
     let config = RunnerConfig {
         source,
         threads: a.threads,

@@ -88,7 +88,9 @@ impl std::fmt::Debug for GranrheoApp {
     }
 }
 
-/// `assets/scenes/*.toml` next to the working directory or the crate.
+/// `assets/scenes/*.toml` next to the working directory or the crate: those
+/// the live rheometer can run (a packing between walls; a scene of grains in
+/// a periodic box is for `run --dump`, and would only fail here).
 pub fn scene_files() -> Vec<PathBuf> {
     let mut out = Vec::new();
     for dir in [
@@ -98,7 +100,15 @@ pub fn scene_files() -> Vec<PathBuf> {
         if let Ok(rd) = std::fs::read_dir(&dir) {
             for e in rd.flatten() {
                 let p = e.path();
-                if p.extension().is_some_and(|x| x == "toml") {
+                let runnable = || {
+                    crate::protocol::scene::Scene::load(&p).is_ok_and(|sc| {
+                        sc.packing.is_some()
+                            || sc
+                                .box_
+                                .is_some_and(|b| b.kind == crate::protocol::scene::BoxKind::Walls)
+                    })
+                };
+                if p.extension().is_some_and(|x| x == "toml") && runnable() {
                     out.push(p);
                 }
             }
@@ -264,6 +274,26 @@ impl GranrheoApp {
     }
 
     fn automate(&mut self, ctx: &egui::Context) {
+        if let Some(RunState::Failed(why)) = &self.history.state
+            && (self.automation.screenshot.is_some() || self.automation.bench_seconds.is_some())
+        {
+            // Nobody is there to reset or load another packing: say why
+            // and stop, as the command line does.
+            let detail = self
+                .history
+                .messages
+                .iter()
+                .rev()
+                .find(|m| m.starts_with("error"));
+            errln!(
+                "error: {}",
+                detail.map_or(why.as_str(), |m| m.trim_start_matches("error: "))
+            );
+            if let Some(p) = &self.automation.screenshot {
+                let _ = std::fs::remove_file(p);
+            }
+            std::process::exit(2);
+        }
         if self.screenshot_done.load(Ordering::Relaxed)
             || self.bench_report.is_some() && self.automation.bench_seconds.is_some()
         {
