@@ -154,10 +154,6 @@ pub(crate) fn file_sink(
 
 /// `granrheo record`.
 pub fn record(a: RecordArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        a.run.record.is_none(),
-        "invalid --record: a flag of `run`; `record` writes to --save (or --spawn, --connect)"
-    );
     let target = if a.spawn {
         Target::Spawn
     } else if let Some(url) = &a.connect {
@@ -166,13 +162,7 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
         Target::File(a.save.clone().unwrap_or_else(|| default_path(&a.run)))
     };
     if let Target::File(path) = &target {
-        super::refuse_overwriting_inputs(
-            &[
-                ("--scene", a.run.scene.as_deref()),
-                ("--packing", a.run.packing.as_deref()),
-            ],
-            &[("--save", Some(path))],
-        )?;
+        super::refuse_overwriting_inputs(&a.run.input_files(), &[("--save", Some(path))])?;
     }
     let content = a.content.clone();
     super::run::run_with_sink(
@@ -190,10 +180,6 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
 
 /// `granrheo serve`.
 pub fn serve(a: ServeArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        a.run.record.is_none(),
-        "invalid --record: a flag of `run`; `serve` streams to its viewers"
-    );
     if a.bind != "127.0.0.1" && a.bind != "localhost" {
         errln!(
             "warning: serving on {} — reachable from other machines",

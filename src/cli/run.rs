@@ -135,6 +135,16 @@ fn bar(quiet: bool, len: u64, template: &str) -> ProgressBar {
 }
 
 /// `granrheo run`.
+impl RunArgs {
+    /// The files the run reads, by flag (what no output may overwrite).
+    pub(crate) fn input_files(&self) -> [(&'static str, Option<&Path>); 2] {
+        [
+            ("--scene", self.scene.as_deref()),
+            ("--packing", self.packing.as_deref()),
+        ]
+    }
+}
+
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
     let record = a.record.clone();
     run_with_sink(
@@ -166,11 +176,14 @@ pub(crate) fn run_with_sink(
         ),
     };
     apply_overrides(&mut scene, &a);
+    if let Some(command) = command {
+        anyhow::ensure!(
+            a.record.is_none(),
+            "invalid --record: a flag of `run`; `granrheo {command}` sends the run its own way (see its --help)"
+        );
+    }
     super::refuse_overwriting_inputs(
-        &[
-            ("--scene", a.scene.as_deref()),
-            ("--packing", a.packing.as_deref()),
-        ],
+        &a.input_files(),
         &[
             ("--record", a.record.as_deref()),
             ("--dump", a.dump.as_deref()),

@@ -115,22 +115,12 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
             ),
         };
         super::run::apply_state_point(&mut scene, &a.point);
-        let walled = scene.packing.is_some()
-            || scene
-                .box_
-                .is_some_and(|b| b.kind == crate::protocol::scene::BoxKind::Walls);
         anyhow::ensure!(
-            walled,
+            scene.has_walls(),
             "invalid --scene: {origin} has no walls; the live rheometer needs a packing between walls (`granrheo run --scene FILE --dump OUT.json` integrates it)"
         );
         if let Some(p) = scene.packing {
-            crate::protocol::prepare::PrepareParams {
-                grains: p.grains,
-                seed: p.seed,
-                pressure: p.pressure,
-                ..Default::default()
-            }
-            .validate()?;
+            p.prepare_params().validate()?;
         }
         let r = scene.rheometer.get_or_insert_with(Default::default);
         let r = r.clone();

@@ -100,14 +100,8 @@ pub fn scene_files() -> Vec<PathBuf> {
         if let Ok(rd) = std::fs::read_dir(&dir) {
             for e in rd.flatten() {
                 let p = e.path();
-                let runnable = || {
-                    crate::protocol::scene::Scene::load(&p).is_ok_and(|sc| {
-                        sc.packing.is_some()
-                            || sc
-                                .box_
-                                .is_some_and(|b| b.kind == crate::protocol::scene::BoxKind::Walls)
-                    })
-                };
+                let runnable =
+                    || crate::protocol::scene::Scene::load(&p).is_ok_and(|sc| sc.has_walls());
                 if p.extension().is_some_and(|x| x == "toml") && runnable() {
                     out.push(p);
                 }

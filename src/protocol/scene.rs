@@ -88,6 +88,18 @@ pub struct PackingSection {
     pub pressure: f64,
 }
 
+impl PackingSection {
+    /// The preparation it asks for (the protocol's defaults otherwise).
+    pub fn prepare_params(&self) -> PrepareParams {
+        PrepareParams {
+            grains: self.grains,
+            seed: self.seed,
+            pressure: self.pressure,
+            ..PrepareParams::default()
+        }
+    }
+}
+
 impl Default for PackingSection {
     fn default() -> Self {
         let d = PrepareParams::default();
@@ -185,6 +197,12 @@ pub enum SceneError {
 }
 
 impl Scene {
+    /// Whether its grains lie between walls (a generated packing, or
+    /// explicit grains in a walled box): what the live rheometer shears.
+    pub fn has_walls(&self) -> bool {
+        self.packing.is_some() || self.box_.is_some_and(|b| b.kind == BoxKind::Walls)
+    }
+
     /// Parses a scene from TOML text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, SceneError> {
         toml::from_str(text).map_err(|e| SceneError::Parse {
@@ -256,13 +274,7 @@ impl Scene {
                     )
                     .into());
                 }
-                let prep = PrepareParams {
-                    grains: p.grains,
-                    seed: p.seed,
-                    pressure: p.pressure,
-                    ..PrepareParams::default()
-                };
-                let prepared = prepare_until(&prep, &sim, stop, progress)?;
+                let prepared = prepare_until(&p.prepare_params(), &sim, stop, progress)?;
                 (prepared.world.clone(), Some(prepared))
             }
             (None, false) => {

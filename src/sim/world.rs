@@ -170,6 +170,29 @@ fn check_tangential_dt(params: &SimParams, min_reduced_mass: f64) -> Result<(), 
     )
 }
 
+/// Refuses a Δt at or above the symplectic Euler stability bound of the
+/// stiffest pair (reduced mass `min_reduced_mass`).
+pub fn check_dt(params: &SimParams, min_reduced_mass: f64) -> Result<(), ParamError> {
+    let bound = stable_dt_bound(&params.material, min_reduced_mass);
+    if params.numerics.dt >= bound {
+        return Err(ParamError::new(
+            "numerics.dt",
+            format!(
+                "must be in (0, {}): the symplectic Euler stability bound of the stiffest pair (got {})",
+                super::error::fmt_value(bound),
+                super::error::fmt_value(params.numerics.dt)
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The fastest a disk of diameter `d` may move: half its diameter a step.
+/// Faster, it could pass through another between two steps unseen.
+fn speed_limit(d: f64, dt: f64) -> f64 {
+    0.5 * d / dt
+}
+
 /// Refuses, for any friction, a Δt above the tangential stick bound of the
 /// lightest pair of full-size grains (the preparation checks its final
 /// sizes; its growth's small grains are exempt). It binds only for stiff
@@ -215,10 +238,10 @@ impl World {
                     format!("must be in (0, 10] (got {})", s.diameter),
                 ));
             }
-            // Faster, a grain could pass through another between two steps;
-            // spun faster, its surface would.
+            // Spun faster than a radian a step, its surface could pass
+            // through another.
             let dt = params.numerics.dt;
-            let limit = 0.5 * s.diameter / dt;
+            let limit = speed_limit(s.diameter, dt);
             if s.vel.length() > limit {
                 return Err(ParamError::new(
                     format!("grain[{k}].vx, vy"),
@@ -310,17 +333,7 @@ impl World {
                 }
             }
         }
-        let bound = stable_dt_bound(&params.material, grains.min_reduced_mass());
-        if params.numerics.dt >= bound {
-            return Err(ParamError::new(
-                "numerics.dt",
-                format!(
-                    "must be in (0, {}): the symplectic Euler stability bound of the stiffest pair (got {})",
-                    super::error::fmt_value(bound),
-                    super::error::fmt_value(params.numerics.dt)
-                ),
-            ));
-        }
+        check_dt(&params, grains.min_reduced_mass())?;
         check_tangential_dt(&params, grains.min_reduced_mass())?;
         let mut world = Self {
             params,
@@ -768,7 +781,7 @@ impl World {
                     quantity: "angular velocity",
                 });
             }
-            let limit = 0.5 * g.diameter[i] / self.params.numerics.dt;
+            let limit = speed_limit(g.diameter[i], self.params.numerics.dt);
             let speed = g.vel[i].length();
             if g.is_mobile(i) && speed > limit {
                 return Some(SimError::TooFast {

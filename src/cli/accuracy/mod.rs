@@ -598,24 +598,16 @@ fn validate(a: &AccuracyArgs) -> anyhow::Result<()> {
     positive("reference-frequency", a.reference_frequency)?;
     positive("reference-dt", a.reference_dt)?;
     // The reference must run: refused now, not after the packings are made.
-    let material = crate::sim::Material {
-        friction_coeff: a.friction,
-        ..crate::sim::Material::default()
-    };
+    // Its stiffest pair: a smallest grain on a wall disk (reduced mass m).
+    let mut sim = SimParams::default();
+    sim.material.friction_coeff = a.friction;
+    sim.numerics.dt = a.reference_dt;
     let smallest = crate::protocol::prepare::DIAMETERS
         .iter()
         .copied()
         .fold(f64::INFINITY, f64::min);
-    let bound = crate::sim::params::stable_dt_bound(
-        &material,
-        crate::sim::grains::mass_of_diameter(smallest),
-    );
-    anyhow::ensure!(
-        a.reference_dt < bound,
-        "invalid --reference-dt: must be in (0, {}), the symplectic Euler stability bound of a smallest grain on a wall disk (got {})",
-        crate::sim::error::fmt_value(bound),
-        crate::sim::error::fmt_value(a.reference_dt)
-    );
+    crate::sim::world::check_dt(&sim, crate::sim::grains::mass_of_diameter(smallest))
+        .map_err(|e| anyhow::anyhow!("invalid --reference-dt: {}", e.message))?;
     anyhow::ensure!(
         a.friction.is_finite() && a.friction >= 0.0,
         "invalid --friction: must be >= 0 (got {})",
