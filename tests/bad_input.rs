@@ -268,6 +268,11 @@ fn command_line_errors_are_one_line_naming_the_flag() {
     // --screenshot and --bench-seconds, the failure shown only in the window).
     let rolling = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/rolling.toml");
     assert_refused(&["view", "--scene", rolling], "has no walls");
+    // A negative size read as an unknown flag (clap's generic message).
+    assert_refused(
+        &["view", "--window", "-5x900"],
+        "invalid --window: expected WIDTHxHEIGHT with each in [200, 10000] (got -5x900)",
+    );
     // A state-point flag with --packing was silently ignored by the viewer.
     assert_refused(
         &[

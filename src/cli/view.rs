@@ -40,7 +40,7 @@ pub struct ViewArgs {
     #[arg(long, value_name = "S")]
     pub bench_seconds: Option<f64>,
     /// Window size in points, WIDTHxHEIGHT.
-    #[arg(long, default_value = "1500x900")]
+    #[arg(long, allow_hyphen_values = true, default_value = "1500x900")]
     pub window: String,
     /// Renderer: glow (OpenGL; 4-5x the frame rate of wgpu on Mesa's software
     /// rasteriser) or wgpu (Vulkan, Metal, DX12 or GL).

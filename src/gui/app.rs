@@ -365,19 +365,27 @@ impl GranrheoApp {
         egui::Panel::top("bar")
             .frame(panel_frame)
             .show(ui, |ui| self.top_bar(ui));
+        // The side panels shrink with a narrow window, so that the packing
+        // keeps a third of it (at 400 px fixed panels covered it entirely).
+        let width = ui.available_width();
         egui::Panel::left("controls")
             .frame(panel_frame)
             .resizable(true)
-            .default_size(270.0)
+            .default_size(270f32.min(0.25 * width))
+            .max_size(0.4 * width)
             .show(ui, |ui| {
-                egui::ScrollArea::vertical().show(ui, |ui| self.controls(ui));
+                // Both ways: content wider than the panel scrolls instead of
+                // widening it over the packing.
+                egui::ScrollArea::both().show(ui, |ui| self.controls(ui));
             });
         egui::Panel::right("plots")
             .frame(panel_frame)
             .resizable(true)
-            .default_size(430.0)
+            .default_size(430f32.min(0.4 * width))
+            .max_size(0.5 * width)
             .show(ui, |ui| {
-                egui::ScrollArea::vertical().show(ui, |ui| self.plots(ui));
+                let space = ui.available_height();
+                egui::ScrollArea::both().show(ui, |ui| self.plots(ui, space));
             });
         // No panel fill under the view: it paints its own background, and
         // on a software renderer every filled pixel counts.
@@ -607,7 +615,14 @@ impl GranrheoApp {
         }
     }
 
-    fn plots(&mut self, ui: &mut egui::Ui) {
+    /// The plots, sized to share `space` (the panel's height) so that all
+    /// of them show without scrolling from about 800 px up.
+    fn plots(&mut self, ui: &mut egui::Ui, space: f32) {
+        // What is not plot (numbers, headers, the plots' own controls and
+        // keys) takes about 330 px; the loop gets the most of the rest.
+        let room = (space - 330.0).max(0.0);
+        let loop_height = (0.4 * room).clamp(140.0, 400.0);
+        let series_height = (0.3 * room).clamp(100.0, 300.0);
         egui::CollapsingHeader::new("Numbers")
             .default_open(true)
             .show(ui, |ui| self.numbers(ui));
@@ -618,7 +633,7 @@ impl GranrheoApp {
                     ui.checkbox(&mut self.plots.loop_normalised_strain, "γ/γ0");
                     ui.checkbox(&mut self.plots.loop_normalised_stress, "(σ - mean)/P");
                 });
-                plots::lissajous(ui, &self.history, &self.plots, 220.0);
+                plots::lissajous(ui, &self.history, &self.plots, loop_height);
             });
         egui::CollapsingHeader::new("Time series")
             .default_open(true)
@@ -635,7 +650,7 @@ impl GranrheoApp {
                             ui.selectable_value(&mut self.plots.series, s, label);
                         }
                     });
-                plots::time_series(ui, &self.history, &self.plots, 160.0);
+                plots::time_series(ui, &self.history, &self.plots, series_height);
             });
         egui::CollapsingHeader::new("G', G'' per cycle")
             .default_open(true)
@@ -644,11 +659,11 @@ impl GranrheoApp {
                     &mut self.plots.fourier_moduli,
                     "first harmonics G'_1, G''_1",
                 );
-                plots::moduli(ui, &self.history, &self.plots, 160.0);
+                plots::moduli(ui, &self.history, &self.plots, series_height);
             });
         let fabric = egui::CollapsingHeader::new("Fabric ζ_N(θ)")
             .default_open(false)
-            .show(ui, |ui| plots::fabric(ui, &self.frame.zeta_n, 220.0));
+            .show(ui, |ui| plots::fabric(ui, &self.frame.zeta_n, loop_height));
         self.fabric_open = fabric.body_returned.is_some();
     }
 
@@ -661,40 +676,60 @@ impl GranrheoApp {
             .cycles
             .back()
             .map_or((f64::NAN, f64::NAN), |c| (c.moduli.storage, c.moduli.loss));
-        egui::Grid::new("numbers").num_columns(2).show(ui, |ui| {
-            let mut row = |k: &str, v: String| {
-                ui.label(k);
-                ui.label(v);
-                ui.end_row();
-            };
-            row("N", format!("{}", h.grains));
-            row("t", format!("{:.1}", last.map_or(0.0, |s| s.time)));
-            row("cycle", format!("{cycle_pos:.2} ({m} samples/cycle)"));
-            row(
-                "φ",
-                format!("{:.4}", last.map_or(f64::NAN, |s| s.packing_fraction)),
-            );
-            row(
-                "z",
-                format!("{:.3}", last.map_or(f64::NAN, |s| s.coordination)),
-            );
-            row(
-                "P_wall",
-                format!(
-                    "{:.4e}",
-                    last.map_or(f64::NAN, |s| 0.5
-                        * (s.wall_pressure_bottom + s.wall_pressure_top))
-                ),
-            );
-            row("G' (last cycle)", format!("{g1:.4e}"));
-            row("G'' (last cycle)", format!("{g2:.4e}"));
-            row("grain-steps/s", format!("{:.3e}", h.grain_steps_per_second));
-            row(
-                "drawn",
-                format!("{} grains, {} chains", self.view.drawn.0, self.view.drawn.1),
-            );
-        });
-        ui.label(RichText::new(format!("source: {}", h.source)).small());
+        // Two quantities a row: the plots below then fit a 900 px window
+        // without scrolling.
+        egui::Grid::new("numbers")
+            .num_columns(4)
+            .spacing([10.0, 2.0])
+            .show(ui, |ui| {
+                let mut row = |pairs: [(&str, String); 2]| {
+                    for (k, v) in pairs {
+                        ui.label(RichText::new(k).weak());
+                        ui.label(v);
+                    }
+                    ui.end_row();
+                };
+                row([
+                    ("N", format!("{}", h.grains)),
+                    ("t", format!("{:.1}", last.map_or(0.0, |s| s.time))),
+                ]);
+                row([
+                    ("cycle", format!("{cycle_pos:.2}")),
+                    ("samples/cycle", format!("{m}")),
+                ]);
+                row([
+                    (
+                        "φ",
+                        format!("{:.4}", last.map_or(f64::NAN, |s| s.packing_fraction)),
+                    ),
+                    (
+                        "z",
+                        format!("{:.3}", last.map_or(f64::NAN, |s| s.coordination)),
+                    ),
+                ]);
+                row([
+                    (
+                        "P_wall",
+                        format!(
+                            "{:.4e}",
+                            last.map_or(f64::NAN, |s| 0.5
+                                * (s.wall_pressure_bottom + s.wall_pressure_top))
+                        ),
+                    ),
+                    ("grain-steps/s", format!("{:.3e}", h.grain_steps_per_second)),
+                ]);
+                row([
+                    ("G' (last cycle)", format!("{g1:.4e}")),
+                    ("G''", format!("{g2:.4e}")),
+                ]);
+            });
+        ui.label(
+            RichText::new(format!(
+                "drawn: {} grains, {} chains · source: {}",
+                self.view.drawn.0, self.view.drawn.1, h.source
+            ))
+            .small(),
+        );
     }
 }
 

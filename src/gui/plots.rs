@@ -2,8 +2,10 @@
 //! cycles fading, a chosen time series with the control changes marked,
 //! G' and G'' per completed cycle, and ζ_N(θ) as a polar curve.
 
-use eframe::egui::{self, Color32};
-use egui_plot::{Legend, Line, MarkerShape, Plot, PlotPoints, Points, VLine};
+use std::ops::RangeInclusive;
+
+use eframe::egui::{self, Color32, RichText};
+use egui_plot::{GridInput, GridMark, Line, MarkerShape, Plot, PlotPoints, Points, VLine};
 
 use super::history::History;
 use crate::protocol::rheometer::Sample;
@@ -82,6 +84,129 @@ impl Default for PlotState {
 const LOOP: Color32 = Color32::from_rgb(200, 40, 40);
 const STORAGE: Color32 = Color32::from_rgb(30, 90, 200);
 const LOSS: Color32 = Color32::from_rgb(220, 110, 20);
+const MARKER: Color32 = Color32::DARK_GREEN;
+
+/// Grid lines at 1, 2 and 5 × 10^k, three nested levels. egui_plot's
+/// default (powers of ten) labels a 160 px plot spanning ±0.4 at 0 only:
+/// steps of 0.1 are closer than its 20 px label spacing and the next, 1, has
+/// one mark in range.
+fn nice_grid(input: GridInput) -> Vec<GridMark> {
+    grid(input.bounds, input.base_step_size)
+}
+
+/// [`nice_grid`] with whole-number steps, for counts (cycles).
+fn whole_grid(input: GridInput) -> Vec<GridMark> {
+    grid(input.bounds, input.base_step_size.max(1.0))
+}
+
+fn grid((lo, hi): (f64, f64), min_step: f64) -> Vec<GridMark> {
+    if !(min_step > 0.0 && min_step.is_finite() && lo < hi) {
+        return Vec::new();
+    }
+    let decade = 10f64.powf(min_step.log10().floor());
+    let first = [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * decade)
+        .find(|&s| s >= min_step * (1.0 - 1e-9))
+        .unwrap_or(10.0 * decade);
+    // Each level a multiple of the one below, so that no coarser mark falls
+    // between finer ones (0.05 among 0.02, 0.04, 0.06 crowded the labels).
+    let mantissa = (first / 10f64.powf(first.log10().floor())).round();
+    let levels = if mantissa == 2.0 {
+        [first, 5.0 * first, 10.0 * first]
+    } else {
+        [first, 2.0 * first, 10.0 * first]
+    };
+    let mut marks: Vec<GridMark> = Vec::new();
+    // Coarsest first: a value on several levels keeps the largest step, which
+    // decides its line's weight and whether it gets a label.
+    for &step in levels.iter().rev() {
+        let (k0, k1) = ((lo / step).ceil() as i64, (hi / step).floor() as i64);
+        if k1 - k0 > 1000 {
+            continue;
+        }
+        for k in k0..=k1 {
+            let value = k as f64 * step;
+            if !marks.iter().any(|m| (m.value - value).abs() < 0.01 * first) {
+                marks.push(GridMark {
+                    value,
+                    step_size: step,
+                });
+            }
+        }
+    }
+    marks
+}
+
+/// Tick labels with the step's decimals, or in scientific notation once
+/// that would take more than three (moduli of order 1e-3 read "0.002" at
+/// best, "0" at worst).
+fn tick_label(mark: GridMark, _range: &RangeInclusive<f64>) -> String {
+    let decimals = (-mark.step_size.log10().floor()).max(0.0) as usize;
+    if mark.value == 0.0 {
+        "0".into()
+    } else if decimals <= 3 {
+        format!("{:.*}", decimals, mark.value)
+    } else {
+        let exp = mark.step_size.log10().floor();
+        let digits = (mark.value.abs().log10().floor() - exp).max(0.0) as usize;
+        format!("{:.*e}", digits, mark.value)
+    }
+}
+
+/// A plot with this panel's axes: 1-2-5 grid, readable tick labels, no
+/// scroll zoom (the panel scrolls), no background (the panel shows through;
+/// a software rasteriser fills each pixel once).
+fn plot(id: &str, height: f32) -> Plot<'static> {
+    Plot::new(id)
+        .height(height)
+        .x_grid_spacer(nice_grid)
+        .y_grid_spacer(nice_grid)
+        .x_axis_formatter(tick_label)
+        .y_axis_formatter(tick_label)
+        .allow_scroll(false)
+        .show_background(false)
+}
+
+/// How an entry of a plot's key is drawn: as in the plot.
+#[derive(Clone, Copy)]
+enum Glyph {
+    Line,
+    VLine,
+    Disk,
+    Ring,
+    Diamond,
+}
+
+/// One entry of a key drawn above a plot: its glyph painted in the plot's
+/// colour (the default font has no ● or ◆), then what it stands for. A key
+/// outside the plot never covers the newest points (egui_plot's legend sat
+/// over the latest cycles).
+fn key(ui: &mut egui::Ui, glyph: Glyph, color: Color32, what: &str) {
+    let (rect, _) = ui.allocate_exact_size(egui::vec2(14.0, 12.0), egui::Sense::hover());
+    let c = rect.center();
+    let p = ui.painter();
+    let stroke = egui::Stroke::new(2.0, color);
+    match glyph {
+        Glyph::Line => p.line_segment([c - egui::vec2(6.0, 0.0), c + egui::vec2(6.0, 0.0)], stroke),
+        Glyph::VLine => {
+            p.line_segment([c - egui::vec2(0.0, 6.0), c + egui::vec2(0.0, 6.0)], stroke)
+        }
+        Glyph::Disk => p.circle_filled(c, 3.5, color),
+        Glyph::Ring => p.circle_stroke(c, 3.5, egui::Stroke::new(1.0, color)),
+        Glyph::Diamond => p.add(egui::Shape::convex_polygon(
+            vec![
+                c + egui::vec2(0.0, -4.5),
+                c + egui::vec2(4.5, 0.0),
+                c + egui::vec2(0.0, 4.5),
+                c + egui::vec2(-4.5, 0.0),
+            ],
+            color,
+            egui::Stroke::NONE,
+        )),
+    };
+    ui.label(RichText::new(what).small());
+}
 
 /// σ̃ = σ − cycle mean: the completed cycle's own mean, else the last one's.
 fn cycle_mean(h: &History, cycle: u32) -> f64 {
@@ -115,13 +240,9 @@ pub fn lissajous(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) {
     } else {
         "σ - mean"
     };
-    Plot::new("lissajous")
-        .height(height)
+    plot("lissajous", height)
         .x_axis_label(x_label)
         .y_axis_label(y_label)
-        .allow_scroll(false)
-        // The panel shows through; a software rasteriser fills each pixel once.
-        .show_background(false)
         .show(ui, |p| {
             for (k, r) in ranges.into_iter().enumerate() {
                 let Some(first) = h.samples.get(r.start) else {
@@ -161,12 +282,28 @@ pub fn lissajous(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) {
 
 /// The chosen series against t, with the control changes as vertical lines.
 pub fn time_series(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) {
-    Plot::new("series")
-        .height(height)
+    let t0 = h.samples.front().map_or(f64::NEG_INFINITY, |s| s.time);
+    let target = st.series == Series::WallPressure && !h.samples.is_empty();
+    let markers = h.markers.iter().any(|(t, _)| *t >= t0);
+    if target || markers {
+        ui.horizontal_wrapped(|ui| {
+            key(ui, Glyph::Line, STORAGE, st.series.label());
+            if target {
+                key(ui, Glyph::Line, Color32::GRAY, "target P");
+            }
+            if markers {
+                key(
+                    ui,
+                    Glyph::VLine,
+                    MARKER,
+                    "control changed (hover for which)",
+                );
+            }
+        });
+    }
+    plot("series", height)
         .x_axis_label("t")
         .y_axis_label(st.series.label())
-        .allow_scroll(false)
-        .show_background(false)
         .show(ui, |p| {
             // At most ~2000 points: egui_plot tessellates every point of
             // every frame.
@@ -179,7 +316,7 @@ pub fn time_series(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) 
                 .map(|(s, &pr)| [s.time, st.series.value(s, pr)])
                 .collect();
             p.line(Line::new(st.series.label(), pts).color(STORAGE));
-            if st.series == Series::WallPressure && !h.samples.is_empty() {
+            if target {
                 let target: PlotPoints = h
                     .samples
                     .iter()
@@ -188,10 +325,9 @@ pub fn time_series(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) 
                     .collect();
                 p.line(Line::new("target P", target).color(Color32::GRAY));
             }
-            let t0 = h.samples.front().map_or(f64::NEG_INFINITY, |s| s.time);
             for (t, label) in &h.markers {
                 if *t >= t0 {
-                    p.vline(VLine::new(label.clone(), *t).color(Color32::DARK_GREEN));
+                    p.vline(VLine::new(label.clone(), *t).color(MARKER));
                 }
             }
         });
@@ -200,13 +336,26 @@ pub fn time_series(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) 
 /// G' and G'' per completed cycle (hollow markers: a control changed during
 /// the cycle).
 pub fn moduli(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) {
-    Plot::new("moduli")
-        .height(height)
-        .legend(Legend::default())
+    ui.horizontal_wrapped(|ui| {
+        key(ui, Glyph::Disk, STORAGE, "G'");
+        key(ui, Glyph::Disk, LOSS, "G''");
+        if st.fourier_moduli {
+            key(ui, Glyph::Diamond, STORAGE, "G'_1");
+            key(ui, Glyph::Diamond, LOSS, "G''_1");
+        }
+        if h.cycles.iter().any(|c| c.disturbed) {
+            key(
+                ui,
+                Glyph::Ring,
+                Color32::GRAY,
+                "control changed in the cycle",
+            );
+        }
+    });
+    plot("moduli", height)
+        .x_grid_spacer(whole_grid)
         .x_axis_label("cycle")
-        .y_axis_label("modulus")
-        .allow_scroll(false)
-        .show_background(false)
+        .y_axis_label("modulus / k_n")
         .show(ui, |p| {
             let series =
                 |f: &dyn Fn(&crate::stream::LiveCycle) -> f64, disturbed: bool| -> PlotPoints {
@@ -239,16 +388,18 @@ pub fn moduli(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) {
             }
             if st.fourier_moduli {
                 p.points(
-                    Points::new("G'₁", series(&|c| c.moduli.storage_fourier, false))
+                    Points::new("G'_1", series(&|c| c.moduli.storage_fourier, false))
                         .color(STORAGE)
                         .shape(MarkerShape::Diamond)
-                        .radius(3.0),
+                        .filled(true)
+                        .radius(3.5),
                 );
                 p.points(
-                    Points::new("G''₁", series(&|c| c.moduli.loss_fourier, false))
+                    Points::new("G''_1", series(&|c| c.moduli.loss_fourier, false))
                         .color(LOSS)
                         .shape(MarkerShape::Diamond)
-                        .radius(3.0),
+                        .filled(true)
+                        .radius(3.5),
                 );
             }
         });
@@ -256,6 +407,10 @@ pub fn moduli(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) {
 
 /// ζ_N(θ) as a closed polar curve, with the isotropic 1/2π for reference.
 pub fn fabric(ui: &mut egui::Ui, zeta_n: &[f64], height: f32) {
+    ui.horizontal_wrapped(|ui| {
+        key(ui, Glyph::Line, LOOP, "ζ_N(θ) = ρ F_N / <F_N>");
+        key(ui, Glyph::Line, Color32::GRAY, "isotropic 1/2π");
+    });
     Plot::new("fabric")
         .height(height)
         .data_aspect(1.0)
@@ -283,4 +438,40 @@ pub fn fabric(ui: &mut egui::Ui, zeta_n: &[f64], height: f32) {
                     .width(2.0),
             );
         });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 160 px plot spanning ±0.4 (a σ/P loop) gets its ticks labelled at
+    /// every 0.1; powers of ten alone labelled only 0.
+    #[test]
+    fn a_small_plot_gets_several_labelled_ticks() {
+        let px_per_unit = 160.0 / 0.8;
+        let marks = grid((-0.4, 0.4), 8.0 / px_per_unit);
+        let labelled: Vec<f64> = marks
+            .iter()
+            .filter(|m| m.step_size * px_per_unit > 20.0)
+            .map(|m| m.value)
+            .collect();
+        assert!(labelled.len() >= 5, "{labelled:?}");
+        // Nested levels: every mark of a level is a mark of the finest.
+        let finest = marks.iter().map(|m| m.step_size).fold(f64::MAX, f64::min);
+        for m in &marks {
+            let k = m.value / finest;
+            assert!((k - k.round()).abs() < 1e-6, "{m:?} off the finest grid");
+        }
+    }
+
+    #[test]
+    fn tick_labels_keep_small_moduli_readable() {
+        let label = |value, step_size| tick_label(GridMark { value, step_size }, &(0.0..=1.0));
+        assert_eq!(label(0.15, 0.05), "0.15");
+        assert_eq!(label(0.002, 0.001), "0.002");
+        assert_eq!(label(0.0006, 0.0002), "6e-4");
+        assert_eq!(label(0.0012, 0.0002), "1.2e-3");
+        assert_eq!(label(0.0, 0.0002), "0");
+        assert_eq!(label(1500.0, 500.0), "1500");
+    }
 }

@@ -169,9 +169,15 @@ fn world_rect(frame: &Frame) -> Rect {
 
 /// Draws the packing into the available space; handles pan and zoom.
 pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Response {
-    let size = ui.available_size().max(vec2(50.0, 50.0));
+    // Never more than the space left: a minimum size here painted the
+    // packing over the side panel of a small window.
+    let size = ui.available_size().max(Vec2::ZERO);
     let (response, painter) = ui.allocate_painter(size, Sense::click_and_drag());
     let rect = response.rect;
+    if rect.width() < 20.0 || rect.height() < 20.0 {
+        state.drawn = (0, 0);
+        return response;
+    }
     if state.fill_background {
         painter.rect_filled(rect, 0.0, ui.visuals().panel_fill);
     }
@@ -359,13 +365,34 @@ fn scale_bar(painter: &egui::Painter, rect: Rect, scale: f32) {
     let y = rect.bottom() - 14.0;
     let x0 = rect.left() + 14.0;
     let x1 = x0 + len * scale;
-    let stroke = Stroke::new(3.0, Color32::from_gray(230));
-    painter.line_segment([pos2(x0, y), pos2(x1, y)], stroke);
-    painter.text(
-        pos2(0.5 * (x0 + x1), y - 4.0),
-        egui::Align2::CENTER_BOTTOM,
+    let label = painter.layout_no_wrap(
         format!("{len} d0"),
         egui::FontId::proportional(13.0),
-        Color32::from_gray(230),
+        Color32::from_gray(240),
+    );
+    // A dark plate under bar and label: zoomed in, light grains and yellow
+    // chains lie behind them.
+    let plate = Rect::from_min_max(
+        pos2(
+            x0.min(0.5 * (x0 + x1) - 0.5 * label.size().x) - 6.0,
+            y - 8.0 - label.size().y,
+        ),
+        pos2(
+            x1.max(0.5 * (x0 + x1) + 0.5 * label.size().x) + 6.0,
+            y + 6.0,
+        ),
+    );
+    painter.rect_filled(plate, 3.0, Color32::from_black_alpha(170));
+    painter.line_segment(
+        [pos2(x0, y), pos2(x1, y)],
+        Stroke::new(3.0, Color32::from_gray(240)),
+    );
+    painter.galley(
+        pos2(
+            0.5 * (x0 + x1) - 0.5 * label.size().x,
+            y - 4.0 - label.size().y,
+        ),
+        label,
+        Color32::from_gray(240),
     );
 }
