@@ -374,9 +374,7 @@ impl GranrheoApp {
             .default_size(270f32.min(0.25 * width))
             .max_size(0.4 * width)
             .show(ui, |ui| {
-                // Both ways: content wider than the panel scrolls instead of
-                // widening it over the packing.
-                egui::ScrollArea::both().show(ui, |ui| self.controls(ui));
+                egui::ScrollArea::vertical().show(ui, |ui| self.controls(ui));
             });
         egui::Panel::right("plots")
             .frame(panel_frame)
@@ -385,7 +383,7 @@ impl GranrheoApp {
             .max_size(0.5 * width)
             .show(ui, |ui| {
                 let space = ui.available_height();
-                egui::ScrollArea::both().show(ui, |ui| self.plots(ui, space));
+                egui::ScrollArea::vertical().show(ui, |ui| self.plots(ui, space));
             });
         // No panel fill under the view: it paints its own background, and
         // on a software renderer every filled pixel counts.

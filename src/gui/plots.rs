@@ -86,48 +86,68 @@ const STORAGE: Color32 = Color32::from_rgb(30, 90, 200);
 const LOSS: Color32 = Color32::from_rgb(220, 110, 20);
 const MARKER: Color32 = Color32::DARK_GREEN;
 
-/// Grid lines at 1, 2 and 5 × 10^k, three nested levels. egui_plot's
-/// default (powers of ten) labels a 160 px plot spanning ±0.4 at 0 only:
-/// steps of 0.1 are closer than its 20 px label spacing and the next, 1, has
-/// one mark in range.
-fn nice_grid(input: GridInput) -> Vec<GridMark> {
-    grid(input.bounds, input.base_step_size)
+/// Grid lines at 1, 2 and 5 × 10^k. egui_plot's default (powers of ten)
+/// labels a 160 px plot spanning ±0.4 at 0 only: steps of 0.1 are closer than
+/// its 20 px label spacing and the next, 1, has one mark in range.
+fn y_grid(input: GridInput) -> Vec<GridMark> {
+    grid(input.bounds, input.base_step_size, Y_LABEL_PX, 0.0)
 }
 
-/// [`nice_grid`] with whole-number steps, for counts (cycles).
-fn whole_grid(input: GridInput) -> Vec<GridMark> {
-    grid(input.bounds, input.base_step_size.max(1.0))
+/// [`y_grid`] for x, whose labels egui_plot draws from 60 px apart.
+fn x_grid(input: GridInput) -> Vec<GridMark> {
+    grid(input.bounds, input.base_step_size, X_LABEL_PX, 0.0)
 }
 
-fn grid((lo, hi): (f64, f64), min_step: f64) -> Vec<GridMark> {
+/// [`x_grid`] with whole-number steps, for counts (cycles).
+fn whole_x_grid(input: GridInput) -> Vec<GridMark> {
+    grid(input.bounds, input.base_step_size, X_LABEL_PX, 1.0)
+}
+
+/// Spacing of the labelled grid level: a little above where egui_plot
+/// starts labelling (20 px on y, 60 px on x).
+const Y_LABEL_PX: f64 = 25.0;
+const X_LABEL_PX: f64 = 70.0;
+
+/// The smallest 1, 2 or 5 × 10^k at least `x`.
+fn nice_at_least(x: f64) -> f64 {
+    let decade = 10f64.powf(x.log10().floor());
+    [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * decade)
+        .find(|&s| s >= x * (1.0 - 1e-9))
+        .unwrap_or(10.0 * decade)
+}
+
+/// Three nested levels around the labelled one, the smallest 1-2-5 step at
+/// least `label_px` apart. `min_step` is egui_plot's step for 8 px; no step
+/// is below `floor`. Nested, so that no labelled mark falls between others
+/// (0.05 among 0.04 and 0.06).
+fn grid((lo, hi): (f64, f64), min_step: f64, label_px: f64, floor: f64) -> Vec<GridMark> {
     if !(min_step > 0.0 && min_step.is_finite() && lo < hi) {
         return Vec::new();
     }
-    let decade = 10f64.powf(min_step.log10().floor());
-    let first = [1.0, 2.0, 5.0, 10.0]
-        .into_iter()
-        .map(|m| m * decade)
-        .find(|&s| s >= min_step * (1.0 - 1e-9))
-        .unwrap_or(10.0 * decade);
-    // Each level a multiple of the one below, so that no coarser mark falls
-    // between finer ones (0.05 among 0.02, 0.04, 0.06 crowded the labels).
-    let mantissa = (first / 10f64.powf(first.log10().floor())).round();
-    let levels = if mantissa == 2.0 {
-        [first, 5.0 * first, 10.0 * first]
+    let label = nice_at_least((min_step * label_px / 8.0).max(floor));
+    let mantissa = (label / 10f64.powf(label.log10().floor())).round();
+    let fine = label / if mantissa == 5.0 { 5.0 } else { 2.0 };
+    let finest = if fine >= min_step.max(floor) * (1.0 - 1e-9) {
+        fine
     } else {
-        [first, 2.0 * first, 10.0 * first]
+        label
     };
     let mut marks: Vec<GridMark> = Vec::new();
     // Coarsest first: a value on several levels keeps the largest step, which
     // decides its line's weight and whether it gets a label.
-    for &step in levels.iter().rev() {
+    for step in [10.0 * label, label, finest] {
         let (k0, k1) = ((lo / step).ceil() as i64, (hi / step).floor() as i64);
         if k1 - k0 > 1000 {
             continue;
         }
         for k in k0..=k1 {
             let value = k as f64 * step;
-            if !marks.iter().any(|m| (m.value - value).abs() < 0.01 * first) {
+            if !marks
+                .iter()
+                .any(|m| (m.value - value).abs() < 0.01 * finest)
+            {
                 marks.push(GridMark {
                     value,
                     step_size: step,
@@ -135,6 +155,7 @@ fn grid((lo, hi): (f64, f64), min_step: f64) -> Vec<GridMark> {
             }
         }
     }
+    marks.sort_by(|a, b| a.value.total_cmp(&b.value));
     marks
 }
 
@@ -160,8 +181,8 @@ fn tick_label(mark: GridMark, _range: &RangeInclusive<f64>) -> String {
 fn plot(id: &str, height: f32) -> Plot<'static> {
     Plot::new(id)
         .height(height)
-        .x_grid_spacer(nice_grid)
-        .y_grid_spacer(nice_grid)
+        .x_grid_spacer(x_grid)
+        .y_grid_spacer(y_grid)
         .x_axis_formatter(tick_label)
         .y_axis_formatter(tick_label)
         .allow_scroll(false)
@@ -353,7 +374,7 @@ pub fn moduli(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) {
         }
     });
     plot("moduli", height)
-        .x_grid_spacer(whole_grid)
+        .x_grid_spacer(whole_x_grid)
         .x_axis_label("cycle")
         .y_axis_label("modulus / k_n")
         .show(ui, |p| {
@@ -449,7 +470,7 @@ mod tests {
     #[test]
     fn a_small_plot_gets_several_labelled_ticks() {
         let px_per_unit = 160.0 / 0.8;
-        let marks = grid((-0.4, 0.4), 8.0 / px_per_unit);
+        let marks = grid((-0.4, 0.4), 8.0 / px_per_unit, Y_LABEL_PX, 0.0);
         let labelled: Vec<f64> = marks
             .iter()
             .filter(|m| m.step_size * px_per_unit > 20.0)
@@ -462,6 +483,22 @@ mod tests {
             let k = m.value / finest;
             assert!((k - k.round()).abs() < 1e-6, "{m:?} off the finest grid");
         }
+        // Cycles: whole steps however far one zooms in.
+        let cycles = grid((0.5, 2.5), 0.01, X_LABEL_PX, 1.0);
+        assert!(
+            cycles
+                .iter()
+                .all(|m| m.value.fract() == 0.0 && m.step_size >= 1.0)
+        );
+        assert_eq!(cycles.len(), 2, "{cycles:?}");
+        // A 330 px wide loop spanning γ/γ0 in [-1.1, 1.1] (150 px a unit):
+        // x labels need 60 px, so every 0.5.
+        let x: Vec<f64> = grid((-1.1, 1.1), 8.0 / 150.0, X_LABEL_PX, 0.0)
+            .iter()
+            .filter(|m| m.step_size * 150.0 > 60.0)
+            .map(|m| m.value)
+            .collect();
+        assert_eq!(x, [-1.0, -0.5, 0.0, 0.5, 1.0]);
     }
 
     #[test]
