@@ -264,8 +264,28 @@ fn command_line_errors_are_one_line_naming_the_flag() {
         &["bench", "live", "--seconds", "-0.5"],
         "invalid --seconds: must be > 0 (got -0.5)",
     );
-    // The viewer's inputs are checked before its window opens (they hung
-    // --screenshot and --bench-seconds, the failure shown only in the window).
+    // Port 0 would bind a port the printed addresses do not name.
+    if cfg!(feature = "record") {
+        assert_refused(&["serve", "--grpc-port", "0"], "invalid --grpc-port");
+    }
+    assert_refused(
+        &["plot", "nowhere", "--bootstrap", "1000000000"],
+        "invalid --bootstrap: must be in [2, 100000]",
+    );
+    assert_refused(&["run", "--preset", "bogus"], "possible values: quick");
+    assert_refused(&["prepare"], "--out");
+    assert_refused(&["run", "--no-such-flag"], "--no-such-flag");
+    assert_refused(&["frobnicate"], "frobnicate");
+    let (code, out, _) = granrheo(&["run", "--help"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("Usage"), "{out}");
+}
+
+/// The viewer's inputs are checked before its window opens (they hung
+/// --screenshot and --bench-seconds, the failure shown only in the window).
+#[cfg(feature = "gui")]
+#[test]
+fn viewer_inputs_are_refused_before_the_window_opens() {
     let rolling = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/rolling.toml");
     assert_refused(&["view", "--scene", rolling], "has no walls");
     // A negative size read as an unknown flag (clap's generic message).
@@ -302,19 +322,6 @@ fn command_line_errors_are_one_line_naming_the_flag() {
         ],
         "reading the packing /nonexistent.ckpt",
     );
-    // Port 0 would bind a port the printed addresses do not name.
-    assert_refused(&["serve", "--grpc-port", "0"], "invalid --grpc-port");
-    assert_refused(
-        &["plot", "nowhere", "--bootstrap", "1000000000"],
-        "invalid --bootstrap: must be in [2, 100000]",
-    );
-    assert_refused(&["run", "--preset", "bogus"], "possible values: quick");
-    assert_refused(&["prepare"], "--out");
-    assert_refused(&["run", "--no-such-flag"], "--no-such-flag");
-    assert_refused(&["frobnicate"], "frobnicate");
-    let (code, out, _) = granrheo(&["run", "--help"]);
-    assert_eq!(code, 0);
-    assert!(out.contains("Usage"), "{out}");
 }
 
 /// Flags that the chosen mode would ignore are refused, not dropped.

@@ -134,20 +134,22 @@ fn grid((lo, hi): (f64, f64), min_step: f64, label_px: f64, floor: f64) -> Vec<G
     } else {
         label
     };
+    let levels = [10.0 * label, label, finest];
     let mut marks: Vec<GridMark> = Vec::new();
     // Coarsest first: a value on several levels keeps the largest step, which
     // decides its line's weight and whether it gets a label.
-    for step in [10.0 * label, label, finest] {
+    for (i, &step) in levels.iter().enumerate() {
         let (k0, k1) = ((lo / step).ceil() as i64, (hi / step).floor() as i64);
-        if k1 - k0 > 1000 {
+        if k1 - k0 > 1000 || (i > 0 && step == levels[i - 1]) {
             continue;
         }
         for k in k0..=k1 {
             let value = k as f64 * step;
-            if !marks
-                .iter()
-                .any(|m| (m.value - value).abs() < 0.01 * finest)
-            {
+            let on_coarser = levels[..i].iter().any(|&c| {
+                let q = value / c;
+                (q - q.round()).abs() < 1e-6
+            });
+            if !on_coarser {
                 marks.push(GridMark {
                     value,
                     step_size: step,
@@ -483,6 +485,10 @@ mod tests {
             let k = m.value / finest;
             assert!((k - k.round()).abs() < 1e-6, "{m:?} off the finest grid");
         }
+        assert!(
+            marks.windows(2).all(|w| w[0].value < w[1].value),
+            "a value twice"
+        );
         // Cycles: whole steps however far one zooms in.
         let cycles = grid((0.5, 2.5), 0.01, X_LABEL_PX, 1.0);
         assert!(
