@@ -365,8 +365,9 @@ impl GranrheoApp {
         egui::Panel::top("bar")
             .frame(panel_frame)
             .show(ui, |ui| self.top_bar(ui));
-        // The side panels shrink with a narrow window, so that the packing
-        // keeps a third of it (at 400 px fixed panels covered it entirely).
+        // The side panels' widths follow the window's, so that a narrower
+        // window keeps room for the packing (content wider than that still
+        // widens a panel: at 400 px the packing is drawn over the right one).
         let width = ui.available_width();
         egui::Panel::left("controls")
             .frame(panel_frame)

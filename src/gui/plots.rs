@@ -108,14 +108,13 @@ fn whole_x_grid(input: GridInput) -> Vec<GridMark> {
 const Y_LABEL_PX: f64 = 25.0;
 const X_LABEL_PX: f64 = 70.0;
 
-/// The smallest 1, 2 or 5 × 10^k at least `x`.
-fn nice_at_least(x: f64) -> f64 {
+/// The smallest 1, 2 or 5 × 10^k at least `x`, and its mantissa (1, 2 or 5).
+fn nice_at_least(x: f64) -> (f64, f64) {
     let decade = 10f64.powf(x.log10().floor());
-    [1.0, 2.0, 5.0, 10.0]
+    [1.0, 2.0, 5.0]
         .into_iter()
-        .map(|m| m * decade)
-        .find(|&s| s >= x * (1.0 - 1e-9))
-        .unwrap_or(10.0 * decade)
+        .find(|&m| m * decade >= x * (1.0 - 1e-9))
+        .map_or((10.0 * decade, 1.0), |m| (m * decade, m))
 }
 
 /// Three nested levels around the labelled one, the smallest 1-2-5 step at
@@ -126,8 +125,7 @@ fn grid((lo, hi): (f64, f64), min_step: f64, label_px: f64, floor: f64) -> Vec<G
     if !(min_step > 0.0 && min_step.is_finite() && lo < hi) {
         return Vec::new();
     }
-    let label = nice_at_least((min_step * label_px / 8.0).max(floor));
-    let mantissa = (label / 10f64.powf(label.log10().floor())).round();
+    let (label, mantissa) = nice_at_least((min_step * label_px / 8.0).max(floor));
     let fine = label / if mantissa == 5.0 { 5.0 } else { 2.0 };
     let finest = if fine >= min_step.max(floor) * (1.0 - 1e-9) {
         fine

@@ -370,29 +370,18 @@ fn scale_bar(painter: &egui::Painter, rect: Rect, scale: f32) {
         egui::FontId::proportional(13.0),
         Color32::from_gray(240),
     );
+    let (mid, half_label) = (0.5 * (x0 + x1), 0.5 * label.size().x);
     // A dark plate under bar and label: zoomed in, light grains and yellow
     // chains lie behind them.
     let plate = Rect::from_min_max(
-        pos2(
-            x0.min(0.5 * (x0 + x1) - 0.5 * label.size().x) - 6.0,
-            y - 8.0 - label.size().y,
-        ),
-        pos2(
-            x1.max(0.5 * (x0 + x1) + 0.5 * label.size().x) + 6.0,
-            y + 6.0,
-        ),
+        pos2(x0.min(mid - half_label) - 6.0, y - 8.0 - label.size().y),
+        pos2(x1.max(mid + half_label) + 6.0, y + 6.0),
     );
     painter.rect_filled(plate, 3.0, Color32::from_black_alpha(170));
     painter.line_segment(
         [pos2(x0, y), pos2(x1, y)],
         Stroke::new(3.0, Color32::from_gray(240)),
     );
-    painter.galley(
-        pos2(
-            0.5 * (x0 + x1) - 0.5 * label.size().x,
-            y - 4.0 - label.size().y,
-        ),
-        label,
-        Color32::from_gray(240),
-    );
+    let label_pos = pos2(mid - half_label, y - 4.0 - label.size().y);
+    painter.galley(label_pos, label, Color32::from_gray(240));
 }
