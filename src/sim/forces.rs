@@ -836,7 +836,7 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
     chunk: PassChunk,
 ) -> ChunkOutcome {
     if c1 - c0 == 1 {
-        return run_chunk::<FRICTION, BUDGET>(inp, c0, chunk);
+        return run_chunk::<FRICTION, BUDGET>(inp, c0, chunk, None);
     }
     let cm = (c0 + c1) / 2;
     let (a, b) = chunk.split(cm, inp);
@@ -852,6 +852,7 @@ fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
     inp: &PassInputs,
     c: usize,
     chunk: PassChunk,
+    steal: Option<&StealExport>,
 ) -> ChunkOutcome {
     // A chunk that fails before its export must not leave the others
     // waiting for it: the pass is lost anyway, and its failure is reported.
@@ -869,7 +870,7 @@ fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
         inp.export_in_task.then(|| &inp.exports.stamps[c]),
         inp.stamp,
     );
-    let outcome = pass_one::<FRICTION, BUDGET>(inp, chunk);
+    let outcome = pass_one::<FRICTION, BUDGET>(inp, chunk, steal);
     if let Some(t) = inp.chunk_end_nanos.get(c) {
         t.store(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
     }
@@ -878,6 +879,16 @@ fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
 
 /// Most chunks run on a [`Team`] (beyond, or beyond the cores, rayon's join).
 const MAX_TEAM_CHUNKS: usize = 8;
+
+/// Called by a chunk on the stepping thread with a chunk whose export it
+/// has waited for in vain: takes that chunk from its late helper, if the
+/// helper has not claimed it, and exports its boundary at once.
+type StealExport<'a> = dyn Fn(usize) + Sync + 'a;
+
+/// Spins on a missing export stamp before the stepping thread looks whether
+/// the chunk's helper has started at all (it exports first thing, about a
+/// µs after the post; the stamp is normally long there).
+const STEAL_AFTER_SPINS: u32 = 64;
 
 /// Runs the pass with chunk 0 on this thread and chunk c on helper c.
 fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
@@ -896,10 +907,35 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
         rest = b;
     }
     *piece_of(&pieces[chunks - 1]) = Some(rest);
-    team.run(&|c| {
+    // Chunks the stepping thread took from late helpers (their boundary
+    // exported when taken), to run after its own.
+    let stolen: [AtomicBool; MAX_TEAM_CHUNKS] = Default::default();
+    let run_piece = |c: usize, steal: Option<&StealExport>| {
         if let Some(piece) = piece_of(&pieces[c]).take() {
-            let f = run_chunk::<FRICTION, BUDGET>(inp, c, piece);
+            let f = run_chunk::<FRICTION, BUDGET>(inp, c, piece, steal);
             *flags[c].lock().unwrap_or_else(|e| e.into_inner()) = f;
+        }
+    };
+    team.run(&|c, team_steal| {
+        // Takes chunk d from its late helper (only on the stepping thread:
+        // a helper's `take` is always false), exporting its boundary now,
+        // since the chunk that waited for it goes on before d runs.
+        let steal = |d: usize| {
+            if !stolen[d].load(Ordering::Relaxed) && team_steal.take(d) {
+                stolen[d].store(true, Ordering::Relaxed);
+                if let Some(p) = piece_of(&pieces[d]).as_ref() {
+                    let pair0 = inp.pair_start[p.first] as usize;
+                    let state = (&*p.pos, &*p.vel, &*p.omega);
+                    export_boundary(inp, d, (p.first, pair0), state, &*p.pairs);
+                }
+            }
+        };
+        run_piece(c, Some(&steal));
+        // Whoever takes a piece from its lock runs it, once.
+        for (d, taken) in stolen.iter().enumerate().take(chunks).skip(1) {
+            if taken.load(Ordering::Relaxed) {
+                run_piece(d, Some(&steal));
+            }
         }
     });
     flags[..chunks]
@@ -910,7 +946,8 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
 
 /// Runs `check(grains, pairs)` for every chunk of the current partition,
 /// each on the thread that steps the chunk (where its grains' and pairs'
-/// lines are), and tells whether all passed; `None` when the pass has no
+/// lines are; here, when that chunk's helper is late), and tells whether
+/// all passed; `None` when the pass has no
 /// team for that partition (a serial run, rayon's join, a stale partition).
 pub(crate) fn on_pass_threads(
     scratch: &Scratch,
@@ -925,7 +962,7 @@ pub(crate) fn on_pass_threads(
         return None;
     }
     let passed: [AtomicBool; MAX_TEAM_CHUNKS] = Default::default();
-    team.run(&|c| {
+    team.run(&|c, _| {
         let (a, b) = (part.bounds[c], part.bounds[c + 1]);
         let pairs = nl.pair_start[a] as usize..nl.pair_start[b] as usize;
         passed[c].store(check(a..b, pairs), Ordering::Relaxed);
@@ -990,13 +1027,19 @@ fn export_boundary(
 /// Waits until the chunks in `chunks` have exported this pass's boundary
 /// (at once when it was exported before the pass).
 #[inline(never)]
-fn wait_for_exports(inp: &PassInputs, chunks: std::ops::Range<usize>) {
-    for s in &inp.exports.stamps[chunks] {
+fn wait_for_exports(inp: &PassInputs, chunks: std::ops::Range<usize>, steal: Option<&StealExport>) {
+    let first = chunks.start;
+    for (d, s) in inp.exports.stamps[chunks].iter().enumerate() {
         let mut rounds = 0u32;
         while s.0.load(Ordering::Acquire) < inp.stamp {
             // The other chunk's task is running on another core (a team
             // has one thread per core); yield only if it seems not to be.
             rounds = rounds.saturating_add(1);
+            if rounds == STEAL_AFTER_SPINS
+                && let Some(steal) = steal
+            {
+                steal(first + d);
+            }
             if rounds < 4000 {
                 std::hint::spin_loop();
             } else {
@@ -1017,11 +1060,12 @@ fn cross_terms<const FRICTION: bool>(
     first: usize,
     (pos, vel, omega): (&[DVec2], &[DVec2], &[f64]),
     (force, torque): (&mut [DVec2], &mut [f64]),
+    steal: Option<&StealExport>,
 ) {
     let Some(range) = inp.part.cross_bounds.get(c..=c + 1) else {
         return;
     };
-    wait_for_exports(inp, 0..c);
+    wait_for_exports(inp, 0..c, steal);
     for x in &inp.part.cross[range[0]..range[1]] {
         let k = x.k as usize;
         // k lies in the chunk (`Partition::build`).
@@ -1053,6 +1097,7 @@ fn cross_terms<const FRICTION: bool>(
 fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     inp: &PassInputs,
     c: PassChunk,
+    steal: Option<&StealExport>,
 ) -> ChunkOutcome {
     let PassChunk {
         chunk,
@@ -1097,7 +1142,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     }
     let (wall_pos, wall_vel) = (&*wall_pos, &*wall_vel);
     if chunk > 0 {
-        cross_terms::<FRICTION>(inp, chunk, first, (pos, vel, omega), (force, torque));
+        cross_terms::<FRICTION>(inp, chunk, first, (pos, vel, omega), (force, torque), steal);
     }
     // From the first pair whose j another chunk exports (a halo grain) on,
     // the loop reads exports; between walls those pairs are the chunk's
@@ -1133,7 +1178,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     };
     let mut too_deep = walk(pairs_here, out_here, false);
     if !pairs_halo.is_empty() {
-        wait_for_exports(inp, chunk + 1..inp.exports.stamps.len());
+        wait_for_exports(inp, chunk + 1..inp.exports.stamps.len(), steal);
         too_deep |= walk(pairs_halo, out_halo, true);
     }
     if sums.current != usize::MAX {
@@ -1675,7 +1720,7 @@ mod tests {
     }
 
     #[test]
-    fn each_chunk_is_checked_on_its_own_thread_and_a_stale_partition_is_not() {
+    fn each_chunk_is_checked_once_on_the_pass_threads_and_a_stale_partition_is_not() {
         use std::sync::Mutex;
         let (g, nl) = packed_list();
         let (ng, n) = (g.n_grains, g.len());
@@ -1688,8 +1733,7 @@ mod tests {
         assert!(scratch.team.is_some(), "a helper thread");
         let seen = Mutex::new(Vec::new());
         let record = |grains: Range<usize>, pairs: Range<usize>| {
-            let me = std::thread::current().id();
-            seen.lock().unwrap().push((grains.clone(), pairs, me));
+            seen.lock().unwrap().push((grains.clone(), pairs));
             !grains.contains(&(ng - 1))
         };
         // The last grain (the helper's chunk) fails: so does the check.
@@ -1709,7 +1753,6 @@ mod tests {
         assert_eq!(seen[0].1.start, 0);
         assert_eq!(seen[0].1.end, seen[1].1.start);
         assert_eq!(seen[1].1.end, np);
-        assert_ne!(seen[0].2, seen[1].2, "the chunks on two threads");
         assert_eq!(
             on_pass_threads(&scratch, &nl, (ng, n), &|_, _| true),
             Some(true)
@@ -1824,6 +1867,7 @@ mod tests {
     fn every_chunking_gives_the_serial_bits_without_reading_the_wall_disk_arrays() {
         use crate::sim::params::{Material, WallParams};
         use crate::sim::walls::{ShearDrive, Walls};
+        use std::sync::Arc;
         let specs: Vec<GrainSpec> = (0..120)
             .map(|k| {
                 let (x, y) = ((k % 10) as f64 + 0.05 * (k % 3) as f64, (k / 10) as f64);
@@ -1835,7 +1879,9 @@ mod tests {
             .collect();
         let dt = 0.05;
         let law = ContactLaw::new(&Material::default(), dt);
-        let run = |chunks: usize, weights: Vec<f64>| {
+        // `late`: a team whose helpers start only after ten steps, so that
+        // the stepping thread takes their chunks until then.
+        let run = |chunks: usize, weights: Vec<f64>, late: bool| {
             let mut walls = Walls::new(10.0, -0.9, 11.9, &WallParams::default());
             walls.drive = ShearDrive {
                 amplitude: 0.2,
@@ -1855,8 +1901,16 @@ mod tests {
                 .expect("rebuild");
             let mut scratch = Scratch::default();
             scratch.partition.weights = weights;
+            let gate = Arc::new(AtomicBool::new(false));
+            if late {
+                scratch.team = Team::gated(chunks - 1, usize::MAX, Some(gate.clone()));
+                assert!(scratch.team.is_some(), "helper threads");
+            }
             let mut seen = Vec::new();
             for step in 0..20 {
+                if step == 10 {
+                    gate.store(true, Ordering::Release);
+                }
                 walls.drive_to(walls.drive.phase_at(step, dt));
                 for k in ng..n {
                     g.pos[k] = DVec2::NAN;
@@ -1889,7 +1943,7 @@ mod tests {
             );
             (seen, scratch.partition.row_home)
         };
-        let (serial, _) = run(1, Vec::new());
+        let (serial, _) = run(1, Vec::new(), false);
         let mut homeless = 0;
         for (chunks, weights) in [
             (2, vec![0.5, 0.5]),
@@ -1898,9 +1952,11 @@ mod tests {
             (4, vec![0.04, 0.32, 0.32, 0.32]),
             (7, vec![0.02, 0.02, 0.02, 0.3, 0.3, 0.3, 0.04]),
         ] {
-            let (got, homes) = run(chunks, weights);
+            let (got, homes) = run(chunks, weights.clone(), false);
             homeless += homes.iter().filter(|h| h.is_none()).count();
             assert!(got == serial, "{chunks} chunks, rows at home in {homes:?}");
+            let (late, _) = run(chunks, weights, true);
+            assert!(late == serial, "{chunks} chunks, helpers late");
         }
         assert!(homeless > 0, "a row summed disk by disk was met");
     }

@@ -8,7 +8,14 @@
 //! their speed-up. Helpers here spin for a while after each job and only
 //! then park, so a run that steps continuously never sleeps, and an idle one
 //! costs no CPU.
-
+//!
+//! A helper *claims* its part before it touches the job, and the stepping
+//! thread takes every part that is still unclaimed when it has done its own
+//! (or sooner, through [`Steal`]). A helper that the host has descheduled
+//! (another process on its core, a vCPU the hypervisor stopped) then costs
+//! the step its part's time on this thread, not the milliseconds until the
+//! helper runs again: with one busy process beside it, two threads ran at
+//! half the speed of one before.
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::{self, JoinHandle, Thread};
@@ -18,8 +25,11 @@ use std::time::{Duration, Instant};
 /// before it parks.
 const SPIN_BEFORE_PARK: Duration = Duration::from_micros(500);
 
-/// One job: called once with the helper's index (1..C).
-type Job<'a> = dyn Fn(usize) + Sync + 'a;
+/// One job: called once for each part 0..C, part 0 on the stepping thread,
+/// part h on helper h or, when h was late, on the stepping thread; the
+/// stepping thread's calls get the [`Steal`] of the run, the helpers' one
+/// that takes nothing.
+type Job<'a> = dyn Fn(usize, &Steal<'_>) + Sync + 'a;
 
 /// A value alone on its cache lines (two, as the adjacent-line prefetcher
 /// pairs them), so that spinning on one does not slow writes to another.
@@ -32,22 +42,77 @@ struct Post {
     /// Bumped by the stepping thread to post a job.
     epoch: AtomicU64,
     /// The current job: a pointer to a `&Job` on the stepping thread's stack,
-    /// valid until `finished` counts every helper for this epoch.
+    /// valid until each part is done or taken by the stepping thread.
     job: AtomicPtr<()>,
+}
+
+/// Who holds part h of job e: the claim word is 2e for helper h, 2e + 1 for
+/// the stepping thread; at the post of job e it holds job e − 1's.
+const BY_CALLER: u64 = 1;
+
+/// One helper's side of the hand-off.
+struct Part {
+    /// See [`BY_CALLER`]. Written by the helper when it claims, by the
+    /// stepping thread only when `progress` shows no start: so in the usual
+    /// case the line stays in the helper's cache and the claim costs no
+    /// transfer between the cores.
+    claim: Line<AtomicU64>,
+    /// 2e − 1 once the helper has claimed its part of job e, 2e once it has
+    /// finished it: what the stepping thread waits on.
+    progress: Line<AtomicU64>,
+}
+
+impl Part {
+    /// The helper holds its part of job `epoch` (claimed, perhaps finished).
+    fn started(&self, epoch: u64) -> bool {
+        self.progress.0.load(Ordering::Acquire) >= 2 * epoch - 1
+    }
 }
 
 /// The state the stepping thread shares with its helpers.
 struct Shared {
     post: Line<Post>,
-    /// Parts finished by the helpers since the team started (each adds one
-    /// per job, so job e is done at e · helpers and nothing is reset).
-    finished: Line<AtomicU64>,
+    /// Index h − 1 for helper h.
+    parts: Box<[Part]>,
     /// A helper's job panicked.
     panicked: AtomicBool,
     /// Set to stop the helpers.
     quit: AtomicBool,
     /// Helpers that are (about to be) parked.
     parked: AtomicUsize,
+}
+
+impl Shared {
+    /// Claims part `h` (1..C) of job `epoch` for `who` (0: its helper,
+    /// [`BY_CALLER`]); false when the other side holds it.
+    fn claim(&self, h: usize, epoch: u64, who: u64) -> bool {
+        let word = &self.parts[h - 1].claim.0;
+        let v = word.load(Ordering::Acquire);
+        v >> 1 == epoch - 1
+            && word
+                .compare_exchange(v, 2 * epoch + who, Ordering::AcqRel, Ordering::Acquire)
+                .is_ok()
+    }
+}
+
+/// The stepping thread's handle on the parts of the running job: it may take
+/// one whose helper has not claimed it yet, and must then run it itself.
+pub struct Steal<'t> {
+    /// The team and the job's epoch; `None` in the helpers' parts.
+    run: Option<(&'t Shared, u64)>,
+}
+
+impl Steal<'_> {
+    /// Takes part `h` (1..C) for the stepping thread if its helper has not
+    /// claimed it: then the caller runs it before its part returns (the team
+    /// will not). Always false on a helper.
+    pub fn take(&self, h: usize) -> bool {
+        self.run.is_some_and(|(shared, epoch)| {
+            (1..=shared.parts.len()).contains(&h)
+                && !shared.parts[h - 1].started(epoch)
+                && shared.claim(h, epoch, BY_CALLER)
+        })
+    }
 }
 
 /// Helper threads alive in the process: at most one per spare core, so that
@@ -100,6 +165,16 @@ impl Team {
 
     /// As [`Team::new`], with at most `limit` helpers alive in the process.
     pub(crate) fn within(helpers: usize, limit: usize) -> Option<Self> {
+        Self::gated(helpers, limit, None)
+    }
+
+    /// As [`Team::within`], with helpers that do not start before `gate`
+    /// opens (a late helper, for tests).
+    pub(crate) fn gated(
+        helpers: usize,
+        limit: usize,
+        gate: Option<Arc<AtomicBool>>,
+    ) -> Option<Self> {
         if !reserve(&HELPERS_ALIVE, helpers, limit) {
             return None;
         }
@@ -108,7 +183,12 @@ impl Team {
                 epoch: AtomicU64::new(0),
                 job: AtomicPtr::new(std::ptr::null_mut()),
             }),
-            finished: Line(AtomicU64::new(0)),
+            parts: (0..helpers)
+                .map(|_| Part {
+                    claim: Line(AtomicU64::new(0)),
+                    progress: Line(AtomicU64::new(0)),
+                })
+                .collect(),
             panicked: AtomicBool::new(false),
             quit: AtomicBool::new(false),
             parked: AtomicUsize::new(0),
@@ -121,10 +201,16 @@ impl Team {
         };
         for index in 1..=helpers {
             let shared = team.shared.clone();
+            let gate = gate.clone();
             // No job is posted before the team exists.
             let handle = thread::Builder::new()
                 .name(format!("granrheo-helper-{index}"))
-                .spawn(move || helper_loop(&shared, index, 0))
+                .spawn(move || {
+                    while gate.as_ref().is_some_and(|g| !g.load(Ordering::Acquire)) {
+                        thread::sleep(Duration::from_micros(100));
+                    }
+                    helper_loop(&shared, index, 0)
+                })
                 .ok()?;
             let t = handle.thread().clone();
             team.helpers.push((handle, t));
@@ -137,8 +223,10 @@ impl Team {
         self.helpers.len()
     }
 
-    /// Runs `job(0)` here and `job(h)` on helper h = 1..C, and returns when
-    /// all are done. A panic in a helper's part is re-raised here.
+    /// Runs `job(0, steal)` here and `job(h, _)` on helper h = 1..C, or here
+    /// for each part whose helper has not claimed it when part 0 is done,
+    /// and returns when all are done. A panic in a helper's part is
+    /// re-raised here.
     pub fn run(&self, job: &Job<'_>) {
         let _serial = self.lock.lock().unwrap_or_else(|e| e.into_inner());
         let shared = &*self.shared;
@@ -156,20 +244,42 @@ impl Team {
             }
         }
         // Whatever happens to our own part, `job` must outlive the helpers'
-        // use of it: wait for them before leaving, even when unwinding.
-        struct WaitForHelpers<'a>(&'a Shared, u64);
-        impl Drop for WaitForHelpers<'_> {
+        // use of it: settle every part before leaving, even when unwinding.
+        struct Settle<'a>(&'a Shared, u64);
+        impl Drop for Settle<'_> {
             fn drop(&mut self) {
-                let mut wait = Backoff::new();
-                while self.0.finished.0.load(Ordering::Acquire) < self.1 {
-                    // Never parks: the helpers are working.
-                    wait.snooze();
+                let (shared, epoch) = (self.0, self.1);
+                for (h, part) in (1..).zip(&shared.parts) {
+                    // Taken here (when unwinding: never to be run), or the
+                    // helper's to wait for.
+                    if !part.started(epoch)
+                        && (shared.claim(h, epoch, BY_CALLER)
+                            || part.claim.0.load(Ordering::Acquire) & BY_CALLER != 0)
+                    {
+                        continue;
+                    }
+                    let mut wait = Backoff::new();
+                    while part.progress.0.load(Ordering::Acquire) < 2 * epoch {
+                        // Never parks: the helper is working.
+                        wait.snooze();
+                    }
                 }
             }
         }
-        let wait = WaitForHelpers(shared, epoch * self.helpers.len() as u64);
-        job(0);
-        drop(wait);
+        let settle = Settle(shared, epoch);
+        let steal = Steal {
+            run: Some((shared, epoch)),
+        };
+        job(0, &steal);
+        // A helper that has not claimed its part by now is late (it starts
+        // well under a µs after the post when its core is free): its part
+        // is run here, where it may take still later parts in turn.
+        for (h, part) in (1..).zip(&shared.parts) {
+            if !part.started(epoch) && shared.claim(h, epoch, BY_CALLER) {
+                job(h, &steal);
+            }
+        }
+        drop(settle);
         if shared.panicked.swap(false, Ordering::Relaxed) {
             panic!("a helper thread of the parallel pass panicked");
         }
@@ -244,19 +354,29 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
         if shared.quit.load(Ordering::SeqCst) {
             return;
         }
+        // Claimed before the job is touched: once the stepping thread has
+        // taken the part, it may return and the job be gone.
+        if !shared.claim(index, epoch, 0) {
+            continue;
+        }
+        let progress = &shared.parts[index - 1].progress.0;
+        progress.store(2 * epoch - 1, Ordering::Release);
         let ptr = shared.post.0.job.load(Ordering::Acquire) as *const &Job<'static>;
         // SAFETY: `Team::run` stored a pointer to a `&Job` that lives on its
         // stack, then bumped the epoch (release; we read it with acquire), and
-        // does not return, even when unwinding, before `finished` counts
-        // every helper; so the reference and what it borrows are alive for
+        // does not return, even when unwinding, before each part is either
+        // taken by it or marked finished by its helper; this part is ours (the
+        // claim above), so the reference and what it borrows are alive for
         // the whole call below. The 'static is never relied on beyond it.
         #[allow(unsafe_code)]
         let job: &Job<'static> = unsafe { *ptr };
-        let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(index))).is_ok();
+        let none = Steal { run: None };
+        let ok =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(index, &none))).is_ok();
         if !ok {
             shared.panicked.store(true, Ordering::Relaxed);
         }
-        shared.finished.0.fetch_add(1, Ordering::Release);
+        progress.store(2 * epoch, Ordering::Release);
     }
 }
 
@@ -281,7 +401,7 @@ mod tests {
         let team = Team::within(3, usize::MAX).expect("threads");
         for round in 0..2000u64 {
             let hits: Vec<AtomicU64> = (0..4).map(|_| AtomicU64::new(0)).collect();
-            team.run(&|k| {
+            team.run(&|k, _| {
                 hits[k].fetch_add(round + 1, Ordering::Relaxed);
             });
             for h in &hits {
@@ -294,26 +414,102 @@ mod tests {
     fn parked_helpers_wake_for_the_next_job() {
         let team = Team::within(1, usize::MAX).expect("threads");
         let n = AtomicU64::new(0);
-        team.run(&|_| {
+        team.run(&|_, _| {
             n.fetch_add(1, Ordering::Relaxed);
         });
         thread::sleep(SPIN_BEFORE_PARK * 4);
-        team.run(&|_| {
+        team.run(&|_, _| {
             n.fetch_add(1, Ordering::Relaxed);
         });
         assert_eq!(n.load(Ordering::Relaxed), 4);
+    }
+
+    /// Helpers that have not started: the caller runs every part, each
+    /// once; once they start, they take their parts again.
+    #[test]
+    fn the_parts_of_late_helpers_are_run_by_the_caller_once() {
+        let gate = Arc::new(AtomicBool::new(false));
+        let team = Team::gated(3, usize::MAX, Some(gate.clone())).expect("threads");
+        let me = thread::current().id();
+        let run_counting = |round: u64| {
+            let hits: Vec<AtomicU64> = (0..4).map(|_| AtomicU64::new(0)).collect();
+            let here = AtomicU64::new(0);
+            team.run(&|k, _| {
+                hits[k].fetch_add(round + 1, Ordering::Relaxed);
+                if k == 0 {
+                    // Long enough for a running helper to claim its part.
+                    let t0 = Instant::now();
+                    while t0.elapsed() < Duration::from_micros(50) {
+                        std::hint::spin_loop();
+                    }
+                }
+                if thread::current().id() == me {
+                    here.fetch_add(1, Ordering::Relaxed);
+                }
+            });
+            for h in &hits {
+                assert_eq!(h.load(Ordering::Relaxed), round + 1);
+            }
+            here.load(Ordering::Relaxed)
+        };
+        for round in 0..200 {
+            assert_eq!(run_counting(round), 4, "every part here");
+        }
+        gate.store(true, Ordering::Release);
+        let mut helped = false;
+        for round in 0..2000 {
+            helped |= run_counting(round) < 4;
+            if helped && round > 200 {
+                break;
+            }
+        }
+        assert!(helped, "the helpers took parts once started");
+    }
+
+    /// Part 0 takes part 2 from its late helper and runs it; the team then
+    /// runs parts 1 and 3 (their helpers late too), each once.
+    #[test]
+    fn part_zero_may_take_a_late_part_and_run_it() {
+        let gate = Arc::new(AtomicBool::new(false));
+        let team = Team::gated(3, usize::MAX, Some(gate.clone())).expect("threads");
+        let hits: Vec<AtomicU64> = (0..4).map(|_| AtomicU64::new(0)).collect();
+        let order = std::sync::Mutex::new(Vec::new());
+        team.run(&|k, steal| {
+            order.lock().unwrap().push(k);
+            hits[k].fetch_add(1, Ordering::Relaxed);
+            if k == 0 {
+                assert!(!steal.take(0) && !steal.take(4), "no such part to take");
+                assert!(steal.take(2));
+                assert!(!steal.take(2), "taken once");
+                order.lock().unwrap().push(2);
+                hits[2].fetch_add(1, Ordering::Relaxed);
+            }
+        });
+        assert!(hits.iter().all(|h| h.load(Ordering::Relaxed) == 1));
+        assert_eq!(*order.lock().unwrap(), [0, 2, 1, 3]);
+        gate.store(true, Ordering::Release);
+        // A helper's steal takes nothing.
+        let took = AtomicBool::new(false);
+        for _ in 0..2000 {
+            team.run(&|k, steal| {
+                if k == 1 && thread::current().name() == Some("granrheo-helper-1") {
+                    took.fetch_or(steal.take(2), Ordering::Relaxed);
+                }
+            });
+        }
+        assert!(!took.load(Ordering::Relaxed));
     }
 
     #[test]
     fn a_helper_panic_reaches_the_caller() {
         let team = Team::within(1, usize::MAX).expect("threads");
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            team.run(&|k| assert!(k == 0, "helper part fails"));
+            team.run(&|k, _| assert!(k == 0, "helper part fails"));
         }));
         assert!(r.is_err());
         // And the team still works.
         let n = AtomicU64::new(0);
-        team.run(&|_| {
+        team.run(&|_, _| {
             n.fetch_add(1, Ordering::Relaxed);
         });
         assert_eq!(n.load(Ordering::Relaxed), 2);
