@@ -631,6 +631,52 @@ fn bench_throughput_measures_the_hosts_capacity_round_by_round() {
         );
     }
 
+    // The host probes: positive, finite, and the quiet rounds those within
+    // 10 % of the fastest probe on both sides of the block(s).
+    let probes = |key: &str| -> Vec<[f64; 2]> {
+        rounds
+            .iter()
+            .map(|r| {
+                let p = r[key].as_array().unwrap();
+                [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]
+            })
+            .collect()
+    };
+    let (one, all) = (probes("probe_one"), probes("probe_all"));
+    let best = one
+        .iter()
+        .chain(&all)
+        .flatten()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    assert!(best > 0.0 && best.is_finite(), "{j}");
+    assert!((j["probe_ns_best"].as_f64().unwrap() - best).abs() <= 1e-12 * best);
+    let quiet = |p: &[f64; 2]| p.iter().all(|&x| x <= 1.1 * best);
+    let quiet_one: Vec<usize> = (0..3).filter(|&k| quiet(&one[k])).collect();
+    let quiet_both: Vec<usize> = quiet_one
+        .iter()
+        .copied()
+        .filter(|&k| quiet(&all[k]))
+        .collect();
+    assert_eq!(j["quiet_one_thread_rounds"], quiet_one.len());
+    assert_eq!(j["quiet_rounds"], quiet_both.len());
+    assert_eq!(j["ns_per_grain_step_quiet"].is_null(), quiet_one.is_empty());
+    assert_eq!(j["speedup_median_quiet"].is_null(), quiet_both.is_empty());
+    if let [k] = quiet_one[..] {
+        let ns = rounds[k]["one_thread_ns"].as_f64().unwrap();
+        let reported = j["ns_per_grain_step_quiet"].as_f64().unwrap();
+        assert!((reported - ns).abs() <= 1e-12 * ns, "{reported} vs {ns}");
+    }
+    // A round's one-thread ns are its block's.
+    let ns_best = j["ns_per_grain_step_best"].as_f64().unwrap();
+    let fastest = of("one_thread_ns")
+        .into_iter()
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        (fastest - ns_best).abs() <= 1e-9 * ns_best,
+        "{fastest} vs {ns_best}"
+    );
+
     // Capacity is measured against one thread only.
     let err = bench_refusal(&packing, "--threads 2 --compare-threads 2 --capacity");
     assert!(err.contains("--capacity"), "{err}");

@@ -158,7 +158,10 @@ pub struct ThroughputArgs {
     /// copies of the world stepping at once, one thread each, to measure what
     /// the host gives T independent jobs at that moment (T when it has T
     /// free cores; less when it shares them), and report the speed-up
-    /// against it.
+    /// against it. Also probe the host on either side of each block (the
+    /// contact law over a frozen copy of the pairs, on one thread and on T
+    /// at once), and report the one-thread speed and the speed-up in the
+    /// rounds that the probes show run on cores the host gave in full.
     #[arg(long)]
     pub capacity: bool,
 }
@@ -219,6 +222,114 @@ struct CapacityRound {
     speedup: f64,
     /// See [`handoff_ns`].
     handoff_ns: f64,
+    /// The one-thread block's ns per grain-step.
+    one_thread_ns: f64,
+    /// [`HostProbe`] on one thread just before and just after the
+    /// one-thread block, ns per pair.
+    probe_one: [f64; 2],
+    /// [`HostProbe`] on T threads at once (the slowest of them) just before
+    /// and just after the T-thread block, ns per pair.
+    probe_all: [f64; 2],
+}
+
+impl CapacityRound {
+    /// The one-thread block ran on a core the host gave in full: the probes
+    /// on either side ran within [`QUIET_PROBE`] of the fastest probe.
+    fn quiet_one(&self, probe_best: f64) -> bool {
+        self.probe_one
+            .iter()
+            .all(|&p| p <= QUIET_PROBE * probe_best)
+    }
+
+    /// Likewise for the T-thread block, every one of its threads.
+    fn quiet_all(&self, probe_best: f64) -> bool {
+        self.probe_all
+            .iter()
+            .all(|&p| p <= QUIET_PROBE * probe_best)
+    }
+}
+
+/// A probe within this factor of the run's fastest counts as run on a
+/// core that the host gave in full.
+const QUIET_PROBE: f64 = 1.1;
+
+/// Sweeps of [`HostProbe::ns_per_pair`], of which the median is taken
+/// (41 sweeps at N = 4000: about 2 ms).
+const PROBE_SWEEPS: usize = 41;
+
+/// A fixed workload like the step's, timed on either side of each block of
+/// `--capacity` to tell the engine's speed from the host's: the contact law
+/// over a frozen copy of the world's pairs, laid out in a row. Nothing the
+/// run does changes it, so it runs at the same speed whenever the host gives
+/// the same core; a shared core (a time slice, a guest on the sibling
+/// hardware thread or in the caches) slows it as it slows the step. The
+/// capacity copies cannot tell that: they are measured against the
+/// one-thread block, and when the host slows both alike the round looked
+/// free while its speed-up was inflated.
+struct HostProbe {
+    law: crate::sim::contact::ContactLaw,
+    pairs: Vec<(crate::sim::contact::PairState, f64)>,
+}
+
+impl HostProbe {
+    fn new(world: &World) -> Self {
+        let g = &world.grains;
+        let pairs = world
+            .neighbors
+            .pairs
+            .iter()
+            .map(|p| {
+                let s = crate::sim::forces::pair_state(p, &g.pos, &g.vel, &g.omega, &g.diameter);
+                (s, p.history)
+            })
+            .collect();
+        Self {
+            law: world.law(),
+            pairs,
+        }
+    }
+
+    /// ns per pair of one sweep of the law over the pairs, the median of
+    /// [`PROBE_SWEEPS`] sweeps.
+    fn ns_per_pair(&self) -> f64 {
+        use crate::sim::contact::evaluate;
+        let mut sweeps = [0.0; PROBE_SWEEPS];
+        for t in &mut sweeps {
+            let t0 = Instant::now();
+            let mut sum = glam::DVec2::ZERO;
+            for (s, h) in &self.pairs {
+                if let Some(f) = evaluate::<true>(&self.law, std::hint::black_box(s), *h) {
+                    sum += f.force;
+                }
+            }
+            std::hint::black_box(sum);
+            *t = t0.elapsed().as_secs_f64() * 1e9 / self.pairs.len().max(1) as f64;
+        }
+        sweeps.sort_by(f64::total_cmp);
+        sweeps[PROBE_SWEEPS / 2]
+    }
+
+    /// [`HostProbe::ns_per_pair`] on `threads` threads at once, started
+    /// together: the slowest thread's.
+    fn ns_per_pair_on(&self, threads: usize) -> f64 {
+        let start = std::sync::Barrier::new(threads);
+        std::thread::scope(|s| {
+            let handles: Vec<_> = (0..threads)
+                .map(|_| {
+                    let start = &start;
+                    s.spawn(move || {
+                        start.wait();
+                        self.ns_per_pair()
+                    })
+                })
+                .collect();
+            // A probe thread that panicked measured nothing: infinitely slow.
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or(f64::INFINITY))
+                .fold(0.0, f64::max)
+        })
+    }
 }
 
 /// A round counts as run on free cores when the host stepped the
@@ -378,13 +489,25 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
     } else {
         0
     };
+    let probe = (!copies.is_empty()).then(|| HostProbe::new(&world));
+    let probe_one = || probe.as_ref().map_or(f64::NAN, HostProbe::ns_per_pair);
+    let probe_threads = copies.len();
+    let probe_all = || {
+        probe
+            .as_ref()
+            .map_or(f64::NAN, |p| p.ns_per_pair_on(probe_threads))
+    };
     for _ in 0..blocks {
         main_pool.install(|| world.run(switch_warmup))?;
+        let one_before = probe_one();
         let main = timed(&mut world, &main_pool)?;
+        let one_after = probe_one();
         secs.push(main);
         if let Some(p) = &compare_pool {
             p.install(|| world.run(switch_warmup))?;
+            let all_before = probe_all();
             let other = timed(&mut world, p)?;
+            let all_after = probe_all();
             compare_secs.push(other);
             ratios.push(main / other);
             if !copies.is_empty() {
@@ -393,6 +516,9 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
                     capacity: each.iter().map(|t| main / t).sum(),
                     speedup: main / other,
                     handoff_ns: handoff_ns(),
+                    one_thread_ns: main * 1e9 / (a.grains as f64 * per_block as f64),
+                    probe_one: [one_before, one_after],
+                    probe_all: [all_before, all_after],
                 });
             }
         }
@@ -454,6 +580,27 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         } else {
             median_of(&mut full).into()
         };
+        // Blocks the host ran on cores it gave in full, by the probes
+        // around them (against the fastest probe of the run).
+        let probe_best = rounds
+            .iter()
+            .flat_map(|r| r.probe_one.iter().chain(&r.probe_all))
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        let median_or_null = |mut v: Vec<f64>| {
+            if v.is_empty() {
+                serde_json::Value::Null
+            } else {
+                median_of(&mut v).into()
+            }
+        };
+        let quiet = rounds.iter().filter(|r| r.quiet_one(probe_best));
+        let both = quiet.clone().filter(|r| r.quiet_all(probe_best));
+        out["probe_ns_best"] = probe_best.into();
+        out["quiet_one_thread_rounds"] = quiet.clone().count().into();
+        out["quiet_rounds"] = both.clone().count().into();
+        out["ns_per_grain_step_quiet"] = median_or_null(quiet.map(|r| r.one_thread_ns).collect());
+        out["speedup_median_quiet"] = median_or_null(both.map(|r| r.speedup).collect());
     }
     result_line!("{out}").context("writing the report to stdout")?;
     Ok(())
