@@ -329,6 +329,32 @@ impl Backoff {
     }
 }
 
+/// Bytes of the posting thread's stack, from the job's reference up (into
+/// its callers' frames), that a helper asks for at once when it takes a
+/// job: the job reaches its inputs through a chain of references into
+/// those frames, freshly written on the other core, and each link fetched
+/// in turn cost ~0.25 µs when the host puts the cores far apart.
+const FRAME_PREFETCH_BYTES: usize = 4096;
+
+/// Asks for the lines of `FRAME_PREFETCH_BYTES` from `from` (a hint: it
+/// reads nothing and cannot fault).
+fn prefetch_frame(from: *const u8) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        for offset in (0..FRAME_PREFETCH_BYTES).step_by(64) {
+            // SAFETY: SSE is part of x86-64, and a prefetch of any address
+            // reads and writes nothing.
+            #[allow(unsafe_code)]
+            unsafe {
+                _mm_prefetch::<_MM_HINT_T0>(from.wrapping_add(offset).cast());
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = from;
+}
+
 /// A helper: runs part `index` of every job posted after epoch `seen`.
 fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
     loop {
@@ -362,6 +388,7 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
         let progress = &shared.parts[index - 1].progress.0;
         progress.store(2 * epoch - 1, Ordering::Release);
         let ptr = shared.post.0.job.load(Ordering::Acquire) as *const &Job<'static>;
+        prefetch_frame(ptr.cast());
         // SAFETY: `Team::run` stored a pointer to a `&Job` that lives on its
         // stack, then bumped the epoch (release; we read it with acquire), and
         // does not return, even when unwinding, before each part is either
