@@ -58,7 +58,7 @@
 //!   the loop that uses them: fetched one by one from inside the
 //!   latency-bound loops, each cost ~0.25 µs when the host puts the two
 //!   vCPUs far apart. Two-thread speed-up in that placement, interleaved
-//!   capacity campaigns: 1.64–1.68 before, 1.74–1.77 after.
+//!   capacity campaigns: 1.63–1.68 before, 1.74–1.77 after.
 //! The exports are atomics (plain moves on x86), so that a task may write
 //! its share of a buffer that another task holds, without `unsafe`.
 //!
