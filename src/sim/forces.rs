@@ -52,15 +52,15 @@
 //! offset into a chunk, or a halo grain's entry in `Exports::shadow`, which
 //! is sliced to the grain count (this, the prefetch hints below and `team`
 //! are the engine's only `unsafe`).
-//! - Cross-core lines: the export lines were last read (or written) by
-//!   another core, so a chunk asks for all of them before it writes its
-//!   share (a prefetch for writing) and reads one word of each line before
-//!   the loop that uses them: fetched one by one from inside the
-//!   latency-bound loops, each cost ~0.25 µs when the host puts the two
-//!   vCPUs far apart. Two-thread speed-up in that placement, interleaved
-//!   capacity campaigns: 1.63–1.68 before, 1.74–1.77 after.
 //! The exports are atomics (plain moves on x86), so that a task may write
-//! its share of a buffer that another task holds, without `unsafe`.
+//! its share of a buffer that another task holds, without `unsafe`. Their
+//! lines were last read (or written) by another core, so a chunk asks for
+//! all of them before it writes its share (a prefetch for writing) and
+//! reads one word of each line before the loop that uses them: fetched one
+//! by one from inside the latency-bound loops, each cost ~0.25 µs when the
+//! host puts the two vCPUs far apart (two-thread speed-up in that
+//! placement, interleaved capacity campaigns: 1.63–1.68 before, 1.74–1.77
+//! after).
 //!
 //! The sums and their order do not depend on C, so neither do the bits; with
 //! C = 1 there are no cross pairs and no thread is involved.
