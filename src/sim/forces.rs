@@ -59,8 +59,8 @@
 //! reads one word of each line before the loop that uses them: fetched one
 //! by one from inside the latency-bound loops, each cost ~0.25 µs when the
 //! host puts the two vCPUs far apart (two-thread speed-up in that
-//! placement, interleaved capacity campaigns: 1.63–1.68 before, 1.74–1.77
-//! after).
+//! placement, four interleaved capacity campaigns pooled: 1.67 before,
+//! 1.74 after, with the helper's frame prefetch in `team`).
 //!
 //! The sums and their order do not depend on C, so neither do the bits; with
 //! C = 1 there are no cross pairs and no thread is involved.
