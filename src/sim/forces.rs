@@ -905,49 +905,74 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
     chunk: PassChunk,
 ) -> ChunkOutcome {
     use std::sync::Mutex;
-    let pieces: [Mutex<Option<PassChunk>>; MAX_TEAM_CHUNKS] = Default::default();
-    let flags: [Mutex<ChunkOutcome>; MAX_TEAM_CHUNKS] = Default::default();
+    // Each chunk's piece and outcome on lines of their own: the helper locks
+    // and writes its own, and next to the stepping thread's they would move
+    // between the cores at the end of every pass.
+    #[derive(Default)]
+    #[repr(align(128))]
+    struct Own<T>(T);
+    let pieces: [Own<Mutex<Option<PassChunk>>>; MAX_TEAM_CHUNKS] = Default::default();
+    let flags: [Own<Mutex<ChunkOutcome>>; MAX_TEAM_CHUNKS] = Default::default();
     let mut rest = chunk;
     for c in 1..chunks {
         let (a, b) = rest.split(c, inp);
-        *piece_of(&pieces[c - 1]) = Some(a);
+        *piece_of(&pieces[c - 1].0) = Some(a);
         rest = b;
     }
-    *piece_of(&pieces[chunks - 1]) = Some(rest);
+    *piece_of(&pieces[chunks - 1].0) = Some(rest);
     // Chunks the stepping thread took from late helpers (their boundary
-    // exported when taken), to run after its own.
+    // exported when taken), to run after its own. Only the stepping thread
+    // reads or writes it.
     let stolen: [AtomicBool; MAX_TEAM_CHUNKS] = Default::default();
     let run_piece = |c: usize, steal: Option<&StealExport>| {
-        if let Some(piece) = piece_of(&pieces[c]).take() {
+        if let Some(piece) = piece_of(&pieces[c].0).take() {
             let f = run_chunk::<FRICTION, BUDGET>(inp, c, piece, steal);
-            *flags[c].lock().unwrap_or_else(|e| e.into_inner()) = f;
+            *flags[c].0.lock().unwrap_or_else(|e| e.into_inner()) = f;
         }
     };
     team.run(&|c, team_steal| {
-        // Takes chunk d from its late helper (only on the stepping thread:
-        // a helper's `take` is always false), exporting its boundary now,
+        if !team_steal.active() {
+            run_piece(c, None);
+            return;
+        }
+        // Takes chunk d from its late helper, exporting its boundary now,
         // since the chunk that waited for it goes on before d runs.
         let steal = |d: usize| {
             if !stolen[d].load(Ordering::Relaxed) && team_steal.take(d) {
                 stolen[d].store(true, Ordering::Relaxed);
-                if let Some(p) = piece_of(&pieces[d]).as_ref() {
+                if let Some(p) = piece_of(&pieces[d].0).as_ref() {
                     let pair0 = inp.pair_start[p.first] as usize;
                     let state = (&*p.pos, &*p.vel, &*p.omega);
                     export_boundary(inp, d, (p.first, pair0), state, &*p.pairs);
                 }
             }
         };
-        run_piece(c, Some(&steal));
-        // Whoever takes a piece from its lock runs it, once.
-        for (d, taken) in stolen.iter().enumerate().take(chunks).skip(1) {
-            if taken.load(Ordering::Relaxed) {
-                run_piece(d, Some(&steal));
+        // Should this part fail, a chunk it took would never export, and a
+        // helper waiting for that export would keep the team from settling:
+        // every stamp is set then (the pass is lost anyway).
+        struct ReleaseAllOnUnwind<'a>(&'a [Stamp], u64);
+        impl Drop for ReleaseAllOnUnwind<'_> {
+            fn drop(&mut self) {
+                if std::thread::panicking() {
+                    for s in self.0 {
+                        s.0.store(self.1, Ordering::Release);
+                    }
+                }
             }
+        }
+        let _release = ReleaseAllOnUnwind(&inp.exports.stamps, inp.stamp);
+        run_piece(c, Some(&steal));
+        // What this part took, it runs, each piece once (it leaves its
+        // lock), until none is left: a taken chunk may take another.
+        while let Some(d) = (1..chunks)
+            .find(|&d| stolen[d].load(Ordering::Relaxed) && piece_of(&pieces[d].0).is_some())
+        {
+            run_piece(d, Some(&steal));
         }
     });
     flags[..chunks]
         .iter()
-        .map(|f| *f.lock().unwrap_or_else(|e| e.into_inner()))
+        .map(|f| *f.0.lock().unwrap_or_else(|e| e.into_inner()))
         .fold(ChunkOutcome::default(), |a, b| a | b)
 }
 
@@ -1127,12 +1152,11 @@ fn cross_terms<const FRICTION: bool>(
         part.end_bounds[0]..part.end_bounds[c],
         part.history_bounds[0]..part.history_bounds[c],
     );
-    // 40-byte entries and 8-byte words: every second entry, every eighth
-    // word touches each line.
+    // Every 40-byte entry's first word (each line holds one's start) and
+    // every eighth 8-byte word touch each line.
     fetch_together(
         inp.exports.end_state[ends]
             .iter()
-            .step_by(2)
             .map(|e| &e.pos[0])
             .chain(inp.exports.cross_history[histories].iter().step_by(8)),
     );
@@ -1250,7 +1274,11 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     if !pairs_halo.is_empty() {
         wait_for_exports(inp, chunk + 1..inp.exports.stamps.len(), steal);
         let halo = &part.halo_grains[part.halo_bounds[chunk + 1]..];
-        fetch_together(halo.iter().map(|&k| &inp.shadow[k as usize].pos[0]));
+        // An entry's first and last words: its 40 bytes may span two lines.
+        fetch_together(halo.iter().flat_map(|&k| {
+            let e = &inp.shadow[k as usize];
+            [&e.pos[0], &e.omega]
+        }));
         too_deep |= walk(pairs_halo, out_halo, true);
     }
     if sums.current != usize::MAX {

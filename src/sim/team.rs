@@ -103,6 +103,11 @@ pub struct Steal<'t> {
 }
 
 impl Steal<'_> {
+    /// This is the stepping thread's handle (a helper's takes nothing).
+    pub fn active(&self) -> bool {
+        self.run.is_some()
+    }
+
     /// Takes part `h` (1..C) for the stepping thread if its helper has not
     /// claimed it: then the caller runs it before its part returns (the team
     /// will not). Always false on a helper.
@@ -206,7 +211,11 @@ impl Team {
             let handle = thread::Builder::new()
                 .name(format!("granrheo-helper-{index}"))
                 .spawn(move || {
-                    while gate.as_ref().is_some_and(|g| !g.load(Ordering::Acquire)) {
+                    // A team dropped before its gate opened (a failed test)
+                    // must still be able to join its helpers.
+                    while gate.as_ref().is_some_and(|g| !g.load(Ordering::Acquire))
+                        && !shared.quit.load(Ordering::Acquire)
+                    {
                         thread::sleep(Duration::from_micros(100));
                     }
                     helper_loop(&shared, index, 0)
@@ -516,14 +525,29 @@ mod tests {
         assert_eq!(*order.lock().unwrap(), [0, 2, 1, 3]);
         gate.store(true, Ordering::Release);
         // A helper's steal takes nothing.
-        let took = AtomicBool::new(false);
+        let (took, on_helper) = (AtomicBool::new(false), AtomicU64::new(0));
         for _ in 0..2000 {
             team.run(&|k, steal| {
-                if k == 1 && thread::current().name() == Some("granrheo-helper-1") {
+                if k == 0 {
+                    // Long enough for a running helper to claim its part.
+                    let t0 = Instant::now();
+                    while t0.elapsed() < Duration::from_micros(50) {
+                        std::hint::spin_loop();
+                    }
+                } else if thread::current().name() == Some("granrheo-helper-1") {
+                    assert!(!steal.active());
                     took.fetch_or(steal.take(2), Ordering::Relaxed);
+                    on_helper.fetch_add(1, Ordering::Relaxed);
                 }
             });
+            if on_helper.load(Ordering::Relaxed) > 100 {
+                break;
+            }
         }
+        assert!(
+            on_helper.load(Ordering::Relaxed) > 0,
+            "helper 1 ran its part"
+        );
         assert!(!took.load(Ordering::Relaxed));
     }
 
