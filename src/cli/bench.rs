@@ -232,21 +232,10 @@ struct CapacityRound {
     probe_all: [f64; 2],
 }
 
-impl CapacityRound {
-    /// The one-thread block ran on a core the host gave in full: the probes
-    /// on either side ran within [`QUIET_PROBE`] of the fastest probe.
-    fn quiet_one(&self, probe_best: f64) -> bool {
-        self.probe_one
-            .iter()
-            .all(|&p| p <= QUIET_PROBE * probe_best)
-    }
-
-    /// Likewise for the T-thread block, every one of its threads.
-    fn quiet_all(&self, probe_best: f64) -> bool {
-        self.probe_all
-            .iter()
-            .all(|&p| p <= QUIET_PROBE * probe_best)
-    }
+/// A block ran on cores the host gave in full: the probes on either side of
+/// it (`probe_one` or `probe_all`) ran within [`QUIET_PROBE`] of the fastest.
+fn quiet(probes: &[f64; 2], probe_best: f64) -> bool {
+    probes.iter().all(|&p| p <= QUIET_PROBE * probe_best)
 }
 
 /// A probe within this factor of the run's fastest counts as run on a
@@ -312,23 +301,14 @@ impl HostProbe {
     /// [`HostProbe::ns_per_pair`] on `threads` threads at once, started
     /// together: the slowest thread's.
     fn ns_per_pair_on(&self, threads: usize) -> f64 {
-        let start = std::sync::Barrier::new(threads);
-        std::thread::scope(|s| {
-            let handles: Vec<_> = (0..threads)
-                .map(|_| {
-                    let start = &start;
-                    s.spawn(move || {
-                        start.wait();
-                        self.ns_per_pair()
-                    })
-                })
-                .collect();
-            // A probe thread that panicked measured nothing: infinitely slow.
-            handles
-                .into_iter()
-                .map(|h| h.join().unwrap_or(f64::INFINITY))
-                .fold(0.0, f64::max)
+        side_by_side(&mut vec![(); threads], |_, start| {
+            start.wait();
+            self.ns_per_pair()
         })
+        .into_iter()
+        // A probe thread that panicked measured nothing: infinitely slow.
+        .map(|r| r.unwrap_or(f64::INFINITY))
+        .fold(0.0, f64::max)
     }
 }
 
@@ -336,35 +316,44 @@ impl HostProbe {
 /// `--capacity` copies at this fraction of one job's speed or better.
 const FULL_CAPACITY: f64 = 0.95;
 
+/// `job` on each of `items`, each on a thread of its own, all at once; the
+/// barrier (one place for every thread) lets them start together. One
+/// result per item, `Err` where its thread panicked.
+fn side_by_side<T: Send, R: Send>(
+    items: &mut [T],
+    job: impl Fn(&mut T, &std::sync::Barrier) -> R + Sync,
+) -> Vec<std::thread::Result<R>> {
+    let start = std::sync::Barrier::new(items.len());
+    std::thread::scope(|s| {
+        let handles: Vec<_> = items
+            .iter_mut()
+            .map(|item| {
+                let (start, job) = (&start, &job);
+                s.spawn(move || job(item, start))
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join()).collect()
+    })
+}
+
 /// Seconds each copy takes for `steps` steps (after `warmup` untimed ones),
 /// all stepping at once, each on a thread of its own.
 fn concurrent_secs(copies: &mut [World], warmup: u64, steps: u64) -> anyhow::Result<Vec<f64>> {
-    let start = std::sync::Barrier::new(copies.len());
-    let results = std::thread::scope(|s| {
-        let handles: Vec<_> = copies
-            .iter_mut()
-            .map(|w| {
-                let start = &start;
-                s.spawn(move || {
-                    let warmed = w.run(warmup);
-                    // Every copy reaches the barrier, failed or not.
-                    start.wait();
-                    warmed?;
-                    let t0 = Instant::now();
-                    w.run(steps)?;
-                    Ok::<_, crate::sim::error::SimError>(t0.elapsed().as_secs_f64())
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join()
-                    .map_err(|_| anyhow::anyhow!("a --capacity copy panicked"))
-            })
-            .collect::<anyhow::Result<Vec<_>>>()
-    })?;
-    Ok(results.into_iter().collect::<Result<Vec<_>, _>>()?)
+    side_by_side(copies, |w, start| {
+        let warmed = w.run(warmup);
+        // Every copy reaches the barrier, failed or not.
+        start.wait();
+        warmed?;
+        let t0 = Instant::now();
+        w.run(steps)?;
+        Ok::<_, crate::sim::error::SimError>(t0.elapsed().as_secs_f64())
+    })
+    .into_iter()
+    .map(|r| {
+        let secs = r.map_err(|_| anyhow::anyhow!("a --capacity copy panicked"))?;
+        Ok(secs?)
+    })
+    .collect()
 }
 
 /// Round trips of [`handoff_ns`]: blocks of this many, timed together
@@ -469,6 +458,7 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
             })
             .collect();
     }
+    let grain_steps = a.grains as f64 * per_block as f64;
     let (mut secs, mut compare_secs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
     let mut rounds: Vec<CapacityRound> = Vec::new();
     let mut rebuilds = 0;
@@ -516,7 +506,7 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
                     capacity: each.iter().map(|t| main / t).sum(),
                     speedup: main / other,
                     handoff_ns: handoff_ns(),
-                    one_thread_ns: main * 1e9 / (a.grains as f64 * per_block as f64),
+                    one_thread_ns: main * 1e9 / grain_steps,
                     probe_one: [one_before, one_after],
                     probe_all: [all_before, all_after],
                 });
@@ -528,7 +518,6 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
     };
     let median = median_of(&mut secs);
-    let grain_steps = a.grains as f64 * per_block as f64;
     let mut out = serde_json::json!({
         "grains": a.grains,
         "steps": per_block * blocks,
@@ -562,9 +551,16 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
             capacity.clone().fold(f64::INFINITY, f64::min),
             capacity.fold(0.0, f64::max),
         ];
+        let median_or_null = |mut v: Vec<f64>| {
+            if v.is_empty() {
+                serde_json::Value::Null
+            } else {
+                median_of(&mut v).into()
+            }
+        };
         // Rounds in which the host ran the copies at full speed (within 5 %):
         // it had that many free cores then.
-        let mut full: Vec<f64> = rounds
+        let full: Vec<f64> = rounds
             .iter()
             .filter(|r| r.capacity >= FULL_CAPACITY * copies.len() as f64)
             .map(|r| r.speedup)
@@ -575,11 +571,7 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         out["efficiency_median"] = median(|r| r.speedup / r.capacity).into();
         out["handoff_ns_median"] = median(|r| r.handoff_ns).into();
         out["full_capacity_rounds"] = full.len().into();
-        out["speedup_median_at_full_capacity"] = if full.is_empty() {
-            serde_json::Value::Null
-        } else {
-            median_of(&mut full).into()
-        };
+        out["speedup_median_at_full_capacity"] = median_or_null(full);
         // Blocks the host ran on cores it gave in full, by the probes
         // around them (against the fastest probe of the run).
         let probe_best = rounds
@@ -587,19 +579,15 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
             .flat_map(|r| r.probe_one.iter().chain(&r.probe_all))
             .copied()
             .fold(f64::INFINITY, f64::min);
-        let median_or_null = |mut v: Vec<f64>| {
-            if v.is_empty() {
-                serde_json::Value::Null
-            } else {
-                median_of(&mut v).into()
-            }
-        };
-        let quiet = rounds.iter().filter(|r| r.quiet_one(probe_best));
-        let both = quiet.clone().filter(|r| r.quiet_all(probe_best));
+        let quiet_one = rounds.iter().filter(|r| quiet(&r.probe_one, probe_best));
+        let both = quiet_one
+            .clone()
+            .filter(|r| quiet(&r.probe_all, probe_best));
         out["probe_ns_best"] = probe_best.into();
-        out["quiet_one_thread_rounds"] = quiet.clone().count().into();
+        out["quiet_one_thread_rounds"] = quiet_one.clone().count().into();
         out["quiet_rounds"] = both.clone().count().into();
-        out["ns_per_grain_step_quiet"] = median_or_null(quiet.map(|r| r.one_thread_ns).collect());
+        out["ns_per_grain_step_quiet"] =
+            median_or_null(quiet_one.map(|r| r.one_thread_ns).collect());
         out["speedup_median_quiet"] = median_or_null(both.map(|r| r.speedup).collect());
     }
     result_line!("{out}").context("writing the report to stdout")?;

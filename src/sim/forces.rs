@@ -50,8 +50,8 @@
 //! The per-pair reads of the pass skip the bounds checks: every index is a
 //! pair end that `check_pair_tables` checks whenever the list changes, or an
 //! offset into a chunk, or a halo grain's entry in `Exports::shadow`, which
-//! is sliced to the grain count (this, the prefetch hints below and `team`
-//! are the engine's only `unsafe`).
+//! is sliced to the grain count (this and `team`, which also holds the
+//! prefetch hint, are the engine's only `unsafe`).
 //! The exports are atomics (plain moves on x86), so that a task may write
 //! its share of a buffer that another task holds, without `unsafe`. Their
 //! lines were last read (or written) by another core, so a chunk asks for
@@ -76,7 +76,7 @@ use glam::DVec2;
 use super::contact::{ContactLaw, PairState, evaluate};
 use super::grains::Grains;
 use super::neighbors::{NeighborList, Pair};
-use super::team::{Team, cores};
+use super::team::{Team, cores, prefetch};
 use super::walls::{WallMotion, row_force};
 
 /// What a wall disk j needs of a pair's force.
@@ -863,25 +863,31 @@ fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
 ) -> ChunkOutcome {
     // A chunk that fails before its export must not leave the others
     // waiting for it: the pass is lost anyway, and its failure is reported.
-    struct ReleaseOnUnwind<'a>(Option<&'a Stamp>, u64);
-    impl Drop for ReleaseOnUnwind<'_> {
-        fn drop(&mut self) {
-            if let Some(s) = self.0
-                && std::thread::panicking()
-            {
-                s.0.store(self.1, Ordering::Release);
-            }
-        }
-    }
-    let _release = ReleaseOnUnwind(
-        inp.export_in_task.then(|| &inp.exports.stamps[c]),
-        inp.stamp,
-    );
+    let own = if inp.export_in_task {
+        std::slice::from_ref(&inp.exports.stamps[c])
+    } else {
+        &[]
+    };
+    let _release = ReleaseOnUnwind(own, inp.stamp);
     let outcome = pass_one::<FRICTION, BUDGET>(inp, chunk, steal);
     if let Some(t) = inp.chunk_end_nanos.get(c) {
         t.store(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
     }
     outcome
+}
+
+/// Sets these export stamps to this pass's if the thread unwinds, so that no
+/// chunk waits for an export that will not come.
+struct ReleaseOnUnwind<'a>(&'a [Stamp], u64);
+
+impl Drop for ReleaseOnUnwind<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            for s in self.0 {
+                s.0.store(self.1, Ordering::Release);
+            }
+        }
+    }
 }
 
 /// Most chunks run on a [`Team`] (beyond, or beyond the cores, rayon's join).
@@ -950,17 +956,7 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
         // Should this part fail, a chunk it took would never export, and a
         // helper waiting for that export would keep the team from settling:
         // every stamp is set then (the pass is lost anyway).
-        struct ReleaseAllOnUnwind<'a>(&'a [Stamp], u64);
-        impl Drop for ReleaseAllOnUnwind<'_> {
-            fn drop(&mut self) {
-                if std::thread::panicking() {
-                    for s in self.0 {
-                        s.0.store(self.1, Ordering::Release);
-                    }
-                }
-            }
-        }
-        let _release = ReleaseAllOnUnwind(&inp.exports.stamps, inp.stamp);
+        let _release = ReleaseOnUnwind(&inp.exports.stamps, inp.stamp);
         run_piece(c, Some(&steal));
         // What this part took, it runs, each piece once (it leaves its
         // lock), until none is left: a taken chunk may take another.
@@ -1043,22 +1039,10 @@ fn export_boundary(
     let (part, out) = (inp.part, inp.exports);
     // The other core read these lines in the last pass: ask for them all
     // before the stores queue up behind one another's ownership requests.
+    for w in shadow_lines(part, out, c..c + 1).chain(end_lines(part, out, c..c + 1)) {
+        prefetch::<true>((w as *const AtomicU64).cast());
+    }
     let halo = &part.halo_grains[part.halo_bounds[c]..part.halo_bounds[c + 1]];
-    for &k in halo {
-        prefetch_for_write(&out.shadow[k as usize]);
-    }
-    for e in out.end_state[part.end_bounds[c]..part.end_bounds[c + 1]]
-        .iter()
-        .step_by(2)
-    {
-        prefetch_for_write(e);
-    }
-    for w in out.cross_history[part.history_bounds[c]..part.history_bounds[c + 1]]
-        .iter()
-        .step_by(8)
-    {
-        prefetch_for_write(w);
-    }
     for &k in halo {
         let (k, lk) = (k as usize, k as usize - first);
         out.shadow[k].store(pos[lk], vel[lk], omega[lk]);
@@ -1099,22 +1083,32 @@ fn wait_for_exports(inp: &PassInputs, chunks: std::ops::Range<usize>, steal: Opt
     }
 }
 
-/// Asks for the line of `x` to be written (a hint: no effect on what is
-/// stored, nor off x86-64).
-#[inline(always)]
-fn prefetch_for_write<T>(x: &T) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::{_MM_HINT_ET0, _mm_prefetch};
-        // SAFETY: SSE is part of x86-64, and a prefetch reads and writes
-        // nothing (it cannot fault, whatever the address).
-        #[allow(unsafe_code)]
-        unsafe {
-            _mm_prefetch::<_MM_HINT_ET0>((x as *const T).cast());
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = x;
+/// A word on each line of the halo grains' exports of `chunks`: an
+/// entry's first and last (its 40 bytes may span two lines).
+fn shadow_lines<'a>(
+    part: &'a Partition,
+    out: &'a Exports,
+    chunks: Range<usize>,
+) -> impl Iterator<Item = &'a AtomicU64> + 'a {
+    let halo = &part.halo_grains[part.halo_bounds[chunks.start]..part.halo_bounds[chunks.end]];
+    halo.iter().flat_map(|&k| {
+        let e = &out.shadow[k as usize];
+        [&e.pos[0], &e.omega]
+    })
+}
+
+/// A word on each line of the cross ends' states and the cross pairs'
+/// histories that `chunks` export: every 40-byte entry's first word (each
+/// line holds one's start) and every eighth 8-byte word.
+fn end_lines<'a>(
+    part: &'a Partition,
+    out: &'a Exports,
+    chunks: Range<usize>,
+) -> impl Iterator<Item = &'a AtomicU64> + 'a {
+    let ends = part.end_bounds[chunks.start]..part.end_bounds[chunks.end];
+    let histories = part.history_bounds[chunks.start]..part.history_bounds[chunks.end];
+    let states = out.end_state[ends].iter().map(|e| &e.pos[0]);
+    states.chain(out.cross_history[histories].iter().step_by(8))
 }
 
 /// Reads one word of each line of `lines` at once, so that lines another
@@ -1147,19 +1141,7 @@ fn cross_terms<const FRICTION: bool>(
         return;
     };
     wait_for_exports(inp, 0..c, steal);
-    let part = inp.part;
-    let (ends, histories) = (
-        part.end_bounds[0]..part.end_bounds[c],
-        part.history_bounds[0]..part.history_bounds[c],
-    );
-    // Every 40-byte entry's first word (each line holds one's start) and
-    // every eighth 8-byte word touch each line.
-    fetch_together(
-        inp.exports.end_state[ends]
-            .iter()
-            .map(|e| &e.pos[0])
-            .chain(inp.exports.cross_history[histories].iter().step_by(8)),
-    );
+    fetch_together(end_lines(inp.part, inp.exports, 0..c));
     for x in &inp.part.cross[range[0]..range[1]] {
         let k = x.k as usize;
         // k lies in the chunk (`Partition::build`).
@@ -1213,7 +1195,8 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     } = c;
     let end = first + pos.len();
     let pair0 = inp.pair_start[first] as usize;
-    if inp.export_in_task {
+    // (A chunk taken from a late helper was exported when taken.)
+    if inp.export_in_task && inp.exports.stamps[chunk].0.load(Ordering::Acquire) < inp.stamp {
         export_boundary(inp, chunk, (first, pair0), (pos, vel, omega), pairs);
     }
     force.fill(DVec2::ZERO);
@@ -1272,13 +1255,9 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     };
     let mut too_deep = walk(pairs_here, out_here, false);
     if !pairs_halo.is_empty() {
-        wait_for_exports(inp, chunk + 1..inp.exports.stamps.len(), steal);
-        let halo = &part.halo_grains[part.halo_bounds[chunk + 1]..];
-        // An entry's first and last words: its 40 bytes may span two lines.
-        fetch_together(halo.iter().flat_map(|&k| {
-            let e = &inp.shadow[k as usize];
-            [&e.pos[0], &e.omega]
-        }));
+        let later = chunk + 1..inp.exports.stamps.len();
+        wait_for_exports(inp, later.clone(), steal);
+        fetch_together(shadow_lines(part, inp.exports, later));
         too_deep |= walk(pairs_halo, out_halo, true);
     }
     if sums.current != usize::MAX {

@@ -93,6 +93,12 @@ impl Shared {
                 .compare_exchange(v, 2 * epoch + who, Ordering::AcqRel, Ordering::Acquire)
                 .is_ok()
     }
+
+    /// Takes part `h` of job `epoch` for the stepping thread if its helper
+    /// has not started it (read first: the claim's line stays the helper's).
+    fn take(&self, h: usize, epoch: u64) -> bool {
+        !self.parts[h - 1].started(epoch) && self.claim(h, epoch, BY_CALLER)
+    }
 }
 
 /// The stepping thread's handle on the parts of the running job: it may take
@@ -113,9 +119,7 @@ impl Steal<'_> {
     /// will not). Always false on a helper.
     pub fn take(&self, h: usize) -> bool {
         self.run.is_some_and(|(shared, epoch)| {
-            (1..=shared.parts.len()).contains(&h)
-                && !shared.parts[h - 1].started(epoch)
-                && shared.claim(h, epoch, BY_CALLER)
+            (1..=shared.parts.len()).contains(&h) && shared.take(h, epoch)
         })
     }
 }
@@ -261,9 +265,8 @@ impl Team {
                 for (h, part) in (1..).zip(&shared.parts) {
                     // Taken here (when unwinding: never to be run), or the
                     // helper's to wait for.
-                    if !part.started(epoch)
-                        && (shared.claim(h, epoch, BY_CALLER)
-                            || part.claim.0.load(Ordering::Acquire) & BY_CALLER != 0)
+                    if shared.take(h, epoch)
+                        || part.claim.0.load(Ordering::Acquire) == 2 * epoch + BY_CALLER
                     {
                         continue;
                     }
@@ -283,8 +286,8 @@ impl Team {
         // A helper that has not claimed its part by now is late (it starts
         // well under a µs after the post when its core is free): its part
         // is run here, where it may take still later parts in turn.
-        for (h, part) in (1..).zip(&shared.parts) {
-            if !part.started(epoch) && shared.claim(h, epoch, BY_CALLER) {
+        for h in 1..=shared.parts.len() {
+            if shared.take(h, epoch) {
                 job(h, &steal);
             }
         }
@@ -345,23 +348,27 @@ impl Backoff {
 /// in turn cost ~0.25 µs when the host puts the cores far apart.
 const FRAME_PREFETCH_BYTES: usize = 4096;
 
-/// Asks for the lines of `FRAME_PREFETCH_BYTES` from `from` (a hint: it
-/// reads nothing and cannot fault).
-fn prefetch_frame(from: *const u8) {
+/// Asks for the line at `at`, to be read or (`WRITE`) written: a hint that
+/// reads and writes nothing and cannot fault, whatever the address; none
+/// off x86-64.
+#[inline(always)]
+pub(crate) fn prefetch<const WRITE: bool>(at: *const u8) {
     #[cfg(target_arch = "x86_64")]
     {
-        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        for offset in (0..FRAME_PREFETCH_BYTES).step_by(64) {
-            // SAFETY: SSE is part of x86-64, and a prefetch of any address
-            // reads and writes nothing.
-            #[allow(unsafe_code)]
-            unsafe {
-                _mm_prefetch::<_MM_HINT_T0>(from.wrapping_add(offset).cast());
+        use std::arch::x86_64::{_MM_HINT_ET0, _MM_HINT_T0, _mm_prefetch};
+        // SAFETY: SSE is part of x86-64, and a prefetch of any address
+        // reads and writes nothing.
+        #[allow(unsafe_code)]
+        unsafe {
+            if WRITE {
+                _mm_prefetch::<_MM_HINT_ET0>(at.cast());
+            } else {
+                _mm_prefetch::<_MM_HINT_T0>(at.cast());
             }
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = from;
+    let _ = at;
 }
 
 /// A helper: runs part `index` of every job posted after epoch `seen`.
@@ -397,7 +404,9 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
         let progress = &shared.parts[index - 1].progress.0;
         progress.store(2 * epoch - 1, Ordering::Release);
         let ptr = shared.post.0.job.load(Ordering::Acquire) as *const &Job<'static>;
-        prefetch_frame(ptr.cast());
+        for offset in (0..FRAME_PREFETCH_BYTES).step_by(64) {
+            prefetch::<false>(ptr.cast::<u8>().wrapping_add(offset));
+        }
         // SAFETY: `Team::run` stored a pointer to a `&Job` that lives on its
         // stack, then bumped the epoch (release; we read it with acquire), and
         // does not return, even when unwinding, before each part is either
@@ -460,6 +469,15 @@ mod tests {
         assert_eq!(n.load(Ordering::Relaxed), 4);
     }
 
+    /// Part 0's work in a test: long enough for a running helper to claim
+    /// its part before the caller takes it.
+    fn busy_long_enough_for_a_helper_to_claim() {
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_micros(50) {
+            std::hint::spin_loop();
+        }
+    }
+
     /// Helpers that have not started: the caller runs every part, each
     /// once; once they start, they take their parts again.
     #[test]
@@ -473,11 +491,7 @@ mod tests {
             team.run(&|k, _| {
                 hits[k].fetch_add(round + 1, Ordering::Relaxed);
                 if k == 0 {
-                    // Long enough for a running helper to claim its part.
-                    let t0 = Instant::now();
-                    while t0.elapsed() < Duration::from_micros(50) {
-                        std::hint::spin_loop();
-                    }
+                    busy_long_enough_for_a_helper_to_claim();
                 }
                 if thread::current().id() == me {
                     here.fetch_add(1, Ordering::Relaxed);
@@ -529,11 +543,7 @@ mod tests {
         for _ in 0..2000 {
             team.run(&|k, steal| {
                 if k == 0 {
-                    // Long enough for a running helper to claim its part.
-                    let t0 = Instant::now();
-                    while t0.elapsed() < Duration::from_micros(50) {
-                        std::hint::spin_loop();
-                    }
+                    busy_long_enough_for_a_helper_to_claim();
                 } else if thread::current().name() == Some("granrheo-helper-1") {
                     assert!(!steal.active());
                     took.fetch_or(steal.take(2), Ordering::Relaxed);
