@@ -76,7 +76,7 @@ use glam::DVec2;
 use super::contact::{ContactLaw, PairState, evaluate};
 use super::grains::Grains;
 use super::neighbors::{NeighborList, Pair};
-use super::team::{Team, cores, prefetch};
+use super::team::{Report, Steal, Team, cores, prefetch};
 use super::walls::{WallMotion, row_force};
 
 /// What a wall disk j needs of a pair's force.
@@ -88,8 +88,10 @@ pub struct PairForce {
     pub tangential: f64,
 }
 
-/// The chunking of one pair list for one chunk count.
+/// The chunking of one pair list for one chunk count. On lines of its own,
+/// as [`Exports`].
 #[derive(Clone, Debug, Default, PartialEq)]
+#[repr(align(128))]
 pub struct Partition {
     /// Chunk c holds grains `bounds[c]..bounds[c + 1]`.
     pub bounds: Vec<usize>,
@@ -369,8 +371,8 @@ impl SharedKinematics {
     }
 }
 
-/// A chunk's export stamp: the pass whose boundary it has exported. Alone on
-/// its lines (the other chunks spin on it).
+/// A chunk's export stamp: how far it has exported its boundary (see
+/// [`Exports::stamps`]). Alone on its lines (the other chunks spin on it).
 #[derive(Debug, Default)]
 #[repr(align(128))]
 pub struct Stamp(AtomicU64);
@@ -378,7 +380,11 @@ pub struct Stamp(AtomicU64);
 /// The boundary the chunks export to each other in a pass, and the stamps
 /// that say it is in. Nothing in it outlives a pass, so a copy of a world
 /// starts with none (sized at its first step, which partitions afresh).
+/// On lines of its own: every helper reads it at the start of each pass,
+/// and a field the stepping thread writes each step beside it cost the
+/// helper one line's move between the cores in each.
 #[derive(Debug, Default)]
+#[repr(align(128))]
 pub struct Exports {
     /// Per grain, the pre-step state of those of `Partition::halo_grains`
     /// (for i's chunks; the other entries are not used). By grain, so that
@@ -389,10 +395,10 @@ pub struct Exports {
     /// The pre-step histories of `Partition::cross_by_pair` (bits), for k's
     /// chunks.
     pub cross_history: Vec<AtomicU64>,
-    /// Per chunk, the last pass whose boundary it has exported.
+    /// Per chunk, how far it has exported: `2p − 1` once pass p's cross
+    /// ends and histories are in, `2p` once its halo grains are too
+    /// ([`PassInputs::ends_in`], [`PassInputs::all_in`]).
     pub stamps: Vec<Stamp>,
-    /// Passes so far (the stamp of the current one).
-    pub passes: u64,
 }
 
 impl Exports {
@@ -465,6 +471,9 @@ pub struct Scratch {
     pub pair_force: Vec<PairForce>,
     /// What the chunks export to each other in a pass.
     pub exports: Exports,
+    /// Passes so far (the current one's number p: its chunks stamp `2p − 1`
+    /// and `2p`, see [`Exports::stamps`]).
+    pub passes: u64,
     /// Per block of [`BUDGET_BLOCK`] grains, the energy their pairs (k, ·)
     /// dissipated this step: [normal dashpot, tangential (sticking), Coulomb
     /// sliding, spring energy forgotten when a contact opens] (budget runs
@@ -504,6 +513,7 @@ impl Clone for Scratch {
         Self {
             pair_force: self.pair_force.clone(),
             exports: Exports::default(),
+            passes: 0,
             dissipation: self.dissipation.clone(),
             homed_force: self.homed_force.clone(),
             row_force: self.row_force,
@@ -661,8 +671,8 @@ struct PassInputs<'a> {
     /// reads it unchecked.
     shadow: &'a [SharedKinematics],
     exports: &'a Exports,
-    /// This pass's stamp.
-    stamp: u64,
+    /// This pass (`Scratch::passes`).
+    pass: u64,
     /// Each chunk exports its boundary at the start of its task (all tasks
     /// run at once, on a team); otherwise it was exported before the pass.
     export_in_task: bool,
@@ -680,6 +690,18 @@ struct PassInputs<'a> {
     /// Start of the pass and where each chunk books its end time.
     started: Instant,
     chunk_end_nanos: &'a [AtomicU64],
+}
+
+impl PassInputs<'_> {
+    /// A chunk's stamp once its cross ends and histories are in.
+    fn ends_in(&self) -> u64 {
+        2 * self.pass - 1
+    }
+
+    /// A chunk's stamp once its whole boundary is in.
+    fn all_in(&self) -> u64 {
+        2 * self.pass
+    }
 }
 
 /// The per-chunk mutable slices of the pass.
@@ -817,11 +839,42 @@ impl std::ops::BitOr for StepFlags {
 }
 
 /// What a chunk's task found and formed.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct ChunkOutcome {
     flags: StepFlags,
     /// The contact force on each wall row whose home the chunk is.
     row_force: [Option<DVec2>; 2],
+    /// When the chunk ended, from the start of the pass (ns; for the load
+    /// balance, not combined by `|`).
+    end_nanos: u64,
+}
+
+impl ChunkOutcome {
+    /// As a helper's report to the stepping thread.
+    fn to_report(self) -> Report {
+        let [a, b] = self.row_force;
+        let bits = u64::from(self.flags.moved)
+            | u64::from(self.flags.too_deep) << 1
+            | u64::from(a.is_some()) << 2
+            | u64::from(b.is_some()) << 3;
+        let (a, b) = (a.unwrap_or_default(), b.unwrap_or_default());
+        let f = |v: f64| v.to_bits();
+        [bits, f(a.x), f(a.y), f(b.x), f(b.y), self.end_nanos]
+    }
+
+    /// From [`ChunkOutcome::to_report`].
+    fn from_report(r: Report) -> Self {
+        let v = |x: u64, y: u64| DVec2::new(f64::from_bits(x), f64::from_bits(y));
+        let bit = |k: u32| r[0] >> k & 1 != 0;
+        Self {
+            flags: StepFlags {
+                moved: bit(0),
+                too_deep: bit(1),
+            },
+            row_force: [bit(2).then(|| v(r[1], r[2])), bit(3).then(|| v(r[3], r[4]))],
+            end_nanos: r[5],
+        }
+    }
 }
 
 impl std::ops::BitOr for ChunkOutcome {
@@ -831,6 +884,7 @@ impl std::ops::BitOr for ChunkOutcome {
         Self {
             flags: self.flags | o.flags,
             row_force: [a.or(o.row_force[0]), b.or(o.row_force[1])],
+            end_nanos: 0,
         }
     }
 }
@@ -843,7 +897,11 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
     chunk: PassChunk,
 ) -> ChunkOutcome {
     if c1 - c0 == 1 {
-        return run_chunk::<FRICTION, BUDGET>(inp, c0, chunk, None);
+        let outcome = run_chunk::<FRICTION, BUDGET>(inp, c0, chunk, None);
+        if let Some(t) = inp.chunk_end_nanos.get(c0) {
+            t.store(outcome.end_nanos, Ordering::Relaxed);
+        }
+        return outcome;
     }
     let cm = (c0 + c1) / 2;
     let (a, b) = chunk.split(cm, inp);
@@ -854,7 +912,7 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
     x | y
 }
 
-/// Chunk c's pass, with its finishing time booked for the load balance.
+/// Chunk c's pass, with its finishing time for the load balance.
 fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
     inp: &PassInputs,
     c: usize,
@@ -868,12 +926,12 @@ fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
     } else {
         &[]
     };
-    let _release = ReleaseOnUnwind(own, inp.stamp);
+    let _release = ReleaseOnUnwind(own, inp.all_in());
     let outcome = pass_one::<FRICTION, BUDGET>(inp, chunk, steal);
-    if let Some(t) = inp.chunk_end_nanos.get(c) {
-        t.store(inp.started.elapsed().as_nanos() as u64, Ordering::Relaxed);
+    ChunkOutcome {
+        end_nanos: inp.started.elapsed().as_nanos() as u64,
+        ..outcome
     }
-    outcome
 }
 
 /// Sets these export stamps to this pass's if the thread unwinds, so that no
@@ -903,6 +961,10 @@ type StealExport<'a> = dyn Fn(usize) + Sync + 'a;
 /// µs after the post; the stamp is normally long there).
 const STEAL_AFTER_SPINS: u32 = 64;
 
+/// A chunk writes its halo export after `1 / HALO_EXPORT_AFTER` of its own
+/// pairs (see [`export_halo`]).
+const HALO_EXPORT_AFTER: usize = 8;
+
 /// Runs the pass with chunk 0 on this thread and chunk c on helper c.
 fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
     team: &Team,
@@ -911,14 +973,12 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
     chunk: PassChunk,
 ) -> ChunkOutcome {
     use std::sync::Mutex;
-    // Each chunk's piece and outcome on lines of their own: the helper locks
-    // and writes its own, and next to the stepping thread's they would move
-    // between the cores at the end of every pass.
+    // Each chunk's piece on lines of its own: the helper locks and takes its
+    // own, and next to another they would move between the cores.
     #[derive(Default)]
     #[repr(align(128))]
     struct Own<T>(T);
     let pieces: [Own<Mutex<Option<PassChunk>>>; MAX_TEAM_CHUNKS] = Default::default();
-    let flags: [Own<Mutex<ChunkOutcome>>; MAX_TEAM_CHUNKS] = Default::default();
     let mut rest = chunk;
     for c in 1..chunks {
         let (a, b) = rest.split(c, inp);
@@ -926,50 +986,59 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
         rest = b;
     }
     *piece_of(&pieces[chunks - 1].0) = Some(rest);
-    // Chunks the stepping thread took from late helpers (their boundary
-    // exported when taken), to run after its own. Only the stepping thread
-    // reads or writes it.
-    let stolen: [AtomicBool; MAX_TEAM_CHUNKS] = Default::default();
     let run_piece = |c: usize, steal: Option<&StealExport>| {
-        if let Some(piece) = piece_of(&pieces[c].0).take() {
-            let f = run_chunk::<FRICTION, BUDGET>(inp, c, piece, steal);
-            *flags[c].0.lock().unwrap_or_else(|e| e.into_inner()) = f;
-        }
+        let piece = piece_of(&pieces[c].0).take()?;
+        Some(run_chunk::<FRICTION, BUDGET>(inp, c, piece, steal))
     };
-    team.run(&|c, team_steal| {
+    // The outcomes of the chunks the stepping thread ran (only it touches
+    // them); a helper's comes back as its part's report.
+    let mine: [Mutex<Option<ChunkOutcome>>; MAX_TEAM_CHUNKS] = Default::default();
+    let mut reports = [Report::default(); MAX_TEAM_CHUNKS];
+    let job = |c: usize, team_steal: &Steal| {
         if !team_steal.active() {
-            run_piece(c, None);
-            return;
+            return run_piece(c, None).map_or_else(Report::default, ChunkOutcome::to_report);
         }
         // Takes chunk d from its late helper, exporting its boundary now,
         // since the chunk that waited for it goes on before d runs.
         let steal = |d: usize| {
-            if !stolen[d].load(Ordering::Relaxed) && team_steal.take(d) {
-                stolen[d].store(true, Ordering::Relaxed);
-                if let Some(p) = piece_of(&pieces[d].0).as_ref() {
-                    let pair0 = inp.pair_start[p.first] as usize;
-                    let state = (&*p.pos, &*p.vel, &*p.omega);
-                    export_boundary(inp, d, (p.first, pair0), state, &*p.pairs);
-                }
+            if team_steal.take(d)
+                && let Some(p) = piece_of(&pieces[d].0).as_ref()
+            {
+                let pair0 = inp.pair_start[p.first] as usize;
+                let state = (&*p.pos, &*p.vel, &*p.omega);
+                export_boundary(inp, d, (p.first, pair0), state, &*p.pairs);
             }
         };
         // Should this part fail, a chunk it took would never export, and a
         // helper waiting for that export would keep the team from settling:
         // every stamp is set then (the pass is lost anyway).
-        let _release = ReleaseOnUnwind(&inp.exports.stamps, inp.stamp);
-        run_piece(c, Some(&steal));
+        let _release = ReleaseOnUnwind(&inp.exports.stamps, inp.all_in());
+        let run_here = |d: usize| {
+            if let Some(f) = run_piece(d, Some(&steal)) {
+                *mine[d].lock().unwrap_or_else(|e| e.into_inner()) = Some(f);
+            }
+        };
+        run_here(c);
         // What this part took, it runs, each piece once (it leaves its
         // lock), until none is left: a taken chunk may take another.
-        while let Some(d) = (1..chunks)
-            .find(|&d| stolen[d].load(Ordering::Relaxed) && piece_of(&pieces[d].0).is_some())
+        while let Some(d) =
+            (1..chunks).find(|&d| team_steal.took(d) && piece_of(&pieces[d].0).is_some())
         {
-            run_piece(d, Some(&steal));
+            run_here(d);
         }
-    });
-    flags[..chunks]
-        .iter()
-        .map(|f| *f.0.lock().unwrap_or_else(|e| e.into_inner()))
-        .fold(ChunkOutcome::default(), |a, b| a | b)
+        Report::default()
+    };
+    team.run_reporting(&job, &mut reports);
+    let mut outcome = ChunkOutcome::default();
+    for (c, (here, report)) in mine.iter().zip(reports).take(chunks).enumerate() {
+        let here = here.lock().unwrap_or_else(|e| e.into_inner()).take();
+        let f = here.unwrap_or_else(|| ChunkOutcome::from_report(report));
+        if let Some(t) = inp.chunk_end_nanos.get(c) {
+            t.store(f.end_nanos, Ordering::Relaxed);
+        }
+        outcome = outcome | f;
+    }
+    outcome
 }
 
 /// Runs `check(grains, pairs)` for every chunk of the current partition,
@@ -1022,14 +1091,27 @@ fn flush<const BUDGET: bool>(
     }
 }
 
-/// Chunk `c`'s share of the boundary: the pre-step state of its halo
-/// grains (for the chunks of their i ends) and of its cross ends, and the
-/// histories of its cross pairs (for the chunks of their k ends), then its
-/// stamp. `pos`, `vel` and `omega` hold the grains from `first`, `pairs` the
-/// pairs from `pair0`. Its own grains and pairs only: read from its own
-/// cache, so that only what the other chunks use crosses between cores.
-#[inline(never)]
+/// Chunk `c`'s share of the boundary, at once: see [`export_ends`] and
+/// [`export_halo`].
 fn export_boundary(
+    inp: &PassInputs,
+    c: usize,
+    (first, pair0): (usize, usize),
+    state: (&[DVec2], &[DVec2], &[f64]),
+    pairs: &[Pair],
+) {
+    export_ends(inp, c, (first, pair0), state, pairs);
+    export_halo(inp, c, first, state);
+}
+
+/// Chunk `c`'s early share of the boundary: the pre-step state of its cross
+/// ends and the histories of its cross pairs, which the later chunks read
+/// first thing; then its stamp at [`PassInputs::ends_in`]. `pos`, `vel` and
+/// `omega` hold the grains from `first`, `pairs` the pairs from `pair0`.
+/// Its own grains and pairs only: read from its own cache, so that only
+/// what the other chunks use crosses between cores.
+#[inline(never)]
+fn export_ends(
     inp: &PassInputs,
     c: usize,
     (first, pair0): (usize, usize),
@@ -1039,13 +1121,8 @@ fn export_boundary(
     let (part, out) = (inp.part, inp.exports);
     // The other core read these lines in the last pass: ask for them all
     // before the stores queue up behind one another's ownership requests.
-    for w in shadow_lines(part, out, c..c + 1).chain(end_lines(part, out, c..c + 1)) {
+    for w in end_lines(part, out, c..c + 1) {
         prefetch::<true>((w as *const AtomicU64).cast());
-    }
-    let halo = &part.halo_grains[part.halo_bounds[c]..part.halo_bounds[c + 1]];
-    for &k in halo {
-        let (k, lk) = (k as usize, k as usize - first);
-        out.shadow[k].store(pos[lk], vel[lk], omega[lk]);
     }
     for e in part.end_bounds[c]..part.end_bounds[c + 1] {
         let i = part.cross_ends[e] as usize - first;
@@ -1055,17 +1132,42 @@ fn export_boundary(
         let history = pairs[part.cross_by_pair[x] as usize - pair0].history;
         out.cross_history[x].store(history.to_bits(), Ordering::Relaxed);
     }
-    out.stamps[c].0.store(inp.stamp, Ordering::Release);
+    out.stamps[c].0.store(inp.ends_in(), Ordering::Release);
 }
 
-/// Waits until the chunks in `chunks` have exported this pass's boundary
-/// (at once when it was exported before the pass).
+/// Chunk `c`'s late share of the boundary: the pre-step state of its halo
+/// grains, which the earlier chunks read near the end of their walks (so a
+/// chunk writes it some way into its own, when the lines it asked for are
+/// its); then its stamp at [`PassInputs::all_in`].
 #[inline(never)]
-fn wait_for_exports(inp: &PassInputs, chunks: std::ops::Range<usize>, steal: Option<&StealExport>) {
+fn export_halo(
+    inp: &PassInputs,
+    c: usize,
+    first: usize,
+    (pos, vel, omega): (&[DVec2], &[DVec2], &[f64]),
+) {
+    let (part, out) = (inp.part, inp.exports);
+    let halo = &part.halo_grains[part.halo_bounds[c]..part.halo_bounds[c + 1]];
+    for &k in halo {
+        let (k, lk) = (k as usize, k as usize - first);
+        out.shadow[k].store(pos[lk], vel[lk], omega[lk]);
+    }
+    out.stamps[c].0.store(inp.all_in(), Ordering::Release);
+}
+
+/// Waits until the stamps of the chunks in `chunks` are at `stamp` or beyond
+/// (at once when the boundary was exported before the pass).
+#[inline(never)]
+fn wait_for_exports(
+    inp: &PassInputs,
+    chunks: std::ops::Range<usize>,
+    stamp: u64,
+    steal: Option<&StealExport>,
+) {
     let first = chunks.start;
     for (d, s) in inp.exports.stamps[chunks].iter().enumerate() {
         let mut rounds = 0u32;
-        while s.0.load(Ordering::Acquire) < inp.stamp {
+        while s.0.load(Ordering::Acquire) < stamp {
             // The other chunk's task is running on another core (a team
             // has one thread per core); yield only if it seems not to be.
             rounds = rounds.saturating_add(1);
@@ -1140,7 +1242,7 @@ fn cross_terms<const FRICTION: bool>(
     let Some(range) = inp.part.cross_bounds.get(c..=c + 1) else {
         return;
     };
-    wait_for_exports(inp, 0..c, steal);
+    wait_for_exports(inp, 0..c, inp.ends_in(), steal);
     fetch_together(end_lines(inp.part, inp.exports, 0..c));
     for x in &inp.part.cross[range[0]..range[1]] {
         let k = x.k as usize;
@@ -1196,8 +1298,17 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     let end = first + pos.len();
     let pair0 = inp.pair_start[first] as usize;
     // (A chunk taken from a late helper was exported when taken.)
-    if inp.export_in_task && inp.exports.stamps[chunk].0.load(Ordering::Acquire) < inp.stamp {
-        export_boundary(inp, chunk, (first, pair0), (pos, vel, omega), pairs);
+    let exported = inp.exports.stamps[chunk].0.load(Ordering::Acquire);
+    if inp.export_in_task && exported < inp.ends_in() {
+        export_ends(inp, chunk, (first, pair0), (pos, vel, omega), pairs);
+    }
+    let halo_due = inp.export_in_task && exported < inp.all_in();
+    if halo_due {
+        // Its lines, for the halo export an eighth into the walk: they are
+        // here by then.
+        for w in shadow_lines(inp.part, inp.exports, chunk..chunk + 1) {
+            prefetch::<true>((w as *const AtomicU64).cast());
+        }
     }
     force.fill(DVec2::ZERO);
     torque.fill(0.0);
@@ -1253,10 +1364,24 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
             &mut sums,
         )
     };
-    let mut too_deep = walk(pairs_here, out_here, false);
+    // The halo export, an eighth into the walk: long before the earlier
+    // chunks need it, late enough for its lines to be here.
+    let has_halo = inp.part.halo_bounds[chunk] < inp.part.halo_bounds[chunk + 1];
+    let early = if halo_due && has_halo {
+        pairs_here.len() / HALO_EXPORT_AFTER
+    } else {
+        0
+    };
+    let (pairs_early, pairs_here) = pairs_here.split_at_mut(early);
+    let (out_early, out_here) = out_here.split_at_mut(early);
+    let mut too_deep = walk(pairs_early, out_early, false);
+    if halo_due {
+        export_halo(inp, chunk, first, (pos, vel, omega));
+    }
+    too_deep |= walk(pairs_here, out_here, false);
     if !pairs_halo.is_empty() {
         let later = chunk + 1..inp.exports.stamps.len();
-        wait_for_exports(inp, later.clone(), steal);
+        wait_for_exports(inp, later.clone(), inp.all_in(), steal);
         fetch_together(shadow_lines(part, inp.exports, later));
         too_deep |= walk(pairs_halo, out_halo, true);
     }
@@ -1323,6 +1448,7 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     ChunkOutcome {
         flags: StepFlags { moved, too_deep },
         row_force: row_total,
+        end_nanos: 0,
     }
 }
 
@@ -1572,7 +1698,7 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             .dissipation
             .resize(ng.div_ceil(BUDGET_BLOCK), [0.0; 4]);
     }
-    scratch.exports.passes += 1;
+    scratch.passes += 1;
     let on_team = matches!(&scratch.team, Some(t) if t.helpers() + 1 == chunks);
 
     let mut outcome = ChunkOutcome::default();
@@ -1599,7 +1725,7 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             // n_grains) stay inside it whatever resized it.
             shadow: &scratch.exports.shadow[..ng],
             exports: &scratch.exports,
-            stamp: scratch.exports.passes,
+            pass: scratch.passes,
             export_in_task: on_team,
             n_grains: ng,
             walls,
@@ -1704,6 +1830,32 @@ mod tests {
     use super::*;
     use crate::sim::grains::GrainSpec;
     use crate::sim::neighbors::Geometry;
+
+    /// A helper's outcome survives its report bit for bit, rows or none.
+    #[test]
+    fn a_chunk_outcome_goes_through_a_report_unchanged() {
+        let rows = [
+            [None, None],
+            [Some(DVec2::new(-0.0, 1e-300)), None],
+            [None, Some(DVec2::new(f64::MAX, -3.25))],
+            [Some(DVec2::new(1.5, -2.0)), Some(DVec2::new(-7.0, 0.125))],
+        ];
+        for (k, row_force) in rows.into_iter().enumerate() {
+            for (moved, too_deep) in [(false, false), (true, false), (false, true), (true, true)] {
+                let o = ChunkOutcome {
+                    flags: StepFlags { moved, too_deep },
+                    row_force,
+                    end_nanos: 123_456_789 + k as u64,
+                };
+                let back = ChunkOutcome::from_report(o.to_report());
+                assert_eq!(back.flags, o.flags);
+                assert_eq!(back.end_nanos, o.end_nanos);
+                let bits =
+                    |r: [Option<DVec2>; 2]| r.map(|v| v.map(|v| (v.x.to_bits(), v.y.to_bits())));
+                assert_eq!(bits(back.row_force), bits(o.row_force));
+            }
+        }
+    }
 
     /// A dense periodic packing of 120 grains (jittered lattice), so that
     /// pairs cross every chunk boundary and the periodic seam.

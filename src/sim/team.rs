@@ -28,8 +28,17 @@ const SPIN_BEFORE_PARK: Duration = Duration::from_micros(500);
 /// One job: called once for each part 0..C, part 0 on the stepping thread,
 /// part h on helper h or, when h was late, on the stepping thread; the
 /// stepping thread's calls get the [`Steal`] of the run, the helpers' one
-/// that takes nothing.
-type Job<'a> = dyn Fn(usize, &Steal<'_>) + Sync + 'a;
+/// that takes nothing. It returns the part's [`Report`].
+type Job<'a> = dyn Fn(usize, &Steal<'_>) -> Report + Sync + 'a;
+
+/// Words of what a part found, handed back with its end
+/// ([`Team::run_reporting`]).
+pub const REPORT_WORDS: usize = 6;
+
+/// What a part hands back: on the line its helper signals its end on, so
+/// that the stepping thread has it with the signal (a line of its own
+/// would be one more move between the cores, each way, every job).
+pub type Report = [u64; REPORT_WORDS];
 
 /// A value alone on its cache lines (two, as the adjacent-line prefetcher
 /// pairs them), so that spinning on one does not slow writes to another.
@@ -58,14 +67,20 @@ struct Part {
     /// transfer between the cores.
     claim: Line<AtomicU64>,
     /// 2e − 1 once the helper has claimed its part of job e, 2e once it has
-    /// finished it: what the stepping thread waits on.
-    progress: Line<AtomicU64>,
+    /// finished it (what the stepping thread waits on), with its report.
+    progress: Line<Progress>,
+}
+
+/// A helper's progress word and its part's report, on one line.
+struct Progress {
+    word: AtomicU64,
+    report: [AtomicU64; REPORT_WORDS],
 }
 
 impl Part {
     /// The helper holds its part of job `epoch` (claimed, perhaps finished).
     fn started(&self, epoch: u64) -> bool {
-        self.progress.0.load(Ordering::Acquire) >= 2 * epoch - 1
+        self.progress.0.word.load(Ordering::Acquire) >= 2 * epoch - 1
     }
 }
 
@@ -106,6 +121,10 @@ impl Shared {
 pub struct Steal<'t> {
     /// The team and the job's epoch; `None` in the helpers' parts.
     run: Option<(&'t Shared, u64)>,
+    /// Bit h: the stepping thread took part h. Kept here, so that the join
+    /// never reads a claim word (the helper's line: it would have to come
+    /// back before the helper's next claim).
+    taken: AtomicU64,
 }
 
 impl Steal<'_> {
@@ -118,9 +137,18 @@ impl Steal<'_> {
     /// claimed it: then the caller runs it before its part returns (the team
     /// will not). Always false on a helper.
     pub fn take(&self, h: usize) -> bool {
-        self.run.is_some_and(|(shared, epoch)| {
-            (1..=shared.parts.len()).contains(&h) && shared.take(h, epoch)
-        })
+        let took = self.run.is_some_and(|(shared, epoch)| {
+            (1..=shared.parts.len()).contains(&h) && !self.took(h) && shared.take(h, epoch)
+        });
+        if took {
+            self.taken.fetch_or(1 << h, Ordering::Relaxed);
+        }
+        took
+    }
+
+    /// The stepping thread has taken part `h` (always false on a helper).
+    pub fn took(&self, h: usize) -> bool {
+        self.taken.load(Ordering::Relaxed) & (1 << h) != 0
     }
 }
 
@@ -144,6 +172,10 @@ fn reserve(alive: &AtomicUsize, want: usize, limit: usize) -> bool {
         })
         .is_ok()
 }
+
+/// Most helpers of a team (the parts taken by the stepping thread are bits
+/// of one word).
+pub const MAX_HELPERS: usize = 63;
 
 /// The helper threads of one world.
 pub struct Team {
@@ -184,7 +216,7 @@ impl Team {
         limit: usize,
         gate: Option<Arc<AtomicBool>>,
     ) -> Option<Self> {
-        if !reserve(&HELPERS_ALIVE, helpers, limit) {
+        if helpers > MAX_HELPERS || !reserve(&HELPERS_ALIVE, helpers, limit) {
             return None;
         }
         let shared = Arc::new(Shared {
@@ -195,7 +227,10 @@ impl Team {
             parts: (0..helpers)
                 .map(|_| Part {
                     claim: Line(AtomicU64::new(0)),
-                    progress: Line(AtomicU64::new(0)),
+                    progress: Line(Progress {
+                        word: AtomicU64::new(0),
+                        report: Default::default(),
+                    }),
                 })
                 .collect(),
             panicked: AtomicBool::new(false),
@@ -240,13 +275,28 @@ impl Team {
     /// for each part whose helper has not claimed it when part 0 is done,
     /// and returns when all are done. A panic in a helper's part is
     /// re-raised here.
-    pub fn run(&self, job: &Job<'_>) {
+    pub fn run(&self, job: &(dyn Fn(usize, &Steal<'_>) + Sync)) {
+        self.run_reporting(
+            &|h, steal| {
+                job(h, steal);
+                Report::default()
+            },
+            &mut [],
+        );
+    }
+
+    /// As [`Team::run`], with what part h returns in `reports[h]` (for the
+    /// parts `reports` has room for).
+    pub fn run_reporting(&self, job: &Job<'_>, reports: &mut [Report]) {
         let _serial = self.lock.lock().unwrap_or_else(|e| e.into_inner());
         let shared = &*self.shared;
         let job_ref: &Job<'_> = job;
         // A helper's failure in a job whose own part also failed was never
         // reported: it is not this job's.
-        shared.panicked.store(false, Ordering::Relaxed);
+        // (Read first: the helpers read `quit` beside it in every job.)
+        if shared.panicked.load(Ordering::Relaxed) {
+            shared.panicked.store(false, Ordering::Relaxed);
+        }
         let post = &shared.post.0;
         post.job
             .store(&job_ref as *const &Job<'_> as *mut (), Ordering::Relaxed);
@@ -256,43 +306,66 @@ impl Team {
                 t.unpark();
             }
         }
+        let steal = Steal {
+            run: Some((shared, epoch)),
+            taken: AtomicU64::new(0),
+        };
         // Whatever happens to our own part, `job` must outlive the helpers'
         // use of it: settle every part before leaving, even when unwinding.
-        struct Settle<'a>(&'a Shared, u64);
-        impl Drop for Settle<'_> {
+        struct Settle<'a, 's>(&'a Steal<'s>);
+        impl Drop for Settle<'_, '_> {
             fn drop(&mut self) {
-                let (shared, epoch) = (self.0, self.1);
+                let steal = self.0;
+                let Some((shared, epoch)) = steal.run else {
+                    return;
+                };
                 for (h, part) in (1..).zip(&shared.parts) {
                     // Taken here (when unwinding: never to be run), or the
-                    // helper's to wait for.
-                    if shared.take(h, epoch)
-                        || part.claim.0.load(Ordering::Acquire) == 2 * epoch + BY_CALLER
-                    {
+                    // helper's to wait for: its progress line is the only
+                    // one of its lines read here.
+                    if steal.took(h) || steal.take(h) {
                         continue;
                     }
                     let mut wait = Backoff::new();
-                    while part.progress.0.load(Ordering::Acquire) < 2 * epoch {
+                    while part.progress.0.word.load(Ordering::Acquire) < 2 * epoch {
                         // Never parks: the helper is working.
                         wait.snooze();
                     }
                 }
             }
         }
-        let settle = Settle(shared, epoch);
-        let steal = Steal {
-            run: Some((shared, epoch)),
+        let settle = Settle(&steal);
+        let mut keep = |h: usize, report: Report| {
+            if let Some(r) = reports.get_mut(h) {
+                *r = report;
+            }
         };
-        job(0, &steal);
+        keep(0, job(0, &steal));
         // A helper that has not claimed its part by now is late (it starts
         // well under a µs after the post when its core is free): its part
         // is run here, where it may take still later parts in turn.
         for h in 1..=shared.parts.len() {
-            if shared.take(h, epoch) {
-                job(h, &steal);
+            if steal.take(h) {
+                keep(h, job(h, &steal));
             }
         }
         drop(settle);
-        if shared.panicked.swap(false, Ordering::Relaxed) {
+        // Settled (each helper's end read with acquire): their reports.
+        for (h, part) in (1..).zip(&shared.parts) {
+            if !steal.took(h) {
+                keep(
+                    h,
+                    part.progress
+                        .0
+                        .report
+                        .each_ref()
+                        .map(|w| w.load(Ordering::Relaxed)),
+                );
+            }
+        }
+        // A load, not a swap: the line stays shared with the helpers.
+        if shared.panicked.load(Ordering::Relaxed) {
+            shared.panicked.store(false, Ordering::Relaxed);
             panic!("a helper thread of the parallel pass panicked");
         }
     }
@@ -402,7 +475,7 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
             continue;
         }
         let progress = &shared.parts[index - 1].progress.0;
-        progress.store(2 * epoch - 1, Ordering::Release);
+        progress.word.store(2 * epoch - 1, Ordering::Release);
         let ptr = shared.post.0.job.load(Ordering::Acquire) as *const &Job<'static>;
         for offset in (0..FRAME_PREFETCH_BYTES).step_by(64) {
             prefetch::<false>(ptr.cast::<u8>().wrapping_add(offset));
@@ -415,13 +488,19 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
         // the whole call below. The 'static is never relied on beyond it.
         #[allow(unsafe_code)]
         let job: &Job<'static> = unsafe { *ptr };
-        let none = Steal { run: None };
-        let ok =
-            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(index, &none))).is_ok();
-        if !ok {
-            shared.panicked.store(true, Ordering::Relaxed);
+        let none = Steal {
+            run: None,
+            taken: AtomicU64::new(0),
+        };
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(index, &none))) {
+            Ok(report) => {
+                for (w, r) in progress.report.iter().zip(report) {
+                    w.store(r, Ordering::Relaxed);
+                }
+            }
+            Err(_) => shared.panicked.store(true, Ordering::Relaxed),
         }
-        progress.store(2 * epoch, Ordering::Release);
+        progress.word.store(2 * epoch, Ordering::Release);
     }
 }
 
@@ -559,6 +638,52 @@ mod tests {
             "helper 1 ran its part"
         );
         assert!(!took.load(Ordering::Relaxed));
+    }
+
+    /// Each part's report reaches `reports[h]`, whether its helper or the
+    /// caller ran it; a part beyond `reports` is run and its report dropped.
+    #[test]
+    fn every_parts_report_comes_back_whoever_runs_it() {
+        let gate = Arc::new(AtomicBool::new(false));
+        let team = Team::gated(3, usize::MAX, Some(gate.clone())).expect("threads");
+        let report = |round: u64, h: usize| -> Report {
+            std::array::from_fn(|w| round << 16 | (h as u64) << 8 | w as u64)
+        };
+        let me = thread::current().id();
+        let mut on_helpers = 0;
+        for round in 0..400u64 {
+            if round == 200 {
+                gate.store(true, Ordering::Release);
+            }
+            let here = AtomicU64::new(0);
+            let mut reports = [Report::default(); 3];
+            team.run_reporting(
+                &|h, _| {
+                    if h == 0 {
+                        busy_long_enough_for_a_helper_to_claim();
+                    }
+                    if thread::current().id() == me {
+                        here.fetch_add(1, Ordering::Relaxed);
+                    }
+                    report(round, h)
+                },
+                &mut reports,
+            );
+            for (h, r) in reports.iter().enumerate() {
+                assert_eq!(*r, report(round, h), "round {round}, part {h}");
+            }
+            let here = here.load(Ordering::Relaxed);
+            if round < 200 {
+                assert_eq!(here, 4, "the helpers are gated: every part here");
+            }
+            on_helpers += 4 - here;
+        }
+        assert!(on_helpers > 0, "the helpers reported parts once started");
+    }
+
+    #[test]
+    fn no_team_has_more_helpers_than_the_taken_parts_word_holds() {
+        assert!(Team::within(MAX_HELPERS + 1, usize::MAX).is_none());
     }
 
     #[test]
