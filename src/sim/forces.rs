@@ -1303,13 +1303,6 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
         export_ends(inp, chunk, (first, pair0), (pos, vel, omega), pairs);
     }
     let halo_due = inp.export_in_task && exported < inp.all_in();
-    if halo_due {
-        // Its lines, for the halo export an eighth into the walk: they are
-        // here by then.
-        for w in shadow_lines(inp.part, inp.exports, chunk..chunk + 1) {
-            prefetch::<true>((w as *const AtomicU64).cast());
-        }
-    }
     force.fill(DVec2::ZERO);
     torque.fill(0.0);
     if BUDGET {
@@ -1331,6 +1324,14 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     let (wall_pos, wall_vel) = (&*wall_pos, &*wall_vel);
     if chunk > 0 {
         cross_terms::<FRICTION>(inp, chunk, first, (pos, vel, omega), (force, torque), steal);
+    }
+    if halo_due {
+        // The lines of the halo export, an eighth into the walk: here by
+        // then. Asked for only now, so that the reads of the cross terms
+        // just before did not queue behind them.
+        for w in shadow_lines(inp.part, inp.exports, chunk..chunk + 1) {
+            prefetch::<true>((w as *const AtomicU64).cast());
+        }
     }
     // From the first pair whose j another chunk exports (a halo grain) on,
     // the loop reads exports; between walls those pairs are the chunk's

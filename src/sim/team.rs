@@ -681,6 +681,32 @@ mod tests {
         assert!(on_helpers > 0, "the helpers reported parts once started");
     }
 
+    /// Part 0 takes part 2 from its late helper and fails: the run settles
+    /// (part 1 taken back, part 2 the caller's) and re-raises, and the team
+    /// runs every part of the next jobs once.
+    #[test]
+    fn a_failing_part_zero_holding_a_taken_part_settles_the_team() {
+        let gate = Arc::new(AtomicBool::new(false));
+        let team = Team::gated(2, usize::MAX, Some(gate.clone())).expect("threads");
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            team.run(&|k, steal| {
+                if k == 0 {
+                    assert!(steal.take(2));
+                    panic!("part 0 fails holding part 2");
+                }
+            });
+        }));
+        assert!(r.is_err());
+        gate.store(true, Ordering::Release);
+        for _ in 0..100 {
+            let hits: Vec<AtomicU64> = (0..3).map(|_| AtomicU64::new(0)).collect();
+            team.run(&|k, _| {
+                hits[k].fetch_add(1, Ordering::Relaxed);
+            });
+            assert!(hits.iter().all(|h| h.load(Ordering::Relaxed) == 1));
+        }
+    }
+
     #[test]
     fn no_team_has_more_helpers_than_the_taken_parts_word_holds() {
         assert!(Team::within(MAX_HELPERS + 1, usize::MAX).is_none());
