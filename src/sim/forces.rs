@@ -13,9 +13,11 @@
 //!   state of the other ends of its cross pairs: the k ends (the *halo*
 //!   grains) for i's chunk, the i ends and the pairs' histories for k's
 //!   chunk. Each chunk copies its own share, from its own grains and pairs,
-//!   at the start of its task and stamps it; a chunk waits for the stamps
-//!   it needs just before it reads (k's chunk at once, i's chunk at its
-//!   first pair with a halo j: between walls, near the end of its run).
+//!   and stamps it in two parts: the i ends and histories at the start of
+//!   its task, the halo grains an eighth into its walk; a chunk waits for
+//!   the stamps it needs just before it reads (k's chunk at once, i's chunk
+//!   at its first pair with a halo j: between walls, near the end of its
+//!   run).
 //!   Before, the stepping thread copied all of it before posting the pass:
 //!   1.3 µs of a 40 µs two-thread step at N = 4000 spent reading the other
 //!   core's grains, 4–5 µs when the host puts the two vCPUs far apart. When
@@ -673,8 +675,9 @@ struct PassInputs<'a> {
     exports: &'a Exports,
     /// This pass (`Scratch::passes`).
     pass: u64,
-    /// Each chunk exports its boundary at the start of its task (all tasks
-    /// run at once, on a team); otherwise it was exported before the pass.
+    /// Each chunk exports its boundary inside its task (all tasks run at
+    /// once, on a team: [`export_ends`], [`export_halo`]); otherwise it was
+    /// exported before the pass.
     export_in_task: bool,
     /// Grains (the wall disks follow).
     n_grains: usize,

@@ -122,8 +122,9 @@ pub struct Steal<'t> {
     /// The team and the job's epoch; `None` in the helpers' parts.
     run: Option<(&'t Shared, u64)>,
     /// Bit h: the stepping thread took part h. Kept here, so that the join
-    /// never reads a claim word (the helper's line: it would have to come
-    /// back before the helper's next claim).
+    /// reads a helper's claim word (its line: it would have to come back
+    /// before the helper's next claim) only when the helper's progress
+    /// shows no start: when unwinding, or between its claim and its mark.
     taken: AtomicU64,
 }
 
@@ -146,9 +147,10 @@ impl Steal<'_> {
         took
     }
 
-    /// The stepping thread has taken part `h` (always false on a helper).
+    /// The stepping thread has taken part `h` (always false on a helper,
+    /// and for a part the team does not have).
     pub fn took(&self, h: usize) -> bool {
-        self.taken.load(Ordering::Relaxed) & (1 << h) != 0
+        h <= MAX_HELPERS && self.taken.load(Ordering::Relaxed) & (1 << h) != 0
     }
 }
 
@@ -286,7 +288,8 @@ impl Team {
     }
 
     /// As [`Team::run`], with what part h returns in `reports[h]` (for the
-    /// parts `reports` has room for).
+    /// parts `reports` has room for). When a helper's part panics, the panic
+    /// is re-raised here and `reports` holds nothing of that job's for it.
     pub fn run_reporting(&self, job: &Job<'_>, reports: &mut [Report]) {
         let _serial = self.lock.lock().unwrap_or_else(|e| e.into_inner());
         let shared = &*self.shared;
@@ -322,7 +325,7 @@ impl Team {
                 for (h, part) in (1..).zip(&shared.parts) {
                     // Taken here (when unwinding: never to be run), or the
                     // helper's to wait for: its progress line is the only
-                    // one of its lines read here.
+                    // one of its lines read here once it has started.
                     if steal.took(h) || steal.take(h) {
                         continue;
                     }
@@ -480,7 +483,7 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
         for offset in (0..FRAME_PREFETCH_BYTES).step_by(64) {
             prefetch::<false>(ptr.cast::<u8>().wrapping_add(offset));
         }
-        // SAFETY: `Team::run` stored a pointer to a `&Job` that lives on its
+        // SAFETY: `Team::run_reporting` stored a pointer to a `&Job` that lives on its
         // stack, then bumped the epoch (release; we read it with acquire), and
         // does not return, even when unwinding, before each part is either
         // taken by it or marked finished by its helper; this part is ours (the
