@@ -109,6 +109,17 @@ impl Shared {
                 .is_ok()
     }
 
+    /// Whether a helper's part panicked, clearing the flag. A load first,
+    /// not a swap: the flag's line, where the helpers read `quit` in every
+    /// job, stays shared with them while it is clear.
+    fn take_panicked(&self) -> bool {
+        let p = self.panicked.load(Ordering::Relaxed);
+        if p {
+            self.panicked.store(false, Ordering::Relaxed);
+        }
+        p
+    }
+
     /// Takes part `h` of job `epoch` for the stepping thread if its helper
     /// has not started it (read first: the claim's line stays the helper's).
     fn take(&self, h: usize, epoch: u64) -> bool {
@@ -128,7 +139,16 @@ pub struct Steal<'t> {
     taken: AtomicU64,
 }
 
-impl Steal<'_> {
+impl<'t> Steal<'t> {
+    /// The stepping thread's handle on job `epoch` of `shared`, or (`None`)
+    /// a helper's, which takes nothing.
+    fn new(run: Option<(&'t Shared, u64)>) -> Self {
+        Self {
+            run,
+            taken: AtomicU64::new(0),
+        }
+    }
+
     /// This is the stepping thread's handle (a helper's takes nothing).
     pub fn active(&self) -> bool {
         self.run.is_some()
@@ -296,10 +316,7 @@ impl Team {
         let job_ref: &Job<'_> = job;
         // A helper's failure in a job whose own part also failed was never
         // reported: it is not this job's.
-        // (Read first: the helpers read `quit` beside it in every job.)
-        if shared.panicked.load(Ordering::Relaxed) {
-            shared.panicked.store(false, Ordering::Relaxed);
-        }
+        shared.take_panicked();
         let post = &shared.post.0;
         post.job
             .store(&job_ref as *const &Job<'_> as *mut (), Ordering::Relaxed);
@@ -309,10 +326,7 @@ impl Team {
                 t.unpark();
             }
         }
-        let steal = Steal {
-            run: Some((shared, epoch)),
-            taken: AtomicU64::new(0),
-        };
+        let steal = Steal::new(Some((shared, epoch)));
         // Whatever happens to our own part, `job` must outlive the helpers'
         // use of it: settle every part before leaving, even when unwinding.
         struct Settle<'a, 's>(&'a Steal<'s>);
@@ -366,9 +380,7 @@ impl Team {
                 );
             }
         }
-        // A load, not a swap: the line stays shared with the helpers.
-        if shared.panicked.load(Ordering::Relaxed) {
-            shared.panicked.store(false, Ordering::Relaxed);
+        if shared.take_panicked() {
             panic!("a helper thread of the parallel pass panicked");
         }
     }
@@ -491,10 +503,7 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
         // the whole call below. The 'static is never relied on beyond it.
         #[allow(unsafe_code)]
         let job: &Job<'static> = unsafe { *ptr };
-        let none = Steal {
-            run: None,
-            taken: AtomicU64::new(0),
-        };
+        let none = Steal::new(None);
         match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(index, &none))) {
             Ok(report) => {
                 for (w, r) in progress.report.iter().zip(report) {
