@@ -402,14 +402,14 @@ impl Drop for Team {
 /// to any other runnable thread (so that more busy threads than cores, as
 /// when several worlds step at once, share the cores instead of fighting
 /// for them), and after [`SPIN_BEFORE_PARK`] the advice to park.
-struct Backoff {
+pub(crate) struct Backoff {
     /// When the yielding began (the clock is read only once spinning is over).
     since: Option<Instant>,
     rounds: u32,
 }
 
 impl Backoff {
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Self {
             since: None,
             rounds: 0,
@@ -417,7 +417,7 @@ impl Backoff {
     }
 
     /// Waits a little; true once it is time to park.
-    fn snooze(&mut self) -> bool {
+    pub(crate) fn snooze(&mut self) -> bool {
         self.rounds = self.rounds.saturating_add(1);
         if self.rounds < 2000 {
             std::hint::spin_loop();
@@ -722,6 +722,36 @@ mod tests {
     #[test]
     fn no_team_has_more_helpers_than_the_taken_parts_word_holds() {
         assert!(Team::within(MAX_HELPERS + 1, usize::MAX).is_none());
+    }
+
+    /// The largest team: with its helpers held back, the caller takes and
+    /// runs every part, the last one on the taken-parts word's top bit;
+    /// then, with them free, every part still runs once.
+    #[test]
+    fn the_largest_team_runs_every_part_once_whoever_runs_it() {
+        let gate = Arc::new(AtomicBool::new(false));
+        let team = Team::gated(MAX_HELPERS, usize::MAX, Some(gate.clone())).expect("threads");
+        let parts = MAX_HELPERS + 1;
+        let caller = thread::current().id();
+        for round in 0..40 {
+            if round == 20 {
+                gate.store(true, Ordering::Release);
+            }
+            let hits: Vec<AtomicU64> = (0..parts).map(|_| AtomicU64::new(0)).collect();
+            let here = AtomicU64::new(0);
+            team.run(&|k, _| {
+                hits[k].fetch_add(1, Ordering::Relaxed);
+                if thread::current().id() == caller {
+                    here.fetch_add(1, Ordering::Relaxed);
+                }
+            });
+            for (k, h) in hits.iter().enumerate() {
+                assert_eq!(h.load(Ordering::Relaxed), 1, "round {round}, part {k}");
+            }
+            if round < 20 {
+                assert_eq!(here.load(Ordering::Relaxed), parts as u64, "round {round}");
+            }
+        }
     }
 
     #[test]
