@@ -440,9 +440,7 @@ pub fn measure(
         {
             return Ok(*s);
         }
-        while world.step - origin < n {
-            world.step()?;
-        }
+        world.run(n.saturating_sub(world.step - origin))?;
         report.steps = world.step - origin;
         let mut s = Sample::observe(world, which);
         s.time = n as f64 * dt;

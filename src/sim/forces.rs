@@ -48,6 +48,15 @@
 //!   motion ([`WallMotion`]), not from the disk arrays: the stepping thread
 //!   rewrites those every step (the drive), and with two threads ~30 lines
 //!   of them, and ~25 of the top row's sums, crossed between the cores.
+//! - Runs of steps ([`run_steps`], what `World::run` uses when the walls'
+//!   rows each have a home chunk): one team job steps up to a rebalance, a
+//!   health check or a flagged step. After its chunk each thread hands its
+//!   outcome (flags, row forces, end time) to the others and steps its own
+//!   copy of the walls from all of them, so every thread takes the same
+//!   decision and starts the next step at once. A step then costs one
+//!   exchange between the cores instead of the join, the stepping thread's
+//!   serial walls and prologue, and the next post, each of which moved
+//!   lines between far-apart cores for 0.5–1 µs (traced).
 //!
 //! The per-pair reads of the pass skip the bounds checks: every index is a
 //! pair end that `check_pair_tables` checks whenever the list changes, or an
@@ -78,8 +87,8 @@ use glam::DVec2;
 use super::contact::{ContactLaw, PairState, evaluate};
 use super::grains::Grains;
 use super::neighbors::{NeighborList, Pair};
-use super::team::{Report, Steal, Team, cores, prefetch};
-use super::walls::{WallMotion, row_force};
+use super::team::{Backoff, REPORT_WORDS, Report, Steal, Team, cores, prefetch};
+use super::walls::{WallMotion, Walls, row_force};
 
 /// What a wall disk j needs of a pair's force.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -661,6 +670,7 @@ fn advance_one<const FRICTION: bool>(
 }
 
 /// Shared read-only inputs of the pass.
+#[derive(Clone, Copy)]
 struct PassInputs<'a> {
     law: &'a ContactLaw,
     diameter: &'a [f64],
@@ -744,6 +754,34 @@ struct RowOut<'a> {
 }
 
 impl PassChunk<'_> {
+    /// The same slices, for one step of a multi-step run.
+    fn reborrow(&mut self) -> PassChunk<'_> {
+        PassChunk {
+            chunk: self.chunk,
+            first: self.first,
+            pos: &mut *self.pos,
+            vel: &mut *self.vel,
+            angle: &mut *self.angle,
+            omega: &mut *self.omega,
+            force: &mut *self.force,
+            torque: &mut *self.torque,
+            dissipation: &mut *self.dissipation,
+            pairs: &mut *self.pairs,
+            out: &mut *self.out,
+            homed: self.homed,
+            homed_out: &mut *self.homed_out,
+            rows: self.rows.each_mut().map(|r| {
+                r.as_mut().map(|r| RowOut {
+                    first: r.first,
+                    force: &mut *r.force,
+                    torque: &mut *r.torque,
+                })
+            }),
+            wall_pos: &mut *self.wall_pos,
+            wall_vel: &mut *self.wall_vel,
+        }
+    }
+
     /// Splits off the grains from `at` (absolute index) and their pairs.
     fn split(self, at_chunk: usize, inp: &PassInputs) -> (Self, Self) {
         let at = inp.part.bounds[at_chunk];
@@ -1639,6 +1677,106 @@ fn j_side_sum<const FRICTION: bool>(
     (f, t)
 }
 
+/// The pass's inputs and its one chunk of every grain (to be split), with
+/// the fields of the scratch the pass does not borrow.
+struct PassSetup<'a> {
+    inp: PassInputs<'a>,
+    chunk: PassChunk<'a>,
+    team: Option<&'a Team>,
+    end_samples: &'a mut [u32],
+}
+
+/// Borrows the pass's inputs (pass `scratch.passes`) and chunk from the
+/// grains, the list and the scratch. The grains must not be empty.
+fn pass_setup<'a, const BUDGET: bool>(
+    law: &'a ContactLaw,
+    walls: WallMotion<'a>,
+    (g, nl, scratch): (&'a mut Grains, &'a mut NeighborList, &'a mut Scratch),
+    (export_in_task, chunk_times): (bool, bool),
+    (dt, half_skin2, max_overlap_fraction): (f64, f64, f64),
+) -> PassSetup<'a> {
+    let (ng, n) = (g.n_grains, g.len());
+    let n_disks = (n - ng) / 2;
+    let Scratch {
+        pair_force,
+        exports,
+        passes,
+        dissipation,
+        homed_force,
+        wall_copy_pos,
+        wall_copy_vel,
+        partition,
+        chunk_end_nanos,
+        end_samples,
+        team,
+        ..
+    } = scratch;
+    // Every per-disk array is sliced to n, so that the unchecked reads
+    // of disk indices < n stay inside them.
+    let (force, wall_force) = g.force[..n].split_at_mut(ng);
+    let (torque, wall_torque) = g.torque[..n].split_at_mut(ng);
+    let inp = PassInputs {
+        law,
+        diameter: &g.diameter[..n],
+        inv_mass: &g.inv_mass,
+        inv_inertia: &g.inv_inertia,
+        ref_pos: &nl.ref_pos,
+        part: partition,
+        // Sliced, so that the pass's unchecked reads of it (grains j <
+        // n_grains) stay inside it whatever resized it.
+        shadow: &exports.shadow[..ng],
+        exports,
+        pass: *passes,
+        export_in_task,
+        n_grains: ng,
+        walls,
+        pair_start: &nl.pair_start,
+        j_start: &nl.j_start,
+        j_pairs: &nl.j_pairs,
+        started: Instant::now(),
+        chunk_end_nanos: if chunk_times { chunk_end_nanos } else { &[] },
+        dt,
+        half_skin2,
+        max_overlap_fraction,
+    };
+    let (bottom_force, top_force) = wall_force.split_at_mut(n_disks);
+    let (bottom_torque, top_torque) = wall_torque.split_at_mut(n_disks);
+    let row_home = partition.row_home;
+    let rows = [(0, bottom_force, bottom_torque), (1, top_force, top_torque)].map(
+        |(side, force, torque)| {
+            row_home[side].map(|_| RowOut {
+                first: ng + side * n_disks,
+                force,
+                torque,
+            })
+        },
+    );
+    let chunk = PassChunk {
+        chunk: 0,
+        first: 0,
+        pos: &mut g.pos[..ng],
+        vel: &mut g.vel[..ng],
+        angle: &mut g.angle[..ng],
+        omega: &mut g.omega[..ng],
+        force,
+        torque,
+        dissipation: if BUDGET { dissipation } else { &mut [] },
+        pairs: &mut nl.pairs,
+        out: pair_force,
+        homed: &partition.homed_walls,
+        homed_out: homed_force,
+        rows,
+        wall_pos: wall_copy_pos,
+        wall_vel: wall_copy_vel,
+    };
+    PassSetup {
+        inp,
+        chunk,
+        team: team.as_ref(),
+        end_samples,
+    }
+}
+
 /// Contact forces and grain integration for one step with `chunks` chunks
 /// (1 = serial). Fills `force` and `torque` of every disk, wall disks
 /// included, and `scratch.row_force` with each wall row's total (as
@@ -1712,82 +1850,25 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         "the walls do not match the wall disks"
     );
     if ng > 0 {
-        // Every per-disk array is sliced to n, so that the unchecked reads
-        // of disk indices < n stay inside them.
-        let pos = &mut g.pos[..ng];
-        let (vel, omega) = (&mut g.vel[..ng], &mut g.omega[..ng]);
-        let (force, wall_force) = g.force[..n].split_at_mut(ng);
-        let (torque, wall_torque) = g.torque[..n].split_at_mut(ng);
-        let inp = PassInputs {
+        let chunk_times = chunks > 1;
+        let PassSetup {
+            inp, chunk, team, ..
+        } = pass_setup::<BUDGET>(
             law,
-            diameter: &g.diameter[..n],
-            inv_mass: &g.inv_mass,
-            inv_inertia: &g.inv_inertia,
-            ref_pos: &nl.ref_pos,
-            part: &scratch.partition,
-            // Sliced, so that the pass's unchecked reads of it (grains j <
-            // n_grains) stay inside it whatever resized it.
-            shadow: &scratch.exports.shadow[..ng],
-            exports: &scratch.exports,
-            pass: scratch.passes,
-            export_in_task: on_team,
-            n_grains: ng,
             walls,
-            pair_start: &nl.pair_start,
-            j_start: &nl.j_start,
-            j_pairs: &nl.j_pairs,
-            started: Instant::now(),
-            chunk_end_nanos: if chunks > 1 {
-                &scratch.chunk_end_nanos
-            } else {
-                &[]
-            },
-            dt,
-            half_skin2,
-            max_overlap_fraction,
-        };
+            (g, nl, scratch),
+            (on_team, chunk_times),
+            (dt, half_skin2, max_overlap_fraction),
+        );
         if !on_team && chunks > 1 {
             // rayon's join may run the tasks one after the other: export
             // every chunk's boundary before any of them starts.
+            let (pos, vel, omega) = (&*chunk.pos, &*chunk.vel, &*chunk.omega);
             for c in 0..chunks {
-                export_boundary(&inp, c, (0, 0), (pos, vel, omega), &nl.pairs);
+                export_boundary(&inp, c, (0, 0), (pos, vel, omega), &*chunk.pairs);
             }
         }
-        let (bottom_force, top_force) = wall_force.split_at_mut(n_disks);
-        let (bottom_torque, top_torque) = wall_torque.split_at_mut(n_disks);
-        let row_home = scratch.partition.row_home;
-        let rows = [(0, bottom_force, bottom_torque), (1, top_force, top_torque)].map(
-            |(side, force, torque)| {
-                row_home[side].map(|_| RowOut {
-                    first: ng + side * n_disks,
-                    force,
-                    torque,
-                })
-            },
-        );
-        let chunk = PassChunk {
-            chunk: 0,
-            first: 0,
-            pos,
-            vel,
-            angle: &mut g.angle[..ng],
-            omega,
-            force,
-            torque,
-            dissipation: if BUDGET {
-                &mut scratch.dissipation
-            } else {
-                &mut []
-            },
-            pairs: &mut nl.pairs,
-            out: &mut scratch.pair_force,
-            homed: &scratch.partition.homed_walls,
-            homed_out: &mut scratch.homed_force,
-            rows,
-            wall_pos: &mut scratch.wall_copy_pos,
-            wall_vel: &mut scratch.wall_copy_vel,
-        };
-        outcome = match &scratch.team {
+        outcome = match team {
             Some(team) if on_team => pass_on_team::<FRICTION, BUDGET>(team, &inp, chunks, chunk),
             _ => pass_chunks::<FRICTION, BUDGET>(&inp, 0, chunks, chunk),
         };
@@ -1827,6 +1908,293 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             outcome.row_force[side].unwrap_or_else(|| row_force(&g.force[disks]));
     }
     outcome.flags
+}
+
+/// What [`run_steps`] did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StepsRun {
+    /// Steps taken (at least one).
+    pub steps: u64,
+    /// The last step's flags (the earlier ones were clear).
+    pub flags: StepFlags,
+    /// A wall moved more than half the skin in the last step.
+    pub walls_moved: bool,
+}
+
+/// Sets `abort` if the thread unwinds, so that no part of a multi-step run
+/// waits for a step this one will not exchange.
+struct AbortOnUnwind<'a>(&'a AtomicBool);
+
+impl Drop for AbortOnUnwind<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            self.0.store(true, Ordering::Release);
+        }
+    }
+}
+
+/// One chunk's outcome of a step, as the other threads of a multi-step run
+/// read it.
+#[derive(Default)]
+#[repr(align(128))]
+struct Exchanged {
+    report: [AtomicU64; REPORT_WORDS],
+}
+
+/// Up to `max_steps` steps of the pass and the walls in one job on the
+/// team: each chunk's thread steps its chunk, hands its outcome to the
+/// others, and steps its own copy of the walls from everyone's row forces,
+/// so that a step costs one exchange between the cores instead of a join,
+/// the serial walls and a post (with the cores far apart each of these
+/// moves lines between them for ~0.5–1 µs). Every thread takes the same
+/// decision from the same outcomes: the run stops after a step that flags
+/// (a grain or a wall moved beyond half the skin, a contact too deep) or
+/// at `max_steps`, and the caller goes on as after single steps. The bits
+/// are those of single steps ([`forces_and_integrate`], then
+/// [`Walls::integrate`] and the drive).
+///
+/// `None`, having done nothing, when the run is not set up for it: no team
+/// for `chunks`, a partition to make or rebalance, a wall row without a
+/// home chunk. A helper that has not started the job when the stepping
+/// thread needs its chunk loses that chunk to it for the rest of the job.
+#[allow(clippy::too_many_arguments)]
+pub fn run_steps<const FRICTION: bool>(
+    law: &ContactLaw,
+    walls: &mut Walls,
+    lx: f64,
+    first_step: u64,
+    g: &mut Grains,
+    nl: &mut NeighborList,
+    scratch: &mut Scratch,
+    chunks: usize,
+    dt: f64,
+    half_skin2: f64,
+    max_overlap_fraction: f64,
+    max_steps: u64,
+) -> Option<StepsRun> {
+    use std::sync::Mutex;
+    let ng = g.n_grains;
+    let n = g.len();
+    let n_disks = (n - ng) / 2;
+    let part = &scratch.partition;
+    let ready = chunks > 1
+        && ng > 0
+        && part.key == (nl.rebuilds, chunks, ng, n)
+        && scratch.steps_since_balance < BALANCE_INTERVAL
+        && !nl.needs_rebuild
+        && part.row_home.iter().all(Option::is_some)
+        && part.homed_walls.is_empty()
+        && part.shared_walls.is_empty()
+        && matches!(&scratch.team, Some(t) if t.helpers() + 1 == chunks)
+        && walls.n_disks == n_disks
+        && walls.base_x.len() == n - ng
+        && scratch.pair_force.len() == nl.pairs.len()
+        && scratch.wall_copy_pos.len() == chunks * (n - ng)
+        && scratch.end_samples.len() == chunks * BALANCE_INTERVAL as usize;
+    let k_max = max_steps.min(u64::from(BALANCE_INTERVAL - scratch.steps_since_balance));
+    if !ready || k_max == 0 {
+        return None;
+    }
+    let ref_walls = nl.ref_walls;
+    let p0 = scratch.passes + 1;
+    // Every pass of the job is reserved at once: the stamps a failing part
+    // sets on unwinding (the job's last pass) stay below any later pass's.
+    scratch.passes += k_max;
+    let last_pass_stamp = 2 * (p0 + k_max - 1);
+    let per_chunk = BALANCE_INTERVAL as usize;
+    let first_sample = scratch.steps_since_balance as usize;
+
+    let walls_ref = &*walls;
+    let PassSetup {
+        inp: base,
+        chunk,
+        team,
+        end_samples,
+    } = pass_setup::<false>(
+        law,
+        walls_ref.motion(),
+        (g, nl, scratch),
+        // Chunk times are booked from the exchanged outcomes.
+        (true, false),
+        (dt, half_skin2, max_overlap_fraction),
+    );
+    let base = PassInputs { pass: p0, ..base };
+    let inp = &base;
+    #[derive(Default)]
+    #[repr(align(128))]
+    struct Own<T>(T);
+    let mut pieces: [Own<Mutex<Option<PassChunk>>>; MAX_TEAM_CHUNKS] = Default::default();
+    let mut rest = chunk;
+    for c in 1..chunks {
+        let (a, b) = rest.split(c, inp);
+        *pieces[c - 1].0.get_mut().unwrap_or_else(|e| e.into_inner()) = Some(a);
+        rest = b;
+    }
+    *pieces[chunks - 1]
+        .0
+        .get_mut()
+        .unwrap_or_else(|e| e.into_inner()) = Some(rest);
+    // Step k's outcomes in `exchanged[k % 2]`: a slot is written again two
+    // steps later, once every thread has read it (it has exchanged step
+    // k + 1 since).
+    let exchanged: [[Exchanged; MAX_TEAM_CHUNKS]; 2] = Default::default();
+    let done: [Own<AtomicU64>; MAX_TEAM_CHUNKS] = Default::default();
+    let abort = AtomicBool::new(false);
+    // The stepping thread's alone (locked once).
+    let samples = Mutex::new(end_samples);
+    let result: Mutex<Option<(StepsRun, Walls)>> = Mutex::new(None);
+    let team = team?;
+
+    let job = |c: usize, team_steal: &Steal| -> Report {
+        if abort.load(Ordering::Acquire) {
+            return Report::default();
+        }
+        let Some(mut piece) = piece_of(&pieces[c].0).take() else {
+            return Report::default();
+        };
+        let _abort = AbortOnUnwind(&abort);
+        // Should this part fail, a chunk it took would never export: see
+        // `pass_on_team`.
+        let all_stamps: &[Stamp] = if team_steal.active() {
+            &inp.exports.stamps
+        } else {
+            &[]
+        };
+        let _release = ReleaseOnUnwind(all_stamps, last_pass_stamp);
+        let mut samples = team_steal
+            .active()
+            .then(|| samples.lock().unwrap_or_else(|e| e.into_inner()));
+        let mut my_walls = walls_ref.state_copy();
+        // Chunks taken from helpers that never started the job.
+        let mut taken: [Option<PassChunk>; MAX_TEAM_CHUNKS] = Default::default();
+        let mut known_started = [false; MAX_TEAM_CHUNKS];
+        for k in 0..k_max {
+            let step_inp = PassInputs {
+                walls: WallMotion {
+                    n_disks,
+                    base_x: &walls_ref.base_x,
+                    rows: my_walls.rows(),
+                },
+                pass: p0 + k,
+                started: Instant::now(),
+                ..*inp
+            };
+            let export = |d: usize, p: &PassChunk| {
+                let pair0 = inp.pair_start[p.first] as usize;
+                let state = (&*p.pos, &*p.vel, &*p.omega);
+                export_boundary(&step_inp, d, (p.first, pair0), state, &*p.pairs);
+            };
+            let steal = |d: usize| {
+                if team_steal.take(d)
+                    && let Some(p) = piece_of(&pieces[d].0).as_ref()
+                {
+                    export(d, p);
+                }
+            };
+            let publish = |d: usize, o: ChunkOutcome| {
+                let slot = &exchanged[(k % 2) as usize][d].report;
+                for (w, r) in slot.iter().zip(o.to_report()) {
+                    w.store(r, Ordering::Relaxed);
+                }
+                done[d].0.store(k + 1, Ordering::Release);
+            };
+            // A taken chunk exports first: this one may wait for it.
+            for (d, p) in taken.iter().enumerate() {
+                if let Some(p) = p {
+                    export(d, p);
+                }
+            }
+            let steal: Option<&StealExport> = team_steal.active().then_some(&steal);
+            publish(
+                c,
+                run_chunk::<FRICTION, false>(&step_inp, c, piece.reborrow(), steal),
+            );
+            // The chunks taken so far, each once this step (one may take
+            // another); then everyone's step k, in chunk order, taking the
+            // chunk of a helper that has not started.
+            let mut ran = [false; MAX_TEAM_CHUNKS];
+            let mut run_taken = || {
+                while let Some(d) = (1..chunks).find(|&d| team_steal.took(d) && !ran[d]) {
+                    ran[d] = true;
+                    if taken[d].is_none() {
+                        taken[d] = piece_of(&pieces[d].0).take();
+                    }
+                    if let Some(p) = taken[d].as_mut() {
+                        publish(
+                            d,
+                            run_chunk::<FRICTION, false>(&step_inp, d, p.reborrow(), steal),
+                        );
+                    }
+                }
+            };
+            run_taken();
+            let mut combined = ChunkOutcome::default();
+            for d in 0..chunks {
+                let mut wait = Backoff::new();
+                let mut spins = 0u32;
+                while done[d].0.load(Ordering::Acquire) <= k {
+                    if abort.load(Ordering::Acquire) {
+                        // A part failed: the run is lost, and its failure
+                        // reaches the caller through the team.
+                        return Report::default();
+                    }
+                    spins = spins.saturating_add(1);
+                    if team_steal.active() && !known_started[d] && spins > STEAL_AFTER_SPINS {
+                        if let Some(steal) = steal {
+                            steal(d);
+                        }
+                        if team_steal.took(d) {
+                            run_taken();
+                        } else {
+                            known_started[d] = true;
+                        }
+                    }
+                    wait.snooze();
+                }
+                let slot = &exchanged[(k % 2) as usize][d].report;
+                let o =
+                    ChunkOutcome::from_report(slot.each_ref().map(|w| w.load(Ordering::Relaxed)));
+                if let Some(s) = samples.as_mut() {
+                    let nanos = o.end_nanos.clamp(1, u64::from(u32::MAX));
+                    s[d * per_chunk + first_sample + k as usize] = nanos as u32;
+                }
+                combined = combined | o;
+            }
+            // The walls as the single step moves them.
+            let row_force = combined.row_force.map(Option::unwrap_or_default);
+            my_walls.integrate(row_force, lx, dt);
+            let step = first_step + k + 1;
+            let phase = my_walls.drive.phase_at(step, dt);
+            my_walls.drive_to(phase);
+            let walls_moved = !((0..2)
+                .map(|s| {
+                    (DVec2::new(my_walls.x_offset[s], my_walls.y[s]) - ref_walls[s])
+                        .length_squared()
+                })
+                .fold(0.0, f64::max)
+                <= half_skin2);
+            let flags = combined.flags;
+            if flags.moved || flags.too_deep || walls_moved || k + 1 == k_max {
+                if team_steal.active() {
+                    let run = StepsRun {
+                        steps: k + 1,
+                        flags,
+                        walls_moved,
+                    };
+                    *result.lock().unwrap_or_else(|e| e.into_inner()) = Some((run, my_walls));
+                }
+                break;
+            }
+        }
+        Report::default()
+    };
+    team.run_reporting(&job, &mut []);
+    let (run, stepped) = result.into_inner().unwrap_or_else(|e| e.into_inner())?;
+    walls.take_state(stepped);
+    scratch.row_force = walls.force;
+    scratch.steps_since_balance += run.steps as u32;
+    scratch.passes = p0 + run.steps - 1;
+    Some(run)
 }
 
 #[cfg(test)]
@@ -2098,11 +2466,11 @@ mod tests {
     /// for the rows' totals, with the wall disks' entries of the arrays set
     /// to NaN before every step: the pass neither reads them nor leaves one
     /// unwritten.
-    #[test]
-    fn every_chunking_gives_the_serial_bits_without_reading_the_wall_disk_arrays() {
-        use crate::sim::params::{Material, WallParams};
+    /// 120 grains in rows between sheared, pressure-controlled walls
+    /// (period 10), with their list: the walled box of the chunking tests.
+    fn walled_box() -> (crate::sim::walls::Walls, Grains, NeighborList) {
+        use crate::sim::params::WallParams;
         use crate::sim::walls::{ShearDrive, Walls};
-        use std::sync::Arc;
         let specs: Vec<GrainSpec> = (0..120)
             .map(|k| {
                 let (x, y) = ((k % 10) as f64 + 0.05 * (k % 3) as f64, (k / 10) as f64);
@@ -2112,28 +2480,37 @@ mod tests {
                 s
             })
             .collect();
+        let mut walls = Walls::new(10.0, -0.9, 11.9, &WallParams::default());
+        walls.drive = ShearDrive {
+            amplitude: 0.2,
+            angular_freq: 0.05,
+            ..ShearDrive::NONE
+        };
+        walls.vy = [0.01, -0.02];
+        let mut g = Grains::new(&specs, 2 * walls.n_disks, 1.0);
+        let ng = g.n_grains;
+        let mut nl = NeighborList::default();
+        let geo = Geometry {
+            lx: 10.0,
+            ly_period: None,
+        };
+        walls.write_disks(&mut g.pos[ng..], &mut g.vel[ng..]);
+        nl.rebuild(&mut g, Some(&mut walls), geo, 0.6)
+            .expect("rebuild");
+        (walls, g, nl)
+    }
+
+    #[test]
+    fn every_chunking_gives_the_serial_bits_without_reading_the_wall_disk_arrays() {
+        use crate::sim::params::Material;
+        use std::sync::Arc;
         let dt = 0.05;
         let law = ContactLaw::new(&Material::default(), dt);
         // `late`: a team whose helpers start only after ten steps, so that
         // the stepping thread takes their chunks until then.
         let run = |chunks: usize, weights: Vec<f64>, late: bool| {
-            let mut walls = Walls::new(10.0, -0.9, 11.9, &WallParams::default());
-            walls.drive = ShearDrive {
-                amplitude: 0.2,
-                angular_freq: 0.05,
-                ..ShearDrive::NONE
-            };
-            walls.vy = [0.01, -0.02];
-            let mut g = Grains::new(&specs, 2 * walls.n_disks, 1.0);
+            let (mut walls, mut g, mut nl) = walled_box();
             let (ng, n) = (g.n_grains, g.len());
-            let mut nl = NeighborList::default();
-            let geo = Geometry {
-                lx: 10.0,
-                ly_period: None,
-            };
-            walls.write_disks(&mut g.pos[ng..], &mut g.vel[ng..]);
-            nl.rebuild(&mut g, Some(&mut walls), geo, 0.6)
-                .expect("rebuild");
             let mut scratch = Scratch::default();
             scratch.partition.weights = weights;
             let gate = Arc::new(AtomicBool::new(false));
@@ -2194,6 +2571,113 @@ mod tests {
             assert!(late == serial, "{chunks} chunks, helpers late");
         }
         assert!(homeless > 0, "a row summed disk by disk was met");
+    }
+
+    /// Steps run on the team in jobs of many ([`run_steps`]) give the bits
+    /// of single steps followed by the walls' step, with the helpers on
+    /// time or late (the stepping thread then runs their chunks for the
+    /// whole job, and the helpers join the next job).
+    #[test]
+    fn runs_of_steps_on_the_team_give_the_bits_of_single_steps() {
+        use crate::sim::params::Material;
+        use std::sync::Arc;
+        let dt = 0.05;
+        let (lx, steps) = (10.0, 60u64);
+        let law = ContactLaw::new(&Material::default(), dt);
+        // `jobs`: None steps one at a time; Some(late) in runs of steps on
+        // a team whose helpers start after the first job when `late`.
+        let run = |chunks: usize, weights: Vec<f64>, jobs: Option<bool>| {
+            let (mut walls, mut g, mut nl) = walled_box();
+            let (ng, n) = (g.n_grains, g.len());
+            let mut scratch = Scratch::default();
+            scratch.partition.weights = weights;
+            let gate = Arc::new(AtomicBool::new(false));
+            if jobs.is_some() {
+                let late = jobs == Some(true);
+                let gate = late.then(|| gate.clone());
+                scratch.team = Team::gated(chunks - 1, usize::MAX, gate);
+                assert!(scratch.team.is_some(), "helper threads");
+            }
+            let (mut step, mut in_jobs, mut longest) = (0u64, 0u64, 0u64);
+            while step < steps {
+                let ran = jobs.and_then(|_| {
+                    run_steps::<true>(
+                        &law,
+                        &mut walls,
+                        lx,
+                        step,
+                        &mut g,
+                        &mut nl,
+                        &mut scratch,
+                        chunks,
+                        dt,
+                        1.0,
+                        0.5,
+                        steps - step,
+                    )
+                });
+                match ran {
+                    Some(r) => {
+                        step += r.steps;
+                        in_jobs += r.steps;
+                        longest = longest.max(r.steps);
+                        gate.store(true, Ordering::Release);
+                    }
+                    None => {
+                        forces_and_integrate::<true, false>(
+                            &law,
+                            walls.motion(),
+                            &mut g,
+                            &mut nl,
+                            &mut scratch,
+                            chunks,
+                            dt,
+                            1.0,
+                            0.5,
+                        );
+                        walls.integrate(scratch.row_force, lx, dt);
+                        step += 1;
+                        walls.drive_to(walls.drive.phase_at(step, dt));
+                    }
+                }
+            }
+            let bits = |v: DVec2| (v.x.to_bits(), v.y.to_bits());
+            let mut seen: Vec<(u64, u64)> = Vec::new();
+            seen.extend(g.pos[..ng].iter().map(|&v| bits(v)));
+            seen.extend(g.vel[..ng].iter().map(|&v| bits(v)));
+            seen.extend(g.omega[..ng].iter().map(|&w| (w.to_bits(), 0)));
+            seen.extend(g.force[..n].iter().map(|&v| bits(v)));
+            seen.extend(g.torque[..n].iter().map(|&t| (t.to_bits(), 0)));
+            seen.extend(walls.force.iter().map(|&v| bits(v)));
+            for s in 0..2 {
+                seen.push((walls.y[s].to_bits(), walls.vy[s].to_bits()));
+                seen.push((walls.x_offset[s].to_bits(), walls.vx[s].to_bits()));
+            }
+            (seen, scratch.partition.row_home, in_jobs, longest)
+        };
+        let (single, ..) = run(1, Vec::new(), None);
+        let mut on_team = 0;
+        for (chunks, weights) in [
+            (2, vec![0.5, 0.5]),
+            (2, vec![0.2, 0.8]),
+            (3, vec![0.3, 0.3, 0.4]),
+            (4, vec![0.04, 0.32, 0.32, 0.32]),
+        ] {
+            for late in [false, true] {
+                let (got, homes, in_jobs, longest) = run(chunks, weights.clone(), Some(late));
+                assert!(
+                    got == single,
+                    "{chunks} chunks, late {late}, homes {homes:?}"
+                );
+                if homes.iter().all(Option::is_some) {
+                    // All but the first step (which makes the partition).
+                    assert_eq!(in_jobs, steps - 1, "{chunks} chunks, late {late}");
+                    assert!(longest > 1, "{chunks} chunks, late {late}");
+                    on_team += 1;
+                }
+            }
+        }
+        assert!(on_team >= 4, "runs of steps were met: {on_team}");
     }
 
     #[test]

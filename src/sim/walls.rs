@@ -106,6 +106,33 @@ impl Walls {
         }
     }
 
+    /// The walls without their disks' base positions (`base_x` empty, no
+    /// allocation): the state a thread of a multi-step run steps on its
+    /// own, with `base_x` read from these walls.
+    pub fn state_copy(&self) -> Self {
+        Self {
+            n_disks: self.n_disks,
+            spacing: self.spacing,
+            y: self.y,
+            vy: self.vy,
+            x_offset: self.x_offset,
+            vx: self.vx,
+            base_x: Vec::new(),
+            mass: self.mass,
+            damping: self.damping,
+            control: self.control,
+            drive: self.drive,
+            force: self.force,
+        }
+    }
+
+    /// Takes the state of `copy` (a [`Walls::state_copy`] of these walls,
+    /// stepped), keeping `base_x`.
+    pub fn take_state(&mut self, copy: Self) {
+        let base_x = std::mem::take(&mut self.base_x);
+        *self = Self { base_x, ..copy };
+    }
+
     /// Wall separation L_y.
     #[inline]
     pub fn height(&self) -> f64 {

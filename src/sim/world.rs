@@ -645,10 +645,69 @@ impl World {
 
     /// Advances `n` steps, stopping at the first error.
     pub fn run(&mut self, n: u64) -> Result<(), SimError> {
-        for _ in 0..n {
-            self.step()?;
+        let mut left = n;
+        while left > 0 {
+            left -= match self.run_on_team(left)? {
+                Some(steps) => steps,
+                None => {
+                    self.step()?;
+                    1
+                }
+            };
         }
         Ok(())
+    }
+
+    /// Up to `left` steps in one job on the pass's team
+    /// ([`forces::run_steps`]: one exchange between the cores per step),
+    /// then what [`World::step`] does after a step (rebuild, health check);
+    /// `None` when that run is not set up (one step at a time then).
+    fn run_on_team(&mut self, left: u64) -> Result<Option<u64>, SimError> {
+        if self.budget.enabled || self.neighbors.pairs.len() < self.parallel_min_pairs {
+            return Ok(None);
+        }
+        let chunks = rayon::current_num_threads();
+        let health = self.params.numerics.health_interval;
+        // Stop at the next periodic check.
+        let steps = left.min(health - self.step % health);
+        let law = self.law();
+        let numerics = &self.params.numerics;
+        let half_skin = 0.5 * numerics.skin;
+        let (dt, max_overlap) = (numerics.dt, numerics.max_overlap_fraction);
+        let Some(walls) = self.walls.as_mut() else {
+            return Ok(None);
+        };
+        let run = if self.params.material.is_frictionless() {
+            forces::run_steps::<false>
+        } else {
+            forces::run_steps::<true>
+        };
+        let Some(r) = run(
+            &law,
+            walls,
+            self.lx,
+            self.step,
+            &mut self.grains,
+            &mut self.neighbors,
+            &mut self.scratch,
+            chunks,
+            dt,
+            half_skin * half_skin,
+            max_overlap,
+            steps,
+        ) else {
+            return Ok(None);
+        };
+        self.step += r.steps;
+        // The wall disks' arrays, where the last step's drive puts them.
+        self.apply_drive();
+        if r.flags.moved || r.walls_moved || self.neighbors.needs_rebuild {
+            self.rebuild_neighbors()?;
+        }
+        if r.flags.too_deep || self.step.is_multiple_of(health) {
+            self.check_health_in_pass()?;
+        }
+        Ok(Some(r.steps))
     }
 
     fn advance<const FRICTION: bool, const BUDGET: bool>(
