@@ -2046,21 +2046,29 @@ pub fn run_steps<const FRICTION: bool>(
     let team = team?;
 
     let job = |c: usize, team_steal: &Steal| -> Report {
-        if abort.load(Ordering::Acquire) {
-            return Report::default();
-        }
-        let Some(mut piece) = piece_of(&pieces[c].0).take() else {
-            return Report::default();
-        };
-        let _abort = AbortOnUnwind(&abort);
-        // Should this part fail, a chunk it took would never export: see
-        // `pass_on_team`.
-        let all_stamps: &[Stamp] = if team_steal.active() {
+        // The stamps this part answers for: its chunk's, and on the stepping
+        // thread every chunk's (it may hold any). Leaving the run early (a
+        // part failed), it sets them to the job's last pass, so that no
+        // chunk still running waits for an export that will not come.
+        let answers: &[Stamp] = if team_steal.active() {
             &inp.exports.stamps
         } else {
-            &[]
+            std::slice::from_ref(&inp.exports.stamps[c])
         };
-        let _release = ReleaseOnUnwind(all_stamps, last_pass_stamp);
+        let leave = || {
+            for s in answers {
+                s.0.store(last_pass_stamp, Ordering::Release);
+            }
+            Report::default()
+        };
+        if abort.load(Ordering::Acquire) {
+            return leave();
+        }
+        let Some(mut piece) = piece_of(&pieces[c].0).take() else {
+            return leave();
+        };
+        let _abort = AbortOnUnwind(&abort);
+        let _release = ReleaseOnUnwind(answers, last_pass_stamp);
         let mut samples = team_steal
             .active()
             .then(|| samples.lock().unwrap_or_else(|e| e.into_inner()));
@@ -2136,18 +2144,22 @@ pub fn run_steps<const FRICTION: bool>(
                     if abort.load(Ordering::Acquire) {
                         // A part failed: the run is lost, and its failure
                         // reaches the caller through the team.
-                        return Report::default();
+                        return leave();
                     }
                     spins = spins.saturating_add(1);
-                    if team_steal.active() && !known_started[d] && spins > STEAL_AFTER_SPINS {
-                        if let Some(steal) = steal {
-                            steal(d);
+                    if let Some(steal) = steal
+                        && spins > STEAL_AFTER_SPINS
+                    {
+                        // Chunk d may wait for a later chunk whose helper
+                        // has not started: take every such chunk.
+                        let later = known_started.iter_mut().enumerate();
+                        for (e, known) in later.take(chunks).skip(1) {
+                            if !*known && !team_steal.took(e) {
+                                steal(e);
+                                *known = !team_steal.took(e);
+                            }
                         }
-                        if team_steal.took(d) {
-                            run_taken();
-                        } else {
-                            known_started[d] = true;
-                        }
+                        run_taken();
                     }
                     wait.snooze();
                 }
@@ -2189,7 +2201,10 @@ pub fn run_steps<const FRICTION: bool>(
         Report::default()
     };
     team.run_reporting(&job, &mut []);
-    let (run, stepped) = result.into_inner().unwrap_or_else(|e| e.into_inner())?;
+    let (run, stepped) = result
+        .into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .expect("the stepping thread's part ends with the result unless a part failed, and then run_reporting re-raised the failure");
     walls.take_state(stepped);
     scratch.row_force = walls.force;
     scratch.steps_since_balance += run.steps as u32;
@@ -2466,8 +2481,8 @@ mod tests {
     /// for the rows' totals, with the wall disks' entries of the arrays set
     /// to NaN before every step: the pass neither reads them nor leaves one
     /// unwritten.
-    /// 120 grains in rows between sheared, pressure-controlled walls
-    /// (period 10), with their list: the walled box of the chunking tests.
+    /// 120 grains in rows between sheared walls (fixed in y, period 10),
+    /// with their list: the walled box of the chunking tests.
     fn walled_box() -> (crate::sim::walls::Walls, Grains, NeighborList) {
         use crate::sim::params::WallParams;
         use crate::sim::walls::{ShearDrive, Walls};
@@ -2586,8 +2601,13 @@ mod tests {
         let law = ContactLaw::new(&Material::default(), dt);
         // `jobs`: None steps one at a time; Some(late) in runs of steps on
         // a team whose helpers start after the first job when `late`.
+        // A grain beyond half the skin from where the list was made flags
+        // its step (the list is not rebuilt here): the runs stop there, the
+        // first after some steps, then at every step.
+        let half_skin2 = 0.02 * 0.02;
         let run = |chunks: usize, weights: Vec<f64>, jobs: Option<bool>| {
             let (mut walls, mut g, mut nl) = walled_box();
+            walls.control = crate::sim::walls::WallControl::Pressure(2e-3);
             let (ng, n) = (g.n_grains, g.len());
             let mut scratch = Scratch::default();
             scratch.partition.weights = weights;
@@ -2598,7 +2618,7 @@ mod tests {
                 scratch.team = Team::gated(chunks - 1, usize::MAX, gate);
                 assert!(scratch.team.is_some(), "helper threads");
             }
-            let (mut step, mut in_jobs, mut longest) = (0u64, 0u64, 0u64);
+            let (mut step, mut in_jobs, mut longest, mut flagged) = (0u64, 0u64, 0u64, 0u64);
             while step < steps {
                 let ran = jobs.and_then(|_| {
                     run_steps::<true>(
@@ -2611,13 +2631,14 @@ mod tests {
                         &mut scratch,
                         chunks,
                         dt,
-                        1.0,
+                        half_skin2,
                         0.5,
-                        steps - step,
+                        (steps - step).min(25),
                     )
                 });
                 match ran {
                     Some(r) => {
+                        flagged += u64::from(r.flags.moved);
                         step += r.steps;
                         in_jobs += r.steps;
                         longest = longest.max(r.steps);
@@ -2632,7 +2653,7 @@ mod tests {
                             &mut scratch,
                             chunks,
                             dt,
-                            1.0,
+                            half_skin2,
                             0.5,
                         );
                         walls.integrate(scratch.row_force, lx, dt);
@@ -2646,6 +2667,8 @@ mod tests {
             seen.extend(g.pos[..ng].iter().map(|&v| bits(v)));
             seen.extend(g.vel[..ng].iter().map(|&v| bits(v)));
             seen.extend(g.omega[..ng].iter().map(|&w| (w.to_bits(), 0)));
+            seen.extend(g.angle[..ng].iter().map(|&a| (a.to_bits(), 0)));
+            seen.push((scratch.passes, u64::from(scratch.steps_since_balance)));
             seen.extend(g.force[..n].iter().map(|&v| bits(v)));
             seen.extend(g.torque[..n].iter().map(|&t| (t.to_bits(), 0)));
             seen.extend(walls.force.iter().map(|&v| bits(v)));
@@ -2653,7 +2676,12 @@ mod tests {
                 seen.push((walls.y[s].to_bits(), walls.vy[s].to_bits()));
                 seen.push((walls.x_offset[s].to_bits(), walls.vx[s].to_bits()));
             }
-            (seen, scratch.partition.row_home, in_jobs, longest)
+            (
+                seen,
+                scratch.partition.row_home,
+                in_jobs,
+                (longest, flagged),
+            )
         };
         let (single, ..) = run(1, Vec::new(), None);
         let mut on_team = 0;
@@ -2664,7 +2692,8 @@ mod tests {
             (4, vec![0.04, 0.32, 0.32, 0.32]),
         ] {
             for late in [false, true] {
-                let (got, homes, in_jobs, longest) = run(chunks, weights.clone(), Some(late));
+                let (got, homes, in_jobs, (longest, flagged)) =
+                    run(chunks, weights.clone(), Some(late));
                 assert!(
                     got == single,
                     "{chunks} chunks, late {late}, homes {homes:?}"
@@ -2673,11 +2702,15 @@ mod tests {
                     // All but the first step (which makes the partition).
                     assert_eq!(in_jobs, steps - 1, "{chunks} chunks, late {late}");
                     assert!(longest > 1, "{chunks} chunks, late {late}");
+                    assert!(flagged > 1, "runs stopped at a flagged step");
                     on_team += 1;
                 }
             }
         }
         assert!(on_team >= 4, "runs of steps were met: {on_team}");
+        // The bottom wall moved under pressure control.
+        let (bottom_y, _) = single[single.len() - 4];
+        assert_ne!(bottom_y, (-0.9f64).to_bits());
     }
 
     #[test]

@@ -733,7 +733,10 @@ mod tests {
         let team = Team::gated(MAX_HELPERS, usize::MAX, Some(gate.clone())).expect("threads");
         let parts = MAX_HELPERS + 1;
         let caller = thread::current().id();
-        for round in 0..40 {
+        let mut on_helpers = 0;
+        // Held back for 20 rounds; then until the helpers have run parts
+        // (63 threads on few cores take a while to start).
+        for round in 0..5000 {
             if round == 20 {
                 gate.store(true, Ordering::Release);
             }
@@ -748,10 +751,17 @@ mod tests {
             for (k, h) in hits.iter().enumerate() {
                 assert_eq!(h.load(Ordering::Relaxed), 1, "round {round}, part {k}");
             }
+            let here = here.load(Ordering::Relaxed);
             if round < 20 {
-                assert_eq!(here.load(Ordering::Relaxed), parts as u64, "round {round}");
+                assert_eq!(here, parts as u64, "round {round}");
+            } else {
+                on_helpers += parts as u64 - here;
+                if on_helpers > 0 {
+                    break;
+                }
             }
         }
+        assert!(on_helpers > 0, "the helpers ran parts once free");
     }
 
     #[test]

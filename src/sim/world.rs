@@ -668,8 +668,11 @@ impl World {
         }
         let chunks = rayon::current_num_threads();
         let health = self.params.numerics.health_interval;
-        // Stop at the next periodic check.
-        let steps = left.min(health - self.step % health);
+        // Stop at the next periodic check (0: at none, as in `advance`).
+        let steps = self
+            .step
+            .checked_rem(health)
+            .map_or(left, |r| left.min(health - r));
         let law = self.law();
         let numerics = &self.params.numerics;
         let half_skin = 0.5 * numerics.skin;
