@@ -968,6 +968,8 @@ fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
         &[]
     };
     let _release = ReleaseOnUnwind(own, inp.all_in());
+    #[cfg(test)]
+    tests::fail_if_asked(inp.pass, c);
     let outcome = pass_one::<FRICTION, BUDGET>(inp, chunk, steal);
     ChunkOutcome {
         end_nanos: inp.started.elapsed().as_nanos() as u64,
@@ -2586,6 +2588,82 @@ mod tests {
             assert!(late == serial, "{chunks} chunks, helpers late");
         }
         assert!(homeless > 0, "a row summed disk by disk was met");
+    }
+
+    /// `(pass, chunk)` whose task panics before its pass (tests of failing
+    /// parts; passes from `FAILING_PASSES` up are no other test's).
+    static FAIL_AT: std::sync::Mutex<Option<(u64, usize)>> = std::sync::Mutex::new(None);
+    const FAILING_PASSES: u64 = 1 << 40;
+
+    pub(super) fn fail_if_asked(pass: u64, chunk: usize) {
+        if pass >= FAILING_PASSES
+            && *FAIL_AT.lock().unwrap_or_else(|e| e.into_inner()) == Some((pass, chunk))
+        {
+            panic!("chunk {chunk} fails at pass {pass} (asked by a test)");
+        }
+    }
+
+    /// A chunk failing in the middle of a run of steps, on a helper or on
+    /// the stepping thread, with 2 to 4 chunks: the failure reaches the
+    /// caller and no part waits for ever (the test would hang). Whether a
+    /// part sees the abort before its export (the stamps it then sets) is
+    /// left to timing here.
+    #[test]
+    fn a_chunk_failing_inside_a_run_of_steps_reaches_the_caller() {
+        use crate::sim::params::Material;
+        let dt = 0.05;
+        let law = ContactLaw::new(&Material::default(), dt);
+        for (chunks, weights) in [
+            (2, vec![0.5, 0.5]),
+            (3, vec![0.3, 0.3, 0.4]),
+            (4, vec![0.04, 0.32, 0.32, 0.32]),
+        ] {
+            for failing in 0..chunks {
+                let (mut walls, mut g, mut nl) = walled_box();
+                let mut scratch = Scratch::default();
+                scratch.partition.weights = weights.clone();
+                scratch.team = Team::within(chunks - 1, usize::MAX);
+                assert!(scratch.team.is_some(), "helper threads");
+                // One step makes the partition; the run starts at pass p0.
+                let step = |g: &mut Grains, nl: &mut NeighborList, scratch: &mut Scratch| {
+                    forces_and_integrate::<true, false>(
+                        &law,
+                        walls.motion(),
+                        g,
+                        nl,
+                        scratch,
+                        chunks,
+                        dt,
+                        1.0,
+                        0.5,
+                    )
+                };
+                scratch.passes = FAILING_PASSES + 100 * (chunks * 8 + failing) as u64;
+                step(&mut g, &mut nl, &mut scratch);
+                if scratch.partition.row_home.iter().any(Option::is_none) {
+                    continue;
+                }
+                let p0 = scratch.passes + 1;
+                *FAIL_AT.lock().unwrap_or_else(|e| e.into_inner()) = Some((p0 + 3, failing));
+                let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    run_steps::<true>(
+                        &law,
+                        &mut walls,
+                        10.0,
+                        1,
+                        &mut g,
+                        &mut nl,
+                        &mut scratch,
+                        chunks,
+                        dt,
+                        1.0,
+                        0.5,
+                        20,
+                    )
+                }));
+                assert!(r.is_err(), "{chunks} chunks, chunk {failing} failed");
+            }
+        }
     }
 
     /// Steps run on the team in jobs of many ([`run_steps`]) give the bits
