@@ -1008,6 +1008,40 @@ const STEAL_AFTER_SPINS: u32 = 64;
 /// pairs (see [`export_halo`]).
 const HALO_EXPORT_AFTER: usize = 8;
 
+/// A value on cache lines of its own (two, as the adjacent-line prefetcher
+/// pairs them).
+#[derive(Default)]
+#[repr(align(128))]
+struct Own<T>(T);
+
+/// The pieces of a pass on a team, chunk c's at `[c]`, each on lines of its
+/// own: a helper locks and takes its own, and next to another they would
+/// move between the cores.
+type Pieces<'a> = [Own<std::sync::Mutex<Option<PassChunk<'a>>>>; MAX_TEAM_CHUNKS];
+
+/// Exports chunk `d`'s boundary from its piece `p` now (a chunk taken from
+/// a late helper): see [`export_boundary`].
+fn export_piece(inp: &PassInputs, d: usize, p: &PassChunk) {
+    let pair0 = inp.pair_start[p.first] as usize;
+    let state = (&*p.pos, &*p.vel, &*p.omega);
+    export_boundary(inp, d, (p.first, pair0), state, &*p.pairs);
+}
+
+/// Splits `chunk` (every grain) into the pieces of `chunks` chunks, in
+/// place (through `get_mut`: no other thread sees them before the post).
+fn fill_pieces<'a>(pieces: &mut Pieces<'a>, chunk: PassChunk<'a>, chunks: usize, inp: &PassInputs) {
+    let mut rest = chunk;
+    for c in 1..chunks {
+        let (a, b) = rest.split(c, inp);
+        *pieces[c - 1].0.get_mut().unwrap_or_else(|e| e.into_inner()) = Some(a);
+        rest = b;
+    }
+    *pieces[chunks - 1]
+        .0
+        .get_mut()
+        .unwrap_or_else(|e| e.into_inner()) = Some(rest);
+}
+
 /// Runs the pass with chunk 0 on this thread and chunk c on helper c.
 fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
     team: &Team,
@@ -1016,19 +1050,8 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
     chunk: PassChunk,
 ) -> ChunkOutcome {
     use std::sync::Mutex;
-    // Each chunk's piece on lines of its own: the helper locks and takes its
-    // own, and next to another they would move between the cores.
-    #[derive(Default)]
-    #[repr(align(128))]
-    struct Own<T>(T);
-    let pieces: [Own<Mutex<Option<PassChunk>>>; MAX_TEAM_CHUNKS] = Default::default();
-    let mut rest = chunk;
-    for c in 1..chunks {
-        let (a, b) = rest.split(c, inp);
-        *piece_of(&pieces[c - 1].0) = Some(a);
-        rest = b;
-    }
-    *piece_of(&pieces[chunks - 1].0) = Some(rest);
+    let mut pieces: Pieces = Default::default();
+    fill_pieces(&mut pieces, chunk, chunks, inp);
     let run_piece = |c: usize, steal: Option<&StealExport>| {
         let piece = piece_of(&pieces[c].0).take()?;
         Some(run_chunk::<FRICTION, BUDGET>(inp, c, piece, steal))
@@ -1047,9 +1070,7 @@ fn pass_on_team<const FRICTION: bool, const BUDGET: bool>(
             if team_steal.take(d)
                 && let Some(p) = piece_of(&pieces[d].0).as_ref()
             {
-                let pair0 = inp.pair_start[p.first] as usize;
-                let state = (&*p.pos, &*p.vel, &*p.omega);
-                export_boundary(inp, d, (p.first, pair0), state, &*p.pairs);
+                export_piece(inp, d, p);
             }
         };
         // Should this part fail, a chunk it took would never export, and a
@@ -1935,14 +1956,6 @@ impl Drop for AbortOnUnwind<'_> {
     }
 }
 
-/// One chunk's outcome of a step, as the other threads of a multi-step run
-/// read it.
-#[derive(Default)]
-#[repr(align(128))]
-struct Exchanged {
-    report: [AtomicU64; REPORT_WORDS],
-}
-
 /// Up to `max_steps` steps of the pass and the walls in one job on the
 /// team: each chunk's thread steps its chunk, hands its outcome to the
 /// others, and steps its own copy of the walls from everyone's row forces,
@@ -2022,24 +2035,12 @@ pub fn run_steps<const FRICTION: bool>(
     );
     let base = PassInputs { pass: p0, ..base };
     let inp = &base;
-    #[derive(Default)]
-    #[repr(align(128))]
-    struct Own<T>(T);
-    let mut pieces: [Own<Mutex<Option<PassChunk>>>; MAX_TEAM_CHUNKS] = Default::default();
-    let mut rest = chunk;
-    for c in 1..chunks {
-        let (a, b) = rest.split(c, inp);
-        *pieces[c - 1].0.get_mut().unwrap_or_else(|e| e.into_inner()) = Some(a);
-        rest = b;
-    }
-    *pieces[chunks - 1]
-        .0
-        .get_mut()
-        .unwrap_or_else(|e| e.into_inner()) = Some(rest);
+    let mut pieces: Pieces = Default::default();
+    fill_pieces(&mut pieces, chunk, chunks, inp);
     // Step k's outcomes in `exchanged[k % 2]`: a slot is written again two
     // steps later, once every thread has read it (it has exchanged step
     // k + 1 since).
-    let exchanged: [[Exchanged; MAX_TEAM_CHUNKS]; 2] = Default::default();
+    let exchanged: [[Own<[AtomicU64; REPORT_WORDS]>; MAX_TEAM_CHUNKS]; 2] = Default::default();
     let done: [Own<AtomicU64>; MAX_TEAM_CHUNKS] = Default::default();
     let abort = AtomicBool::new(false);
     // The stepping thread's alone (locked once).
@@ -2089,11 +2090,7 @@ pub fn run_steps<const FRICTION: bool>(
                 started: Instant::now(),
                 ..*inp
             };
-            let export = |d: usize, p: &PassChunk| {
-                let pair0 = inp.pair_start[p.first] as usize;
-                let state = (&*p.pos, &*p.vel, &*p.omega);
-                export_boundary(&step_inp, d, (p.first, pair0), state, &*p.pairs);
-            };
+            let export = |d: usize, p: &PassChunk| export_piece(&step_inp, d, p);
             let steal = |d: usize| {
                 if team_steal.take(d)
                     && let Some(p) = piece_of(&pieces[d].0).as_ref()
@@ -2102,7 +2099,7 @@ pub fn run_steps<const FRICTION: bool>(
                 }
             };
             let publish = |d: usize, o: ChunkOutcome| {
-                let slot = &exchanged[(k % 2) as usize][d].report;
+                let slot = &exchanged[(k % 2) as usize][d].0;
                 for (w, r) in slot.iter().zip(o.to_report()) {
                     w.store(r, Ordering::Relaxed);
                 }
@@ -2165,7 +2162,7 @@ pub fn run_steps<const FRICTION: bool>(
                     }
                     wait.snooze();
                 }
-                let slot = &exchanged[(k % 2) as usize][d].report;
+                let slot = &exchanged[(k % 2) as usize][d].0;
                 let o =
                     ChunkOutcome::from_report(slot.each_ref().map(|w| w.load(Ordering::Relaxed)));
                 if let Some(s) = samples.as_mut() {
@@ -2180,13 +2177,7 @@ pub fn run_steps<const FRICTION: bool>(
             let step = first_step + k + 1;
             let phase = my_walls.drive.phase_at(step, dt);
             my_walls.drive_to(phase);
-            let walls_moved = !((0..2)
-                .map(|s| {
-                    (DVec2::new(my_walls.x_offset[s], my_walls.y[s]) - ref_walls[s])
-                        .length_squared()
-                })
-                .fold(0.0, f64::max)
-                <= half_skin2);
+            let walls_moved = !(my_walls.displacement2_from(&ref_walls) <= half_skin2);
             let flags = combined.flags;
             if flags.moved || flags.too_deep || walls_moved || k + 1 == k_max {
                 if team_steal.active() {
@@ -2483,6 +2474,29 @@ mod tests {
     /// for the rows' totals, with the wall disks' entries of the arrays set
     /// to NaN before every step: the pass neither reads them nor leaves one
     /// unwritten.
+    /// One step of the walled box's pass (friction, no energy budget,
+    /// overlaps up to half a diameter).
+    fn box_step(
+        law: &ContactLaw,
+        walls: &crate::sim::walls::Walls,
+        (g, nl, scratch): (&mut Grains, &mut NeighborList, &mut Scratch),
+        chunks: usize,
+        dt: f64,
+        half_skin2: f64,
+    ) -> StepFlags {
+        forces_and_integrate::<true, false>(
+            law,
+            walls.motion(),
+            g,
+            nl,
+            scratch,
+            chunks,
+            dt,
+            half_skin2,
+            0.5,
+        )
+    }
+
     /// 120 grains in rows between sheared walls (fixed in y, period 10),
     /// with their list: the walled box of the chunking tests.
     fn walled_box() -> (crate::sim::walls::Walls, Grains, NeighborList) {
@@ -2548,17 +2562,8 @@ mod tests {
                     g.force[k] = DVec2::NAN;
                     g.torque[k] = f64::NAN;
                 }
-                forces_and_integrate::<true, false>(
-                    &law,
-                    walls.motion(),
-                    &mut g,
-                    &mut nl,
-                    &mut scratch,
-                    chunks,
-                    dt,
-                    1.0,
-                    0.5,
-                );
+                let state = (&mut g, &mut nl, &mut scratch);
+                box_step(&law, &walls, state, chunks, dt, 1.0);
                 let bits = |v: DVec2| (v.x.to_bits(), v.y.to_bits());
                 seen.extend(g.pos[..ng].iter().map(|&v| bits(v)));
                 seen.extend(g.force.iter().map(|&v| bits(v)));
@@ -2625,21 +2630,9 @@ mod tests {
                 scratch.team = Team::within(chunks - 1, usize::MAX);
                 assert!(scratch.team.is_some(), "helper threads");
                 // One step makes the partition; the run starts at pass p0.
-                let step = |g: &mut Grains, nl: &mut NeighborList, scratch: &mut Scratch| {
-                    forces_and_integrate::<true, false>(
-                        &law,
-                        walls.motion(),
-                        g,
-                        nl,
-                        scratch,
-                        chunks,
-                        dt,
-                        1.0,
-                        0.5,
-                    )
-                };
                 scratch.passes = FAILING_PASSES + 100 * (chunks * 8 + failing) as u64;
-                step(&mut g, &mut nl, &mut scratch);
+                let state = (&mut g, &mut nl, &mut scratch);
+                box_step(&law, &walls, state, chunks, dt, 1.0);
                 if scratch.partition.row_home.iter().any(Option::is_none) {
                     continue;
                 }
@@ -2723,17 +2716,8 @@ mod tests {
                         gate.store(true, Ordering::Release);
                     }
                     None => {
-                        forces_and_integrate::<true, false>(
-                            &law,
-                            walls.motion(),
-                            &mut g,
-                            &mut nl,
-                            &mut scratch,
-                            chunks,
-                            dt,
-                            half_skin2,
-                            0.5,
-                        );
+                        let state = (&mut g, &mut nl, &mut scratch);
+                        box_step(&law, &walls, state, chunks, dt, half_skin2);
                         walls.integrate(scratch.row_force, lx, dt);
                         step += 1;
                         walls.drive_to(walls.drive.phase_at(step, dt));

@@ -298,11 +298,7 @@ impl NeighborList {
     /// Largest squared displacement of any disk since the last rebuild
     /// check is done by the integrator; this is the wall part of it.
     pub fn wall_displacement2(&self, walls: &Walls) -> f64 {
-        (0..2)
-            .map(|s| {
-                (DVec2::new(walls.x_offset[s], walls.y[s]) - self.ref_walls[s]).length_squared()
-            })
-            .fold(0.0, f64::max)
+        walls.displacement2_from(&self.ref_walls)
     }
 }
 

@@ -111,19 +111,17 @@ impl Walls {
     /// own, with `base_x` read from these walls.
     pub fn state_copy(&self) -> Self {
         Self {
-            n_disks: self.n_disks,
-            spacing: self.spacing,
-            y: self.y,
-            vy: self.vy,
-            x_offset: self.x_offset,
-            vx: self.vx,
             base_x: Vec::new(),
-            mass: self.mass,
-            damping: self.damping,
-            control: self.control,
-            drive: self.drive,
-            force: self.force,
+            ..*self
         }
+    }
+
+    /// The larger of the rows' squared displacements (x offset, line y)
+    /// from `refs` (where they were at the last neighbour rebuild).
+    pub fn displacement2_from(&self, refs: &[DVec2; 2]) -> f64 {
+        (0..2)
+            .map(|s| (DVec2::new(self.x_offset[s], self.y[s]) - refs[s]).length_squared())
+            .fold(0.0, f64::max)
     }
 
     /// Takes the state of `copy` (a [`Walls::state_copy`] of these walls,

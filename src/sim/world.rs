@@ -15,7 +15,7 @@ use glam::DVec2;
 
 use super::contact::ContactLaw;
 use super::error::{ParamError, SimError};
-use super::forces::{self, Scratch, forces_and_integrate, headroom};
+use super::forces::{self, Scratch, StepFlags, forces_and_integrate, headroom};
 use super::grains::{GrainSpec, Grains};
 use super::neighbors::{Geometry, NeighborList, RebuildError};
 use super::params::{SimParams, stable_dt_bound, tangential_dt_bound};
@@ -628,19 +628,43 @@ impl World {
 
     /// Advances one time step.
     pub fn step(&mut self) -> Result<(), SimError> {
-        // Below a few thousand pairs the fork-join costs more than it saves;
-        // the bits do not depend on the chunk count, so this is a speed choice.
-        let chunks = if self.neighbors.pairs.len() >= self.parallel_min_pairs {
-            rayon::current_num_threads()
-        } else {
-            1
-        };
+        let chunks = self.chunks();
         match (self.params.material.is_frictionless(), self.budget.enabled) {
             (true, false) => self.advance::<false, false>(chunks),
             (false, false) => self.advance::<true, false>(chunks),
             (true, true) => self.advance::<false, true>(chunks),
             (false, true) => self.advance::<true, true>(chunks),
         }
+    }
+
+    /// Chunks of the pass: below a few thousand pairs the fork-join costs
+    /// more than it saves; the bits do not depend on the chunk count, so
+    /// this is a speed choice.
+    fn chunks(&self) -> usize {
+        if self.neighbors.pairs.len() >= self.parallel_min_pairs {
+            rayon::current_num_threads()
+        } else {
+            1
+        }
+    }
+
+    /// After a step (or the last of a run): the neighbour list rebuilt if a
+    /// grain (`flags.moved`) or a wall moved beyond half the skin, the
+    /// health checked at a too-deep contact or every `health_interval`.
+    fn after_step(&mut self, flags: StepFlags, walls_moved: bool) -> Result<(), SimError> {
+        if flags.moved || walls_moved || self.neighbors.needs_rebuild {
+            self.rebuild_neighbors()?;
+        }
+        // A too-deep contact is caught in the step it happens; the full check
+        // names the pair.
+        if flags.too_deep
+            || self
+                .step
+                .is_multiple_of(self.params.numerics.health_interval)
+        {
+            self.check_health_in_pass()?;
+        }
+        Ok(())
     }
 
     /// Advances `n` steps, stopping at the first error.
@@ -663,10 +687,10 @@ impl World {
     /// then what [`World::step`] does after a step (rebuild, health check);
     /// `None` when that run is not set up (one step at a time then).
     fn run_on_team(&mut self, left: u64) -> Result<Option<u64>, SimError> {
-        if self.budget.enabled || self.neighbors.pairs.len() < self.parallel_min_pairs {
+        let chunks = self.chunks();
+        if self.budget.enabled || chunks < 2 {
             return Ok(None);
         }
-        let chunks = rayon::current_num_threads();
         let health = self.params.numerics.health_interval;
         // Stop at the next periodic check (0: at none, as in `advance`).
         let steps = self
@@ -704,12 +728,7 @@ impl World {
         self.step += r.steps;
         // The wall disks' arrays, where the last step's drive puts them.
         self.apply_drive();
-        if r.flags.moved || r.walls_moved || self.neighbors.needs_rebuild {
-            self.rebuild_neighbors()?;
-        }
-        if r.flags.too_deep || self.step.is_multiple_of(health) {
-            self.check_health_in_pass()?;
-        }
+        self.after_step(r.flags, r.walls_moved)?;
         Ok(Some(r.steps))
     }
 
@@ -778,19 +797,7 @@ impl World {
             .walls
             .as_ref()
             .is_some_and(|w| !(self.neighbors.wall_displacement2(w) <= half_skin2));
-        if flags.moved || walls_moved || self.neighbors.needs_rebuild {
-            self.rebuild_neighbors()?;
-        }
-        // A too-deep contact is caught in the step it happens; the full check
-        // names the pair.
-        if flags.too_deep
-            || self
-                .step
-                .is_multiple_of(self.params.numerics.health_interval)
-        {
-            self.check_health_in_pass()?;
-        }
-        Ok(())
+        self.after_step(flags, walls_moved)
     }
 
     /// Full blow-up check: finite state, grains between the walls, overlaps
