@@ -53,5 +53,11 @@ echo "== cargo fmt --check"
 cargo fmt --check
 echo "== cargo clippy --release --all-targets -- -D warnings"
 cargo clippy --release --all-targets -- -D warnings
+# The engine and the command line alone, as a maintainer builds them while
+# working on them (the front ends are default features).
+echo "== cargo clippy --release --no-default-features --all-targets -- -D warnings"
+cargo clippy --release --no-default-features --all-targets -- -D warnings
+echo "== cargo test --release --no-default-features"
+cargo test --release --no-default-features
 echo "== cargo test --release"
 cargo test --release

@@ -515,7 +515,7 @@ fn a_closed_stdout_pipe_neither_panics_nor_stops_the_job() {
             "--out",
             &out_s,
         ],
-        vec!["sweep", "--plan", "assets/plans/seed.toml", "--list"],
+        vec!["sweep", "--plan", "assets/plans/paper.toml", "--list"],
         vec!["bench", "throughput", "--grains", "40", "--steps", "20"],
     ];
     for args in jobs {
@@ -540,7 +540,7 @@ fn a_closed_stdout_pipe_neither_panics_nor_stops_the_job() {
             .open("/dev/full")
             .expect("/dev/full (Linux)");
         let out = Command::new(env!("CARGO_BIN_EXE_granrheo"))
-            .args(["sweep", "--plan", "assets/plans/seed.toml", "--list"])
+            .args(["sweep", "--plan", "assets/plans/paper.toml", "--list"])
             .current_dir(env!("CARGO_MANIFEST_DIR"))
             .stdout(Stdio::from(full))
             .output()

@@ -493,7 +493,7 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
     assert!(err.contains("0 cached"), "{err}");
     let md = std::fs::read_to_string(dir.path().join("accuracy.md")).unwrap();
     let csv_first = std::fs::read_to_string(dir.path().join("accuracy.csv")).unwrap();
-    assert!(md.contains("| seed (reference) |"), "{md}");
+    assert!(md.contains("| paper (reference) |"), "{md}");
     assert!(md.contains("cycles 1+2"), "{md}");
     let csv = std::fs::read_to_string(dir.path().join("accuracy.csv")).unwrap();
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
@@ -501,7 +501,7 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
     // The reference's own error is exactly zero.
     for line in csv.lines().skip(1) {
         let cols: Vec<&str> = line.split(',').collect();
-        if line.contains("seed (reference)") {
+        if line.contains("paper (reference)") {
             assert_eq!(cols[err_col].parse::<f64>().unwrap(), 0.0);
         }
     }

@@ -2,7 +2,11 @@
 
 mod common;
 
-use granrheo::protocol::prepare::{GrowthFriction, PrepareEvent, PrepareParams, prepare};
+use granrheo::protocol::checkpoint;
+use granrheo::protocol::prepare::{
+    Packing, PackingError, Preparation, PrepareEvent, PrepareParams, prepare,
+};
+use granrheo::protocol::shear::start_shear;
 use granrheo::sim::observe;
 use granrheo::sim::{SimParams, WallControl};
 
@@ -67,7 +71,6 @@ fn progress_events_report_every_stage_and_the_compression() {
     let prep = PrepareParams {
         grains: 40,
         seed: 9,
-        growth_friction: GrowthFriction::Off,
         ..PrepareParams::default()
     };
     let mut stages_seen = std::collections::BTreeSet::new();
@@ -83,15 +86,116 @@ fn progress_events_report_every_stage_and_the_compression() {
     assert_eq!(stages_seen.len(), 20);
     assert!(compress_events >= 1);
     assert!(
-        p.report.growth_path.contains("frictionless growth"),
+        p.report
+            .growth_path
+            .contains("frictionless growth and compression"),
         "{}",
         p.report.growth_path
     );
     assert!(p.report.stages.iter().all(|s| !s.frictional));
     assert_eq!(
         p.world.params.material.friction_coeff, 1.0,
-        "friction restored for compression"
+        "the run's friction is on when the packing is handed over"
     );
+}
+
+/// The paper's protocol: whatever μ the run uses, the packing is made
+/// without friction. No torque ever acts (every angle and spin stays exactly
+/// zero) and no tangential spring is loaded; the run's μ is on when the
+/// packing is handed over, and the first shear steps load the springs.
+#[test]
+fn the_default_preparation_is_frictionless_whatever_mu() {
+    let p = common::small_packing();
+    assert_eq!(p.report.params.preparation, Preparation::Frictionless);
+    assert_eq!(p.report.friction_coeff, 1.0);
+    let g = &p.world.grains;
+    assert!(
+        g.angle[..g.n_grains].iter().all(|&a| a == 0.0),
+        "a torque acted"
+    );
+    assert!(
+        g.omega[..g.n_grains].iter().all(|&w| w == 0.0),
+        "a grain spins"
+    );
+    let pairs = &p.world.neighbors().pairs;
+    assert!(pairs.iter().all(|q| q.history == 0.0), "a spring is loaded");
+    assert_eq!(p.world.params.material.friction_coeff, 1.0);
+    assert!(p.report.stages.iter().all(|s| !s.frictional));
+    // The first shear step already works with friction.
+    let mut w = p.world.clone();
+    start_shear(&mut w, 0.05, 1e-3).unwrap();
+    w.step().unwrap();
+    assert!(w.neighbors().pairs.iter().any(|q| q.history != 0.0));
+    assert!(w.grains.omega[..w.n_grains()].iter().any(|&o| o != 0.0));
+    // The frictional path is what it says: torques act while it is made.
+    let frictional = prepare(
+        &PrepareParams {
+            grains: 40,
+            seed: 9,
+            preparation: Preparation::Frictional,
+            ..PrepareParams::default()
+        },
+        &SimParams::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let g = &frictional.world.grains;
+    assert!(g.angle[..g.n_grains].iter().any(|&a| a != 0.0));
+    assert!(frictional.report.stages[0].frictional);
+}
+
+/// A packing of μ = 1 and one of μ = 0 are the same bits: the preparation
+/// never sees the run's μ.
+#[test]
+fn a_frictionless_preparation_does_not_depend_on_mu() {
+    let prep = PrepareParams {
+        grains: 40,
+        seed: 9,
+        ..PrepareParams::default()
+    };
+    let mut hashes = Vec::new();
+    for mu in [0.0, 0.01, 1.0] {
+        let mut sim = SimParams::default();
+        sim.material.friction_coeff = mu;
+        let p = prepare(&prep, &sim, &mut |_| {}).unwrap();
+        assert_eq!(p.world.params.material.friction_coeff, mu);
+        hashes.push(p.world.state_hash());
+    }
+    assert!(hashes.iter().all(|&h| h == hashes[0]), "{hashes:x?}");
+}
+
+/// Checkpoints say how they were prepared; one written before that field
+/// existed is refused with a message that says what to do.
+#[test]
+fn a_checkpoint_records_its_preparation_and_an_old_one_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = common::small_packing();
+    let path = dir.path().join("new.ckpt");
+    p.save(&path, &SimParams::default()).unwrap();
+    let back = Packing::load(&path).unwrap();
+    assert_eq!(back.report, p.report);
+    assert_eq!(back.world.state_hash(), p.world.state_hash());
+
+    // The metadata an earlier granrheo wrote: `growth_friction`, no
+    // `preparation`.
+    let mut meta = serde_json::json!({ "prepare": p.report, "sim": SimParams::default() });
+    let params = meta["prepare"]["params"].as_object_mut().unwrap();
+    params.remove("preparation");
+    params.insert("growth_friction".into(), "auto".into());
+    let old = dir.path().join("old.ckpt");
+    checkpoint::save(&old, &p.world, None, &meta.to_string()).unwrap();
+    let e = Packing::load(&old).unwrap_err();
+    assert!(matches!(e, PackingError::UnknownPreparation { .. }), "{e}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("old.ckpt") && msg.contains("granrheo prepare"),
+        "{msg}"
+    );
+    // A checkpoint without any report is not a packing either.
+    let bare = dir.path().join("bare.ckpt");
+    checkpoint::save(&bare, &p.world, None, "{}").unwrap();
+    let e = Packing::load(&bare).unwrap_err();
+    assert!(matches!(e, PackingError::NoReport { .. }), "{e}");
 }
 
 #[test]

@@ -356,6 +356,33 @@ fn a_recording_interrupted_by_sigint_still_verifies() {
     assert!(summary.contains("\"complete\": false"));
 }
 
+/// `granrheo serve` on the small state point with `args`, and the line of
+/// the web viewer's address it prints once both servers are up.
+fn serve(args: &[&str], out: &Path) -> (std::process::Child, String) {
+    let mut server = granrheo()
+        .arg("serve")
+        .args(SMALL)
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = std::io::BufReader::new(server.stdout.take().unwrap());
+    let mut line = String::new();
+    let t0 = Instant::now();
+    while !line.starts_with("web viewer: ") {
+        line.clear();
+        let n = std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
+        assert!(
+            n > 0 && t0.elapsed() < Duration::from_secs(120),
+            "no URL printed"
+        );
+    }
+    (server, line)
+}
+
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
@@ -381,32 +408,17 @@ fn serve_feeds_the_web_viewer_in_headless_chromium() {
     let python = python();
     let dir = tempfile::tempdir().unwrap();
     let (grpc, web) = (free_port(), free_port());
-    let mut server = granrheo()
-        .arg("serve")
-        .args(SMALL)
-        .args([
+    let (mut server, url) = serve(
+        &[
             "--grpc-port",
             &grpc.to_string(),
             "--web-port",
             &web.to_string(),
-        ])
-        .args(["--linger", "300", "--out"])
-        .arg(dir.path().join("out"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdout = std::io::BufReader::new(server.stdout.take().unwrap());
-    let mut url = String::new();
-    let t0 = Instant::now();
-    while !url.starts_with("web viewer: ") {
-        url.clear();
-        let n = std::io::BufRead::read_line(&mut stdout, &mut url).unwrap();
-        assert!(
-            n > 0 && t0.elapsed() < Duration::from_secs(120),
-            "no URL printed"
-        );
-    }
+            "--linger",
+            "300",
+        ],
+        &dir.path().join("out"),
+    );
     let url = url.trim_start_matches("web viewer: ").trim().to_owned();
     assert!(
         url.starts_with(&format!("http://127.0.0.1:{web}/")),
@@ -571,4 +583,44 @@ fn recording_to_an_absent_viewer_gives_up_with_one_line() {
     assert!(err.contains("did not take the data"), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(out.join("summary.json").exists(), "the results are kept");
+}
+
+/// `serve --bind ADDR` puts both servers on ADDR: the gRPC server answers
+/// on 127.0.0.2 and not on 127.0.0.1.
+#[test]
+fn serve_binds_the_grpc_server_where_it_is_asked() {
+    use std::net::{SocketAddr, TcpStream};
+    let dir = tempfile::tempdir().unwrap();
+    let (grpc, web) = (free_port(), free_port());
+    let (mut server, line) = serve(
+        &[
+            "--bind",
+            "127.0.0.2",
+            "--grpc-port",
+            &grpc.to_string(),
+            "--web-port",
+            &web.to_string(),
+            "--linger",
+            "60",
+        ],
+        &dir.path().join("out"),
+    );
+    assert!(line.contains("http://127.0.0.2:"), "{line}");
+    // The viewer is sent to the gRPC server's address (URL-encoded).
+    assert!(line.contains(&format!("127.0.0.2%3A{grpc}")), "{line}");
+    let at = |ip: &str| {
+        let addr: SocketAddr = format!("{ip}:{grpc}").parse().unwrap();
+        TcpStream::connect_timeout(&addr, Duration::from_secs(2)).is_ok()
+    };
+    let (there, loopback) = (at("127.0.0.2"), at("127.0.0.1"));
+    Command::new("kill")
+        .args(["-INT", &server.id().to_string()])
+        .status()
+        .unwrap();
+    let _ = server.wait();
+    assert!(there, "gRPC does not answer on 127.0.0.2:{grpc}");
+    assert!(
+        !loopback,
+        "gRPC answers on 127.0.0.1:{grpc}, not only where it was bound"
+    );
 }

@@ -59,7 +59,9 @@ fn stress_of_a_hand_built_pair_matches_the_hand_calculation() {
 
 #[test]
 fn fabric_distributions_are_normalised() {
-    let w = &common::small_packing().world;
+    // At rest with static tangential forces: a frictional packing (a
+    // frictionless one carries none until it is sheared).
+    let w = &common::small_frictional_packing().world;
     let mut h = FabricHistogram::new(36);
     h.add_world(w, StressContacts::GrainGrain);
     let f = h.fabric();

@@ -6,8 +6,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use crate::protocol::checkpoint;
-use crate::protocol::prepare::{PrepareParams, prepare};
+use crate::protocol::prepare::{Packing, PrepareParams, prepare};
 use crate::protocol::shear::start_shear;
 use crate::sim::observe;
 use crate::sim::params::SimParams;
@@ -42,7 +41,7 @@ pub enum BenchKind {
     /// bookkeeping under oscillatory shear, and of the total momentum in a
     /// periodic box (where it is conserved). Prints one JSON object.
     Drift(DriftArgs),
-    /// Run time against the error of G′ and G″: a reference at the seed's
+    /// Run time against the error of G′ and G″: a reference at the paper's
     /// settings (several seeds) against cheaper settings, one change at a
     /// time and in combination, with the Pareto front. Writes
     /// DIR/accuracy.csv, DIR/accuracy.md and DIR/pareto.{png,svg}; runs
@@ -182,8 +181,7 @@ pub fn bench_packing(grains: usize, path: Option<&std::path::Path>) -> anyhow::R
     if let Some(p) = path
         && p.exists()
     {
-        let c =
-            checkpoint::load(p).with_context(|| format!("reading the packing {}", p.display()))?;
+        let c = Packing::load(p)?;
         anyhow::ensure!(
             c.world.n_grains() == grains,
             "{} holds {} grains, not {grains}",

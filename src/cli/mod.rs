@@ -1,8 +1,10 @@
-//! The command line: `prepare`, `run`, `record`, `serve`, `view`, `sweep`, `plot`, `bench`.
+//! The command line: `prepare`, `run`, `record`, `serve`, `view`, `sweep`, `plot`,
+//! `validate`, `bench`.
 //! Parsing and output only; the work is done by `protocol`, `stream` and the front ends.
 
 mod accuracy;
 mod bench;
+mod campaign;
 mod output;
 mod plot;
 pub(crate) mod prepare;
@@ -10,6 +12,7 @@ pub(crate) mod prepare;
 mod record;
 mod run;
 mod sweep;
+mod validate;
 #[cfg(feature = "gui")]
 mod view;
 
@@ -73,6 +76,9 @@ pub enum Command {
     Sweep(sweep::SweepArgs),
     /// Figures and fits (scaling collapse, G'_res, loops, fabric) of a sweep.
     Plot(plot::PlotArgs),
+    /// Measure the paper's invariances (G′, G″ against N, μ, f) and write a
+    /// report with PASS/FAIL against the spread between packings.
+    Validate(validate::ValidateArgs),
 }
 
 /// Runs a parsed command line inside a rayon pool of the requested size.
@@ -89,6 +95,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Sweep(a)) => sweep::run(a),
         Some(Command::Plot(a)) => plot::run(a),
+        Some(Command::Validate(a)) => validate::run(a),
         None => run::run(default_run_args()?),
     }
 }

@@ -1,5 +1,5 @@
 //! The files of a measurement: `summary.json`, `timeseries.csv`,
-//! `fabric.csv`, `lissajous.csv` (columns documented in the README). Each is
+//! `fabric.csv`, `lissajous.csv` (columns documented in docs/outputs.md). Each is
 //! written to a temporary name and renamed, so a reader never sees half a
 //! file.
 
@@ -101,6 +101,7 @@ fn summary(
             "packing": info.source,
             "grains": info.grains,
             "seed": prep.map(|p| p.params.seed),
+            "preparation": prep.map(|p| p.params.preparation),
             "pressure": pressure,
             "friction_coeff": m.friction_coeff,
             "strain_amplitude": p.strain_amplitude,

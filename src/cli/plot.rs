@@ -1,4 +1,4 @@
-//! `granrheo plot DIR --out FIGDIR`: the seed paper's figure types from a
+//! `granrheo plot DIR --out FIGDIR`: the paper's figure types from a
 //! sweep folder (PNG and SVG, plotters), and the fitted numbers in
 //! `DIR/fits.json` (`fits_mu‹μ›.json` for one μ asked for).
 
@@ -34,6 +34,55 @@ pub struct PlotArgs {
     /// --out) to DIR/figures_mu<μ>.
     #[arg(long, allow_hyphen_values = true)]
     pub friction: Option<f64>,
+}
+
+/// G′_res of the curve at `pressure`.
+fn plateau_of(curves: &[Curve], pressure: f64, ratio: f64) -> f64 {
+    curves
+        .iter()
+        .find(|c| c.pressure == pressure)
+        .map_or(f64::NAN, |c| plateau(c, ratio))
+}
+
+/// G″ against Ω̂ = 2πf at the small strains of each pressure (γ0/P̂ at
+/// most `ratio`), where the paper finds G″/k_n ∝ Ω̂ ξ̂_n: the log–log slope
+/// with its standard error, for every pressure measured at two frequencies
+/// or more.
+fn small_strain_loss(rows: &[Row], mu: f64, ratio: f64) -> serde_json::Value {
+    let mut by_p: BTreeMap<u64, BTreeMap<u64, Vec<f64>>> = BTreeMap::new();
+    for r in rows
+        .iter()
+        .filter(|r| r.friction == mu && r.amplitude / r.pressure <= ratio && r.loss > 0.0)
+    {
+        by_p.entry(r.pressure.to_bits())
+            .or_default()
+            .entry(r.frequency.to_bits())
+            .or_default()
+            .push(r.loss);
+    }
+    let out: Vec<serde_json::Value> = by_p
+        .into_iter()
+        .filter(|(_, m)| m.len() >= 2)
+        .filter_map(|(p, m)| {
+            let (xs, ys): (Vec<f64>, Vec<f64>) = m
+                .iter()
+                .map(|(f, v)| {
+                    let omega = 2.0 * std::f64::consts::PI * f64::from_bits(*f);
+                    (omega.ln(), (v.iter().sum::<f64>() / v.len() as f64).ln())
+                })
+                .unzip();
+            let fit = crate::protocol::fits::linear_fit(&xs, &ys)?;
+            Some(json!({
+                "pressure": f64::from_bits(p),
+                "frequencies": xs.len(),
+                "omega": xs.iter().map(|x| x.exp()).collect::<Vec<_>>(),
+                "loss_modulus": ys.iter().map(|y| y.exp()).collect::<Vec<_>>(),
+                "slope": fit.slope,
+                "slope_error": fit.slope_error,
+            }))
+        })
+        .collect();
+    serde_json::Value::Array(out)
 }
 
 /// One row of results.csv.
@@ -145,6 +194,8 @@ pub(crate) struct Series {
     pub points: Vec<(f64, f64)>,
     pub line: bool,
     pub marks: bool,
+    /// Error bars: ± this much in y at each point (none when empty).
+    pub y_err: Vec<f64>,
 }
 
 /// A figure: axes in log10 when asked (ticks printed as powers of ten).
@@ -170,7 +221,12 @@ where
     let ty = |v: f64| if fig.log_y { v.log10() } else { v };
     let all: Vec<(f64, f64)> = series
         .iter()
-        .flat_map(|s| s.points.iter().copied())
+        .flat_map(|s| {
+            s.points.iter().enumerate().flat_map(|(k, &(x, y))| {
+                let e = s.y_err.get(k).copied().filter(|e| *e > 0.0).unwrap_or(0.0);
+                [(x, y), (x, y - e), (x, y + e)]
+            })
+        })
         .filter(|&(x, y)| {
             (!fig.log_x || x > 0.0) && (!fig.log_y || y > 0.0) && x.is_finite() && y.is_finite()
         })
@@ -241,6 +297,19 @@ where
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
                 });
+        }
+        for (&(x, y), &e) in s.points.iter().zip(&s.y_err) {
+            let (lo, hi) = (y - e, y + e);
+            if !(e > 0.0) || (fig.log_y && lo <= 0.0) || (fig.log_x && x <= 0.0) {
+                continue;
+            }
+            let (x, lo, hi) = (tx(x), ty(lo), ty(hi));
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(x, lo), (x, hi)],
+                    color.stroke_width(2),
+                )))
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
         }
         if s.marks {
             let a = chart
@@ -407,6 +476,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
                     .collect(),
                 line: true,
                 marks: true,
+                y_err: Vec::new(),
             })
             .collect();
         let x_label = format!("γ0 / P^β (β = {beta:.3})");
@@ -448,6 +518,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
             .collect(),
         line: false,
         marks: true,
+        y_err: Vec::new(),
     }];
     if let Some(f) = res_fit {
         let (lo, hi) = pressures
@@ -464,6 +535,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
                 .collect(),
             line: true,
             marks: false,
+            y_err: Vec::new(),
         });
     }
     figure(
@@ -501,6 +573,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
                     points: c.points,
                     line: true,
                     marks: true,
+                    y_err: Vec::new(),
                 });
             }
         }
@@ -555,6 +628,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
             points: pts,
             line: true,
             marks: false,
+            y_err: Vec::new(),
         });
     }
     figure(
@@ -597,12 +671,14 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
             points: pts.iter().map(|t| (t.0, t.1)).collect(),
             line: true,
             marks: true,
+            y_err: Vec::new(),
         });
         c_series.push(Series {
             name,
             points: pts.iter().map(|t| (t.0, t.2)).collect(),
             line: true,
             marks: true,
+            y_err: Vec::new(),
         });
     }
     for (name, y, series) in [
@@ -640,6 +716,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
             points: at.iter().map(|d| (d[it], d[i])).collect(),
             line,
             marks: !line,
+            y_err: Vec::new(),
         };
         figure(
             &out,
@@ -668,6 +745,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
                 .collect(),
             line,
             marks: !line,
+            y_err: Vec::new(),
         };
         figure(
             &out,
@@ -712,6 +790,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
                 points: pts,
                 line: true,
                 marks: false,
+                y_err: Vec::new(),
             }],
         )?;
     }
@@ -729,6 +808,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
             })
         })
         .collect();
+    let small_strain_loss = small_strain_loss(&rows, mu, a.plateau_ratio);
     let fits = json!({
         "friction_coeff": mu,
         "frequency": freq,
@@ -744,6 +824,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
             "g1": f.intercept, "g1_error": f.intercept_error, "a": f.slope, "a_error": f.slope_error,
         })),
         "per_pressure": per_p,
+        "small_strain_loss_vs_frequency": small_strain_loss,
     });
     std::fs::write(&fits_path, serde_json::to_string_pretty(&fits)?)
         .with_context(|| format!("writing {}", fits_path.display()))?;
@@ -766,6 +847,27 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
     }
     if let Some((b, e)) = b2 {
         outln!("beta'' = {b:.3} ± {e:.3}{}", edge(b));
+    }
+    for (s, l) in n1.iter().zip(&n2) {
+        let at = |v: Option<f64>| v.map_or("–".to_owned(), |x| format!("{x:.3}"));
+        outln!(
+            "P = {:e}: G'_res = {:.4e}, bending point of G' at gamma0/P = {}, peak of G'' at gamma0/P = {}",
+            s.pressure,
+            plateau_of(&g1, s.pressure, a.plateau_ratio),
+            at(crossing(s, 0.5)),
+            at(peak(l))
+        );
+    }
+    if let Some(f) = small_strain_loss.as_array().filter(|v| !v.is_empty()) {
+        for e in f {
+            outln!(
+                "small-strain G'' against Omega at P = {:e}: slope {:.3} ± {:.3} in log-log over {} frequencies (the paper: G''/k_n ∝ Omega xi_n, slope 1)",
+                e["pressure"].as_f64().unwrap_or(f64::NAN),
+                e["slope"].as_f64().unwrap_or(f64::NAN),
+                e["slope_error"].as_f64().unwrap_or(f64::NAN),
+                e["frequencies"].as_u64().unwrap_or(0)
+            );
+        }
     }
     if let Some(f) = res_fit {
         // Two pressures fix the line and leave nothing to estimate its

@@ -8,28 +8,26 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::protocol::prepare::{
-    GrowthFriction, PrepareEvent, PrepareParams, PrepareReport, prepare,
-};
+use crate::protocol::prepare::{Preparation, PrepareEvent, PrepareParams, PrepareReport, prepare};
 use crate::sim::params::SimParams;
 
-/// Friction during growth, as a flag value.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum GrowthFrictionArg {
-    /// Frictional until the packing jams, then frictionless.
-    Auto,
-    /// Always frictional.
-    On,
-    /// Always frictionless.
-    Off,
+/// How friction enters the preparation, as a flag value.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum PreparationArg {
+    /// Growth and compression at μ = 0, the run's μ switched on for the
+    /// shear (the paper's protocol).
+    #[default]
+    Frictionless,
+    /// Growth with μ until the packing jams, compression with μ (for
+    /// comparison; not the paper's protocol).
+    Frictional,
 }
 
-impl From<GrowthFrictionArg> for GrowthFriction {
-    fn from(a: GrowthFrictionArg) -> Self {
+impl From<PreparationArg> for Preparation {
+    fn from(a: PreparationArg) -> Self {
         match a {
-            GrowthFrictionArg::Auto => Self::Auto,
-            GrowthFrictionArg::On => Self::On,
-            GrowthFrictionArg::Off => Self::Off,
+            PreparationArg::Frictionless => Self::Frictionless,
+            PreparationArg::Frictional => Self::Frictional,
         }
     }
 }
@@ -40,7 +38,9 @@ pub struct PrepareArgs {
     /// Target wall pressure P̂ = P/k_n.
     #[arg(long, allow_hyphen_values = true, default_value_t = 1e-3)]
     pub pressure: f64,
-    /// Coulomb friction coefficient μ of the packing.
+    /// Coulomb friction coefficient μ the packing is handed over with (the
+    /// frictionless preparation switches it on at the end; a run's
+    /// --friction replaces it).
     #[arg(long, allow_hyphen_values = true, default_value_t = 1.0)]
     pub friction: f64,
     /// Number of grains N (a positive multiple of 4).
@@ -52,9 +52,9 @@ pub struct PrepareArgs {
     /// Output checkpoint file.
     #[arg(long)]
     pub out: PathBuf,
-    /// Friction during the growth stages.
-    #[arg(long, value_enum, default_value_t = GrowthFrictionArg::Auto)]
-    pub growth_friction: GrowthFrictionArg,
+    /// Friction while the packing is made.
+    #[arg(long, value_enum, default_value_t = PreparationArg::Frictionless)]
+    pub preparation: PreparationArg,
     /// Time step Δt.
     #[arg(long, allow_hyphen_values = true, default_value_t = 0.05)]
     pub dt: f64,
@@ -72,7 +72,7 @@ pub fn settings(a: &PrepareArgs) -> (PrepareParams, SimParams) {
         grains: a.grains,
         seed: a.seed,
         pressure: a.pressure,
-        growth_friction: a.growth_friction.into(),
+        preparation: a.preparation.into(),
         ..PrepareParams::default()
     };
     let mut sim = SimParams::default();
@@ -158,7 +158,16 @@ pub fn print_report(r: &PrepareReport, secs: Option<f64>) {
         )),
         r.total_steps
     );
-    outln!("growth: {}", r.growth_path);
+    outln!(
+        "preparation: {}{} ({})",
+        r.params.preparation,
+        if r.params.preparation == Preparation::Frictionless {
+            ", as in the paper"
+        } else {
+            ", NOT the paper's protocol (friction on while the packing jams)"
+        },
+        r.growth_path
+    );
     outln!(
         "compression: {} after {} steps (|ΔV_n|/V_n = {:.2e} over {} steps, tol {:e}; wall pressure tol {:e}; E_kin/V_n < {:e})",
         if c.converged {

@@ -93,12 +93,23 @@ fn options(
         anyhow::ensure!(k >= 1, "invalid --cycles-recorded: must be >= 1 (got {k})");
     }
     let total = u64::from(params.total_cycles());
+    // A packing read from a file says itself how it was made.
+    let preparation = match &run.packing {
+        Some(p) => Some(
+            crate::protocol::prepare::Packing::load(p)?
+                .report
+                .params
+                .preparation,
+        ),
+        None => scene.packing.map(|p| p.preparation),
+    };
     let parameters = serde_json::json!({
         "granrheo": crate::VERSION,
         "scene": run.scene.as_ref().map_or("built-in default scene".to_owned(), |p| p.display().to_string()),
         "packing": run.packing.as_ref().map(|p| p.display().to_string()),
         "grains": scene.packing.map(|p| p.grains),
         "seed": scene.packing.map(|p| p.seed),
+        "preparation": preparation,
         "pressure": scene.walls.pressure.or(scene.packing.map(|p| p.pressure)),
         "friction_coeff": scene.material.friction_coeff,
         "dt": scene.numerics.dt,
@@ -213,6 +224,7 @@ pub fn serve(a: ServeArgs) -> anyhow::Result<()> {
         move |scene, params, run| {
             let o = options(
                 Target::Serve {
+                    bind: bind.clone(),
                     grpc_port,
                     memory_limit,
                 },

@@ -10,9 +10,8 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::protocol::checkpoint;
 use crate::protocol::dump::dump;
-use crate::protocol::prepare::PrepareReport;
+use crate::protocol::prepare::{Packing, PrepareReport};
 use crate::protocol::preset::Preset;
 use crate::protocol::rheometer::{MeasureError, RheometerEvent, RheometerParams, measure};
 use crate::protocol::scene::{PackingSection, Scene};
@@ -30,8 +29,8 @@ use super::output;
 pub struct StatePointArgs {
     /// Accuracy preset (N, f, warm-up and measured cycles; explicit flags
     /// override it): quick (8 s per state point, G′ within 1–11 %, G″
-    /// unreliable), standard (4 min, G′ ≤ 4 %, G″ ≤ 9 %), seed (9 min, the
-    /// seed paper's settings). Measured by `granrheo bench accuracy`.
+    /// unreliable), standard (4 min, G′ ≤ 4 %, G″ ≤ 9 %), paper (9 min, the
+    /// paper's settings). Measured by `granrheo bench accuracy`.
     #[arg(long, value_enum)]
     pub preset: Option<PresetArg>,
     /// Wall pressure P̂ (and the preparation's).
@@ -52,6 +51,10 @@ pub struct StatePointArgs {
     /// Seed of a generated packing.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Friction while a generated packing is made: frictionless (the
+    /// paper's protocol, default) or frictional (for comparison).
+    #[arg(long, value_enum)]
+    pub preparation: Option<super::prepare::PreparationArg>,
 }
 
 /// A preset as a flag value.
@@ -61,7 +64,10 @@ pub enum PresetArg {
     Quick,
     /// f = 1e-4, 5 + 5 cycles, N = 4000.
     Standard,
-    /// f = 1e-4, 10 + 10 cycles, N = 4000.
+    /// f = 1e-4, 10 + 10 cycles, N = 4000: the paper's settings.
+    Paper,
+    /// The old name of `paper` (deprecated).
+    #[value(hide = true)]
     Seed,
 }
 
@@ -70,7 +76,7 @@ impl From<PresetArg> for Preset {
         match p {
             PresetArg::Quick => Preset::Quick,
             PresetArg::Standard => Preset::Standard,
-            PresetArg::Seed => Preset::Seed,
+            PresetArg::Paper | PresetArg::Seed => Preset::Paper,
         }
     }
 }
@@ -214,6 +220,7 @@ pub(crate) fn run_with_sink(
         for (given, flag) in [
             (a.point.grains.is_some(), "--grains"),
             (a.point.seed.is_some(), "--seed"),
+            (a.point.preparation.is_some(), "--preparation"),
         ] {
             anyhow::ensure!(
                 !given,
@@ -312,13 +319,19 @@ impl<'a> Feed<'a> {
 
 /// The state point's flags override the scene's values.
 pub(crate) fn apply_state_point(scene: &mut Scene, a: &StatePointArgs) {
+    if matches!(a.preset, Some(PresetArg::Seed)) {
+        errln!(
+            "warning: --preset seed is now called --preset paper; the old name goes in the next release"
+        );
+    }
     if let Some(p) = a.preset {
         apply_preset(scene, p.into());
     }
     if let Some(mu) = a.friction {
         scene.material.friction_coeff = mu;
     }
-    let wants_packing = a.grains.is_some() || a.seed.is_some() || a.pressure.is_some();
+    let wants_packing =
+        a.grains.is_some() || a.seed.is_some() || a.pressure.is_some() || a.preparation.is_some();
     if wants_packing && scene.grains.is_empty() {
         let p = scene.packing.get_or_insert_with(PackingSection::default);
         if let Some(n) = a.grains {
@@ -326,6 +339,9 @@ pub(crate) fn apply_state_point(scene: &mut Scene, a: &StatePointArgs) {
         }
         if let Some(s) = a.seed {
             p.seed = s;
+        }
+        if let Some(prep) = a.preparation {
+            p.preparation = prep.into();
         }
         if let Some(pr) = a.pressure {
             p.pressure = pr;
@@ -408,10 +424,9 @@ fn measurement_world(
     stop: &AtomicBool,
 ) -> anyhow::Result<(World, Option<PrepareReport>, String)> {
     if let Some(path) = &a.packing {
-        let c = checkpoint::load(path)
-            .with_context(|| format!("reading the packing {}", path.display()))?;
-        let report = c.prepare_report();
-        let mut world = c.world;
+        let packing = Packing::load(path)?;
+        let report = Some(packing.report);
+        let mut world = packing.world;
         anyhow::ensure!(
             world.walls.is_some(),
             "the packing {} has no walls: prepare it with `granrheo prepare`",
@@ -496,6 +511,9 @@ fn rheometer(
     }
     let n = world.n_grains();
     let total_cycles = params.total_cycles();
+    if !a.quiet {
+        print_comparability(&world, &params, prep_report.as_ref());
+    }
     let bar = bar(
         a.quiet,
         1,
@@ -619,6 +637,42 @@ fn rheometer(
         .check_energy_books(world.params.numerics.dt)
         .with_context(|| format!("results written to {} but unreliable", a.out.display()))?;
     Ok(())
+}
+
+/// One line: the state point, and whether its moduli compare with the paper's.
+fn print_comparability(world: &World, params: &RheometerParams, prep: Option<&PrepareReport>) {
+    let pressure = match world.walls.as_ref().map(|w| w.control) {
+        Some(WallControl::Pressure(p)) => p,
+        _ => f64::NAN,
+    };
+    outln!(
+        "shear: N = {}, P̂ = {pressure:e}, μ = {}, γ0 = {:e} (γ0/P̂ = {}), f = {:e}, Δt = {}, {} + {} cycles",
+        world.n_grains(),
+        world.params.material.friction_coeff,
+        params.strain_amplitude,
+        crate::protocol::preset::round_ratio(params.strain_amplitude / pressure),
+        params.frequency,
+        world.params.numerics.dt,
+        params.warmup_cycles,
+        params.cycles
+    );
+    let c = crate::protocol::preset::comparability(
+        world.n_grains(),
+        params.frequency,
+        world.params.numerics.dt,
+        params.warmup_cycles,
+        params.cycles,
+        prep.map(|p| p.params.preparation),
+    );
+    let say = |r: &Result<(), String>| match r {
+        Ok(()) => "yes".to_owned(),
+        Err(why) => format!("no ({why})"),
+    };
+    outln!(
+        "comparable with the paper (--preset standard or paper): G' {}; G'' {}",
+        say(&c.storage),
+        say(&c.loss)
+    );
 }
 
 /// Integration mode for scenes of explicit grains.

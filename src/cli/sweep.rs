@@ -2,8 +2,8 @@
 //!
 //! Layout of a sweep folder:
 //! `plan.toml` (the plan as given), `fingerprint` (of the run settings),
-//! `packings/<P,μ,N,seed>.ckpt` (one prepared packing per combination, reused
-//! by every amplitude and frequency), `points/<key>/` (one folder per finished
+//! `packings/<P,N,seed>.ckpt` (one prepared packing per combination, reused
+//! by every amplitude, frequency and, frictionless, every μ), `points/<key>/` (one folder per finished
 //! point: `point.json` plus the files of `granrheo run`; a point folder
 //! appears by an atomic rename only when complete), `results.csv` (one row per
 //! finished point, appended as points finish and rewritten in point order at
@@ -19,10 +19,9 @@ use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 
-use crate::protocol::checkpoint;
-use crate::protocol::prepare::{PrepareError, PrepareParams, prepare_until};
+use crate::protocol::prepare::{Packing, PrepareError, PrepareParams, prepare_until};
 use crate::protocol::rheometer::{MeasureError, measure};
-use crate::protocol::sweep::{Plan, Point};
+use crate::protocol::sweep::{Plan, Point, RunSettings};
 use crate::sim::params::SimParams;
 use crate::sim::walls::WallControl;
 
@@ -157,22 +156,20 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         return Ok(());
     }
 
-    // One packing per (P, μ, N, seed), prepared once, in parallel.
+    // One packing per key, prepared once, in parallel.
+    let preparation = plan.run.preparation;
     let mut packings: Vec<Point> = Vec::new();
     for &k in &todo {
-        if !packings
-            .iter()
-            .any(|p| p.packing_key() == points[k].packing_key())
-        {
+        let key = points[k].packing_key(preparation);
+        if !packings.iter().any(|p| p.packing_key(preparation) == key) {
             packings.push(points[k]);
         }
     }
     bar.set_message(format!("preparing {} packing(s)", packings.len()));
-    let dt = plan.run.dt;
     super::with_threads(threads, || {
         packings
             .par_iter()
-            .try_for_each(|p| ensure_packing(&out, p, dt, &stop))
+            .try_for_each(|p| ensure_packing(&out, p, &plan.run, &stop))
             .map(|_| ())
     })??;
 
@@ -283,27 +280,36 @@ fn read_summary(dir: &Path) -> Option<serde_json::Value> {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()
 }
 
+fn packing_path(out: &Path, p: &Point, run: &RunSettings) -> PathBuf {
+    out.join("packings")
+        .join(format!("{}.ckpt", p.packing_key(run.preparation)))
+}
+
 /// Prepares the point's packing unless the folder already has it.
-fn ensure_packing(out: &Path, p: &Point, dt: f64, stop: &AtomicBool) -> anyhow::Result<()> {
-    let path = out
-        .join("packings")
-        .join(format!("{}.ckpt", p.packing_key()));
-    if checkpoint::load(&path).is_ok() || stop.load(Ordering::Relaxed) {
+fn ensure_packing(
+    out: &Path,
+    p: &Point,
+    run: &RunSettings,
+    stop: &AtomicBool,
+) -> anyhow::Result<()> {
+    let path = packing_path(out, p, run);
+    if Packing::load(&path).is_ok() || stop.load(Ordering::Relaxed) {
         return Ok(());
     }
     let prep = PrepareParams {
         grains: p.grains,
         seed: p.seed,
         pressure: p.pressure,
+        preparation: run.preparation,
         ..PrepareParams::default()
     };
     let mut sim = SimParams::default();
     sim.material.friction_coeff = p.friction;
-    sim.numerics.dt = dt;
+    sim.numerics.dt = run.dt;
     let prepared = prepare_until(&prep, &sim, stop, &mut |_| {});
     let prepared = match prepared {
         Err(PrepareError::Interrupted) => return Ok(()),
-        other => other.with_context(|| format!("preparing {}", p.packing_key()))?,
+        other => other.with_context(|| format!("preparing {}", p.packing_key(run.preparation)))?,
     };
     // A job array may prepare the same packing twice: the save is atomic and
     // both results are the same bits.
@@ -320,12 +326,13 @@ fn run_point(
     threads: usize,
     stop: &AtomicBool,
 ) -> anyhow::Result<Option<serde_json::Value>> {
-    let pack = out
-        .join("packings")
-        .join(format!("{}.ckpt", p.packing_key()));
-    let c = checkpoint::load(&pack).with_context(|| format!("reading {}", pack.display()))?;
-    let prep_report = c.prepare_report();
-    let mut world = c.world;
+    let pack = packing_path(out, p, &plan.run);
+    let packing = Packing::load(&pack)?;
+    let mut prep_report = packing.report;
+    // A frictionless packing serves every μ: report the one this point runs.
+    prep_report.friction_coeff = p.friction;
+    let prep_report = Some(prep_report);
+    let mut world = packing.world;
     if threads == 1 {
         world.parallel_min_pairs = usize::MAX;
     }
@@ -388,7 +395,8 @@ fn point_fields(p: &Point, sep: char) -> String {
 }
 
 fn header() -> String {
-    let mut h = String::from("index,key,pressure,amplitude,friction,frequency,grains,seed");
+    let mut h =
+        String::from("index,key,pressure,amplitude,friction,frequency,grains,seed,preparation");
     for c in RESULT_COLUMNS {
         h.push(',');
         h.push_str(c);
@@ -399,6 +407,8 @@ fn header() -> String {
 
 fn row(index: usize, p: &Point, summary: &serde_json::Value) -> String {
     let mut r = format!("{index},{}", point_fields(p, ','));
+    r.push(',');
+    r.push_str(summary["params"]["preparation"].as_str().unwrap_or(""));
     for c in RESULT_COLUMNS {
         r.push(',');
         if let Some(v) = summary[c].as_f64() {

@@ -92,14 +92,14 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
             (pt.frequency.is_some(), "--frequency"),
             (pt.grains.is_some(), "--grains"),
             (pt.seed.is_some(), "--seed"),
+            (pt.preparation.is_some(), "--preparation"),
         ] {
             anyhow::ensure!(
                 !given,
                 "invalid {flag}: not applied to a --packing in the viewer (it starts from the packing and the sliders' defaults); set it with the sliders, or use --scene"
             );
         }
-        let c = crate::protocol::checkpoint::load(p)
-            .map_err(|e| anyhow::anyhow!("reading the packing {}: {e}", p.display()))?;
+        let c = crate::protocol::prepare::Packing::load(p)?;
         anyhow::ensure!(
             c.world.walls.is_some(),
             "invalid --packing: {} has no walls; the live rheometer needs a packing between walls",

@@ -35,14 +35,6 @@ pub struct Checkpoint {
     pub written_by: String,
 }
 
-impl Checkpoint {
-    /// The preparation report stored by [`crate::protocol::prepare::Prepared::save`], if any.
-    pub fn prepare_report(&self) -> Option<crate::protocol::prepare::PrepareReport> {
-        let v: serde_json::Value = serde_json::from_str(&self.metadata).ok()?;
-        serde_json::from_value(v.get("prepare")?.clone()).ok()
-    }
-}
-
 /// Why a checkpoint could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
@@ -65,6 +57,16 @@ pub enum CheckpointError {
     /// Truncated, corrupted or inconsistent contents.
     #[error("corrupted checkpoint: {0}")]
     Corrupt(String),
+}
+
+impl CheckpointError {
+    /// What went wrong, without the path (for a caller that names the file).
+    pub fn cause(&self) -> String {
+        match self {
+            CheckpointError::Io { source, .. } => source.to_string(),
+            other => other.to_string(),
+        }
+    }
 }
 
 fn corrupt(msg: impl Into<String>) -> CheckpointError {

@@ -217,12 +217,13 @@ pub fn crossing(curve: &Curve, level: f64) -> Option<f64> {
 }
 
 /// γ0/P̂ of the maximum of y, refined by a parabola through the three
-/// points around it in log γ0.
+/// points around it in log γ0; `None` when the largest value is at either
+/// end (the peak, if any, lies outside the measured amplitudes).
 pub fn peak(curve: &Curve) -> Option<f64> {
     let p = &curve.points;
     let k = (0..p.len()).max_by(|&a, &b| p[a].1.total_cmp(&p[b].1))?;
     if k == 0 || k + 1 == p.len() {
-        return Some(p[k].0 / curve.pressure);
+        return None;
     }
     let (x0, x1, x2) = (p[k - 1].0.ln(), p[k].0.ln(), p[k + 1].0.ln());
     let (y0, y1, y2) = (p[k - 1].1, p[k].1, p[k + 1].1);
@@ -320,5 +321,10 @@ mod tests {
             (peak(&h).unwrap() - 1.0).abs() < 1e-9,
             "symmetric peak at γ0 = P"
         );
+        let rising = Curve {
+            pressure: 1.0,
+            points: vec![(0.1, 1.0), (1.0, 2.0), (10.0, 3.0)],
+        };
+        assert_eq!(peak(&rising), None, "the maximum at an end is no peak");
     }
 }

@@ -1,5 +1,5 @@
 //! Storage and loss moduli of one strain cycle from the shear stress sampled
-//! at the phases Ωt = 2πk/M, k = 0..M−1 (M a multiple of 4): the seed's
+//! at the phases Ωt = 2πk/M, k = 0..M−1 (M a multiple of 4): the paper's
 //! definitions and the first-harmonic (Fourier) ones, with the third
 //! harmonic's intensity ratio as the measure of nonlinearity.
 
@@ -104,7 +104,7 @@ mod tests {
 
     #[test]
     fn third_harmonic_is_measured_and_separates_the_definitions() {
-        // A third harmonic shifts the seed's G′ (σ̃ at π/2: sin 3φ = −1 there)
+        // A third harmonic shifts the paper's G′ (σ̃ at π/2: sin 3φ = −1 there)
         // but not the Fourier one.
         let (g1, h3, gamma0) = (1.0, 0.2, 0.01);
         let s = signal(400, |p| gamma0 * (g1 * p.sin() + h3 * (3.0 * p).sin()));

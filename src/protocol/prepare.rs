@@ -1,6 +1,8 @@
-//! The preparation protocol of the spec: random placement of shrunken grains,
-//! growth in stages with relaxation, then compression by the walls at the
-//! target pressure until the overlap energy is stationary.
+//! The preparation protocol (docs/model.md): random placement of shrunken
+//! grains, growth in stages with relaxation, then compression by the walls at
+//! the target pressure until the overlap energy is stationary. By default both
+//! are frictionless whatever the run's μ, which is switched on (every
+//! tangential spring at zero history) only once the packing is made.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -27,18 +29,40 @@ pub const MIN_PREPARE_DT: f64 = 1e-5;
 /// The four diameters of the tetradisperse mixture, N/4 grains each.
 pub const DIAMETERS: [f64; 4] = [1.0, 0.9, 0.8, 0.7];
 
-/// Friction during the growth stages.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+/// How friction enters the making of a packing.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum GrowthFriction {
-    /// Grow with friction; if the packing jams (grains at rest while V_n stays
-    /// above the threshold) switch friction off for the rest of the growth.
+pub enum Preparation {
+    /// The paper's protocol: growth and compression at μ = 0 whatever μ the
+    /// run uses (frictionless jamming), then the run's μ switched on with
+    /// every tangential spring at zero history. One packing serves every μ.
     #[default]
-    Auto,
-    /// Always grow with friction (a jammed stage runs to the step cap).
-    On,
-    /// Grow without friction (the common practice).
-    Off,
+    Frictionless,
+    /// For comparison only: growth with the run's μ until the packing jams
+    /// (frictionless from that stage on), compression with μ. The packing
+    /// jams frictionally, looser and about half as stiff at μ = 1.
+    Frictional,
+}
+
+impl Preparation {
+    /// The lowercase name used in files and flags.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preparation::Frictionless => "frictionless",
+            Preparation::Frictional => "frictional",
+        }
+    }
+
+    /// Whether a packing of this preparation depends on the run's μ.
+    pub fn depends_on_friction(self) -> bool {
+        self == Preparation::Frictional
+    }
+}
+
+impl std::fmt::Display for Preparation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// Settings of the protocol; defaults follow the spec.
@@ -63,8 +87,8 @@ pub struct PrepareParams {
     pub relax_max_steps: u64,
     /// Steps between two V_n checks during relaxation (20).
     pub relax_check_interval: u64,
-    /// Friction during growth.
-    pub growth_friction: GrowthFriction,
+    /// Friction during growth and compression.
+    pub preparation: Preparation,
     /// Compression: V_n is compared over windows of this many steps (2000).
     pub compress_window: u64,
     /// Compression ends when |ΔV_n|/V_n over a window is below this (1e-4)…
@@ -90,7 +114,7 @@ impl Default for PrepareParams {
             relax_threshold: 2e-7,
             relax_max_steps: 1_000_000,
             relax_check_interval: 20,
-            growth_friction: GrowthFriction::Auto,
+            preparation: Preparation::Frictionless,
             compress_window: 2000,
             compress_tol: 1e-4,
             compress_pressure_tol: 1e-3,
@@ -171,7 +195,8 @@ pub enum PrepareEvent {
         /// Steps in this stage so far.
         steps: u64,
     },
-    /// Friction was switched off because the frictional packing jammed.
+    /// Friction was switched off because the frictional packing jammed
+    /// ([`Preparation::Frictional`] only).
     FrictionOff {
         /// Stage at which it happened.
         stage: usize,
@@ -232,9 +257,10 @@ pub struct CompressionReport {
 pub struct PrepareReport {
     /// The settings used.
     pub params: PrepareParams,
-    /// Friction coefficient restored for compression.
+    /// The run's friction coefficient μ, which the packing has when it is
+    /// handed over (switched on at the end under [`Preparation::Frictionless`]).
     pub friction_coeff: f64,
-    /// `frictional`, `frictionless` or `frictionless from stage K (jammed)`.
+    /// What friction did during growth and compression, in words.
     pub growth_path: String,
     /// Growth stages.
     pub stages: Vec<StageReport>,
@@ -274,6 +300,84 @@ impl Prepared {
     ) -> Result<(), super::checkpoint::CheckpointError> {
         let metadata = serde_json::json!({ "prepare": self.report, "sim": sim }).to_string();
         super::checkpoint::save(path, &self.world, Some(&self.rng), &metadata)
+    }
+}
+
+/// A packing read back from a checkpoint of [`Prepared::save`].
+#[derive(Clone, Debug)]
+pub struct Packing {
+    /// The world as saved.
+    pub world: World,
+    /// How it was prepared.
+    pub report: PrepareReport,
+}
+
+/// Why a file could not be used as a packing.
+#[derive(Debug, thiserror::Error)]
+pub enum PackingError {
+    /// Unreadable, foreign or corrupted.
+    #[error("reading the packing {path}: {}", .source.cause())]
+    Checkpoint {
+        /// The file.
+        path: String,
+        /// Why.
+        source: super::checkpoint::CheckpointError,
+    },
+    /// A checkpoint without a preparation report.
+    #[error("reading the packing {path}: {reason}; prepare one with `granrheo prepare`")]
+    NoReport {
+        /// The file.
+        path: String,
+        /// What is missing.
+        reason: String,
+    },
+    /// Written before packings recorded their preparation.
+    #[error(
+        "the packing {path} does not say how it was prepared (written by granrheo 0.1, whose default had friction on while the packing jammed); prepare it again with `granrheo prepare` (`--preparation frictional` for that old path)"
+    )]
+    UnknownPreparation {
+        /// The file.
+        path: String,
+    },
+}
+
+impl Packing {
+    /// Reads a packing; refuses a checkpoint that does not record its
+    /// preparation (its moduli would not be comparable with the paper's).
+    pub fn load(path: &std::path::Path) -> Result<Self, PackingError> {
+        let shown = path.display().to_string();
+        let c = super::checkpoint::load(path).map_err(|source| PackingError::Checkpoint {
+            path: shown.clone(),
+            source,
+        })?;
+        let report = Self::report_of(&c.metadata).map_err(|e| match e {
+            None => PackingError::UnknownPreparation {
+                path: shown.clone(),
+            },
+            Some(reason) => PackingError::NoReport {
+                path: shown.clone(),
+                reason,
+            },
+        })?;
+        Ok(Self {
+            world: c.world,
+            report,
+        })
+    }
+
+    /// The report in a checkpoint's metadata; `Err(None)` when it predates
+    /// the `preparation` field.
+    fn report_of(metadata: &str) -> Result<PrepareReport, Option<String>> {
+        let v: serde_json::Value = serde_json::from_str(metadata)
+            .map_err(|e| Some(format!("its metadata is not JSON ({e})")))?;
+        let prepare = v
+            .get("prepare")
+            .ok_or_else(|| Some("its metadata holds no preparation report".to_owned()))?;
+        if prepare.pointer("/params/preparation").is_none() {
+            return Err(None);
+        }
+        serde_json::from_value(prepare.clone())
+            .map_err(|e| Some(format!("its preparation report does not parse ({e})")))
     }
 }
 
@@ -442,7 +546,8 @@ pub fn prepare_until(
     let n = prep.grains as f64;
     let mu = sim.material.friction_coeff;
     let stages = prep.stages();
-    let mut frictional = mu > 0.0 && prep.growth_friction != GrowthFriction::Off;
+    let frictional_path = mu > 0.0 && prep.preparation == Preparation::Frictional;
+    let mut frictional = frictional_path;
     world.set_friction_coeff(if frictional { mu } else { 0.0 })?;
     let mut switched_at = None;
     let mut reports = Vec::with_capacity(stages);
@@ -480,11 +585,11 @@ pub fn prepare_until(
             }
             // Jammed: over a whole window V_n fell by less than 1 % while the
             // grains hardly move (KE/N < 1e-3 V_n/N): relaxing cannot reach
-            // the threshold, so stop (or, frictional under Auto, drop μ).
+            // the threshold, so stop (or, frictional, drop μ).
             if steps - window_start.0 >= JAM_WINDOW {
                 let ke = observe::kinetic_energy(&world) / n;
                 if vn > 0.99 * window_start.1 && ke < 1e-3 * vn {
-                    if frictional && prep.growth_friction == GrowthFriction::Auto {
+                    if frictional {
                         frictional = false;
                         world.set_friction_coeff(0.0)?;
                         switched_at = Some(stage);
@@ -515,8 +620,11 @@ pub fn prepare_until(
         });
     }
 
-    // Compression at the target pressure with the final friction.
-    world.set_friction_coeff(mu)?;
+    // Compression at the target pressure: frictionless, or with the run's μ
+    // on the frictional path.
+    if frictional_path {
+        world.set_friction_coeff(mu)?;
+    }
     world.set_wall_control(WallControl::Pressure(prep.pressure))?;
     let mut steps = 0u64;
     let mut prev = observe::overlap_energy(&world);
@@ -559,18 +667,22 @@ pub fn prepare_until(
     };
     total_steps += steps;
     world.step = 0;
+    if !frictional_path {
+        // The run's μ, every spring from zero history (a frictionless world
+        // never advances them; cleared anyway so that this holds by rule).
+        world.set_friction_coeff(mu)?;
+        world.clear_tangential_history();
+    }
 
-    let growth_path = match (mu > 0.0, prep.growth_friction, switched_at) {
-        (false, _, _) => "frictionless (μ = 0)".to_owned(),
-        (true, GrowthFriction::Off, _) => {
-            "frictionless growth, friction restored for compression".to_owned()
+    let growth_path = match (frictional_path, switched_at) {
+        (false, _) if mu == 0.0 => "frictionless (μ = 0)".to_owned(),
+        (false, _) => {
+            "frictionless growth and compression, the run's μ switched on for the shear".to_owned()
         }
-        (true, _, Some(k)) => {
-            format!(
-                "frictional, jammed at stage {k}: frictionless from there, friction restored for compression"
-            )
-        }
-        (true, _, None) => "frictional".to_owned(),
+        (true, Some(k)) => format!(
+            "frictional growth, jammed at stage {k}: frictionless from there, compression with μ = {mu}"
+        ),
+        (true, None) => format!("frictional growth and compression (μ = {mu})"),
     };
     let report = PrepareReport {
         params: *prep,

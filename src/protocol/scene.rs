@@ -1,14 +1,14 @@
 //! Scene files (TOML): the box, material and numerical parameters, the
 //! walls' pressure and drive, how long to run, and either a generated packing
-//! (the preparation protocol) or explicit `[[grain]]`s. The schema is in the
-//! README; unknown keys are rejected so that a typo never goes unnoticed.
+//! (the preparation protocol) or explicit `[[grain]]`s. The schema is in
+//! docs/scenes.md; unknown keys are rejected so that a typo never goes unnoticed.
 
 use std::path::Path;
 
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
-use super::prepare::{PrepareParams, Prepared, prepare_until};
+use super::prepare::{Preparation, PrepareParams, Prepared, prepare_until};
 use super::shear::start_shear;
 use crate::sim::error::ParamError;
 use crate::sim::grains::GrainSpec;
@@ -86,6 +86,8 @@ pub struct PackingSection {
     /// Compression pressure P̂ (also the pressure held while running unless
     /// `[walls] pressure` says otherwise).
     pub pressure: f64,
+    /// `frictionless` (the paper's protocol, default) or `frictional`.
+    pub preparation: Preparation,
 }
 
 impl PackingSection {
@@ -95,6 +97,7 @@ impl PackingSection {
             grains: self.grains,
             seed: self.seed,
             pressure: self.pressure,
+            preparation: self.preparation,
             ..PrepareParams::default()
         }
     }
@@ -107,6 +110,7 @@ impl Default for PackingSection {
             grains: d.grains,
             seed: d.seed,
             pressure: d.pressure,
+            preparation: d.preparation,
         }
     }
 }

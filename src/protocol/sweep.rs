@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::prepare::Preparation;
 use super::rheometer::RheometerParams;
 use crate::sim::error::ParamError;
 use crate::sim::world::Fnv;
@@ -14,8 +15,12 @@ use crate::sim::world::Fnv;
 pub struct Grid {
     /// P̂ values.
     pub pressure: Vec<f64>,
-    /// γ0 values.
+    /// γ0 values (or give `amplitude_over_pressure`).
+    #[serde(default)]
     pub amplitude: Vec<f64>,
+    /// γ0/P̂ values: γ0 follows each pressure, as in the paper's figures.
+    #[serde(default)]
+    pub amplitude_over_pressure: Vec<f64>,
     /// μ values.
     pub friction: Vec<f64>,
     /// f values.
@@ -44,6 +49,12 @@ pub struct Point {
     pub seed: u64,
 }
 
+/// `v` to 12 significant digits: 0.1 × 1e-3 is 1e-4, not 1.0000000000000002e-4,
+/// in keys and tables.
+fn twelve_digits(v: f64) -> f64 {
+    format!("{v:.11e}").parse().unwrap_or(v)
+}
+
 /// Settings shared by every point.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -56,6 +67,8 @@ pub struct RunSettings {
     pub samples_per_cycle: u32,
     /// Δt.
     pub dt: f64,
+    /// Friction while the packings are made (frictionless by default).
+    pub preparation: Preparation,
 }
 
 impl Default for RunSettings {
@@ -66,6 +79,7 @@ impl Default for RunSettings {
             cycles: r.cycles,
             samples_per_cycle: r.samples_per_cycle,
             dt: 0.05,
+            preparation: Preparation::default(),
         }
     }
 }
@@ -85,21 +99,22 @@ pub struct Plan {
 }
 
 impl Point {
-    /// The packing this point shears: one per (P̂, μ, N, seed).
-    pub fn packing_key(&self) -> String {
-        format!(
-            "P{:e}_mu{}_N{}_seed{}",
-            self.pressure, self.friction, self.grains, self.seed
-        )
+    /// The packing this point shears: one per (P̂, N, seed), shared by every
+    /// μ when the preparation is frictionless, else one per (P̂, μ, N, seed).
+    pub fn packing_key(&self, preparation: Preparation) -> String {
+        let base = format!("P{:e}_N{}_seed{}", self.pressure, self.grains, self.seed);
+        if preparation.depends_on_friction() {
+            format!("{base}_mu{}_{preparation}", self.friction)
+        } else {
+            base
+        }
     }
 
     /// A folder name unique to the point.
     pub fn key(&self) -> String {
         format!(
-            "{}_f{:e}_g{:e}",
-            self.packing_key(),
-            self.frequency,
-            self.amplitude
+            "P{:e}_mu{}_N{}_seed{}_f{:e}_g{:e}",
+            self.pressure, self.friction, self.grains, self.seed, self.frequency, self.amplitude
         )
     }
 
@@ -144,7 +159,12 @@ impl Plan {
                     for &grains in &g.grains {
                         for &seed in &g.seed {
                             for &frequency in &g.frequency {
-                                for &amplitude in &g.amplitude {
+                                let amplitudes = g.amplitude.iter().copied().chain(
+                                    g.amplitude_over_pressure
+                                        .iter()
+                                        .map(|r| twelve_digits(r * pressure)),
+                                );
+                                for amplitude in amplitudes {
                                     out.push(Point {
                                         pressure,
                                         amplitude,
@@ -169,9 +189,14 @@ impl Plan {
     /// Checks ranges; an empty plan is an error.
     pub fn validate(&self) -> Result<(), ParamError> {
         if let Some(g) = &self.grid {
+            if g.amplitude.is_empty() == g.amplitude_over_pressure.is_empty() {
+                return Err(ParamError::new(
+                    "grid.amplitude",
+                    "give either amplitude or amplitude_over_pressure (one non-empty list)",
+                ));
+            }
             for (name, empty) in [
                 ("grid.pressure", g.pressure.is_empty()),
-                ("grid.amplitude", g.amplitude.is_empty()),
                 ("grid.friction", g.friction.is_empty()),
                 ("grid.frequency", g.frequency.is_empty()),
                 ("grid.grains", g.grains.is_empty()),
@@ -200,6 +225,7 @@ impl Plan {
                 grains: p.grains,
                 seed: p.seed,
                 pressure: p.pressure,
+                preparation: self.run.preparation,
                 ..Default::default()
             };
             prep.validate()?;
@@ -219,6 +245,7 @@ impl Plan {
         h.bytes(&r.cycles.to_le_bytes());
         h.bytes(&r.samples_per_cycle.to_le_bytes());
         h.bytes(&r.dt.to_bits().to_le_bytes());
+        h.bytes(r.preparation.name().as_bytes());
         format!("{:016x}", h.0)
     }
 }
@@ -258,8 +285,16 @@ samples_per_cycle = 40
         // Amplitude is the innermost loop: a packing's points are neighbours.
         assert_eq!(pts[0].amplitude, 1e-4);
         assert_eq!(pts[1].amplitude, 1e-3);
-        assert_eq!(pts[0].packing_key(), pts[2].packing_key());
-        assert_ne!(pts[2].packing_key(), pts[3].packing_key());
+        let free = Preparation::Frictionless;
+        assert_eq!(pts[0].packing_key(free), pts[2].packing_key(free));
+        assert_ne!(pts[2].packing_key(free), pts[3].packing_key(free));
+        // One frictionless packing serves every μ; a frictional one does not.
+        let mut other_mu = pts[0];
+        other_mu.friction = 0.1;
+        assert_eq!(pts[0].packing_key(free), other_mu.packing_key(free));
+        let fric = Preparation::Frictional;
+        assert_ne!(pts[0].packing_key(fric), other_mu.packing_key(fric));
+        assert_ne!(pts[0].key(), other_mu.key());
         assert_eq!(pts[12].friction, 0.1);
         let keys: std::collections::BTreeSet<_> = pts.iter().map(Point::key).collect();
         assert_eq!(keys.len(), pts.len());
@@ -268,6 +303,26 @@ samples_per_cycle = 40
             pts,
             "enumeration is deterministic"
         );
+    }
+
+    #[test]
+    fn amplitudes_can_follow_the_pressure() {
+        let plan = Plan::parse(&PLAN.replace(
+            "amplitude = [1e-4, 1e-3, 1e-2]",
+            "amplitude_over_pressure = [0.1, 10]",
+        ))
+        .unwrap();
+        let pts = plan.points();
+        assert_eq!(pts.len(), 2 * 2 * 2 + 1);
+        assert_eq!(pts[0].amplitude, 1e-4);
+        assert_eq!(pts[1].amplitude, 1e-2);
+        assert_eq!(pts[4].amplitude, 2e-5);
+        let both = PLAN.replace(
+            "amplitude = [1e-4, 1e-3, 1e-2]",
+            "amplitude = [1e-4]\namplitude_over_pressure = [0.1]",
+        );
+        let e = Plan::parse(&both).unwrap_err();
+        assert!(e.to_string().contains("grid.amplitude"), "{e}");
     }
 
     #[test]
@@ -292,5 +347,12 @@ samples_per_cycle = 40
         assert_eq!(a.fingerprint(), more.fingerprint());
         let other = Plan::parse(&PLAN.replace("cycles = 2", "cycles = 3")).unwrap();
         assert_ne!(a.fingerprint(), other.fingerprint());
+        let frictional = Plan::parse(&PLAN.replace(
+            "samples_per_cycle = 40",
+            "samples_per_cycle = 40\npreparation = \"frictional\"",
+        ))
+        .unwrap();
+        assert_eq!(frictional.run.preparation, Preparation::Frictional);
+        assert_ne!(a.fingerprint(), frictional.fingerprint());
     }
 }

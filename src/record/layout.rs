@@ -1,5 +1,5 @@
 //! Entity paths, colours and the default blueprint of granrheo recordings
-//! (documented in the README's "Recordings" section).
+//! (documented in docs/outputs.md).
 
 use rerun::blueprint::{Blueprint, Horizontal, Spatial2DView, TimePanel, TimeSeriesView, Vertical};
 

@@ -31,8 +31,10 @@ pub enum Target {
     Spawn,
     /// A running viewer or server at a `rerun+http://…/proxy` URL.
     Connect(String),
-    /// An in-process gRPC server on 127.0.0.1 (for the web viewer).
+    /// An in-process gRPC server (for the web viewer).
     Serve {
+        /// Address to bind it to (loopback unless the user exposes it).
+        bind: String,
         /// gRPC port.
         grpc_port: u16,
         /// Memory the server may buffer for late viewers, bytes.
@@ -151,18 +153,19 @@ fn open_stream(options: &RecordOptions) -> Result<RecordingStream, String> {
             .connect_grpc_opts(url.clone())
             .map_err(|e| format!("connecting to {url}: {e}"))?,
         Target::Serve {
+            bind,
             grpc_port,
             memory_limit,
         } => b
             .serve_grpc_opts(
-                "127.0.0.1",
+                bind.as_str(),
                 *grpc_port,
                 rerun::ServerOptions {
                     memory_limit: rerun::MemoryLimit::from_bytes(*memory_limit),
                     ..Default::default()
                 },
             )
-            .map_err(|e| format!("serving gRPC on 127.0.0.1:{grpc_port}: {e}"))?,
+            .map_err(|e| format!("serving gRPC on {bind}:{grpc_port}: {e}"))?,
     };
     if options.recording_id.is_some() {
         rec.set_log_time_enabled(false);
@@ -185,8 +188,10 @@ impl Recorder {
             Target::File(p) => p.display().to_string(),
             Target::Spawn => "a spawned viewer".into(),
             Target::Connect(u) => u.clone(),
-            Target::Serve { grpc_port, .. } => {
-                format!("rerun+http://127.0.0.1:{grpc_port}/proxy")
+            Target::Serve {
+                bind, grpc_port, ..
+            } => {
+                format!("rerun+http://{bind}:{grpc_port}/proxy")
             }
         };
         let (tx, rx) = crossbeam_channel::unbounded();

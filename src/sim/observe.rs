@@ -64,8 +64,8 @@ fn overlaps(world: &World) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
     })
 }
 
-/// The seed's V_n = (k_n/2) Σ_{i≠j} δ_ij² over ordered grain–grain pairs
-/// (= k_n Σ_{i<j} δ²); wall-disk contacts excluded, as in the seed.
+/// The paper's V_n = (k_n/2) Σ_{i≠j} δ_ij² over ordered grain–grain pairs
+/// (= k_n Σ_{i<j} δ²); wall-disk contacts excluded, as in the paper.
 pub fn overlap_energy(world: &World) -> f64 {
     let ng = world.n_grains();
     let kn = world.params.material.normal_stiffness;

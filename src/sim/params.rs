@@ -21,7 +21,7 @@ pub struct Material {
     /// Coulomb friction coefficient μ (default 1; 0 selects the frictionless kernel).
     pub friction_coeff: f64,
     /// Clamp the normal force at zero so the dashpot never pulls grains
-    /// together (default false: the seed does not clamp).
+    /// together (default false: the paper does not clamp).
     pub clamp_tensile_normal: bool,
 }
 
@@ -179,7 +179,7 @@ pub fn stable_dt_bound(material: &Material, min_reduced_mass: f64) -> f64 {
 /// whose inverse effective mass is 3/m* (translation plus rotation):
 /// ω² = 3k_t/m*, 2ζω = 3ξ_t/m*. Above it the stick state is not resolved and
 /// the tangential force chatters, but the Coulomb cap keeps it bounded, so
-/// this bound is available, not enforced (the seed's Δt = 0.05 exceeds it for
+/// this bound is available, not enforced (the paper's Δt = 0.05 exceeds it for
 /// the 0.3 d0 grains at the start of the preparation: it is 0.030 there and
 /// 0.157 for the final 0.7 d0 grains).
 pub fn tangential_dt_bound(material: &Material, min_reduced_mass: f64) -> f64 {

@@ -521,12 +521,18 @@ impl World {
         p.material = m;
         check_tangential_dt(&p, self.grains.min_reduced_mass())?;
         if m.is_frictionless() {
-            for p in &mut self.neighbors.pairs {
-                p.history = 0.0;
-            }
+            self.clear_tangential_history();
         }
         self.params.material = m;
         Ok(())
+    }
+
+    /// Forgets every contact's tangential elastic displacement (the springs
+    /// restart from zero, as when friction is switched on).
+    pub fn clear_tangential_history(&mut self) {
+        for p in &mut self.neighbors.pairs {
+            p.history = 0.0;
+        }
     }
 
     /// Sets how the walls are held in y.

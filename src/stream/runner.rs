@@ -15,8 +15,7 @@ use super::frame::fill_frame;
 use super::live::{LiveEvent, LiveRheometer};
 use super::mailbox::Mailbox;
 use super::message::{Command, Controls, Event, Frame, FrameRequest, RunState};
-use crate::protocol::checkpoint;
-use crate::protocol::prepare::{PrepareEvent, PrepareParams, prepare_until};
+use crate::protocol::prepare::{Packing, Preparation, PrepareEvent, PrepareParams, prepare_until};
 use crate::protocol::scene::Scene;
 use crate::sim::walls::WallControl;
 use crate::sim::world::World;
@@ -164,6 +163,7 @@ pub fn spawn(config: RunnerConfig, waker: Option<Waker>) -> std::io::Result<SimH
             paused: config.paused,
         },
         samples_per_cycle: config.samples_per_cycle,
+        preparation: Preparation::default(),
         request: config.request,
         frame_interval: config.frame_interval,
         frame: Frame::default(),
@@ -209,6 +209,8 @@ struct Runner {
     failed: bool,
     controls: Controls,
     samples_per_cycle: u32,
+    /// How a reset prepares its packing: as the loaded scene or packing was.
+    preparation: Preparation,
     request: FrameRequest,
     frame_interval: f64,
     frame: Frame,
@@ -595,6 +597,7 @@ impl Runner {
             grains,
             seed,
             pressure: self.controls.pressure,
+            preparation: self.preparation,
             ..PrepareParams::default()
         };
         if let Err(e) = prep.validate() {
@@ -671,14 +674,18 @@ impl Runner {
                 if let Some(r) = &r {
                     self.samples_per_cycle = r.samples_per_cycle;
                 }
+                if let Some(p) = scene.packing {
+                    self.preparation = p.preparation;
+                }
                 self.install(world, pressure, gamma0, f, origin);
             }
         }
     }
 
     fn load_checkpoint(&mut self, path: &Path) {
-        match checkpoint::load(path) {
+        match Packing::load(path) {
             Ok(c) => {
+                self.preparation = c.report.params.preparation;
                 let pressure = match c.world.walls.as_ref().map(|w| w.control) {
                     Some(WallControl::Pressure(p)) => p,
                     _ => self.controls.pressure,

@@ -74,6 +74,20 @@ pub fn small_packing() -> &'static Prepared {
     })
 }
 
+/// The same packing made by the frictional preparation (friction on while
+/// it jams): a frictional packing at rest, whose static tangential forces
+/// balance.
+pub fn small_frictional_packing() -> &'static Prepared {
+    static CELL: OnceLock<Prepared> = OnceLock::new();
+    CELL.get_or_init(|| {
+        let prep = PrepareParams {
+            preparation: granrheo::protocol::prepare::Preparation::Frictional,
+            ..small_packing().report.params
+        };
+        prepare(&prep, &SimParams::default(), &mut |_| {}).expect("preparation")
+    })
+}
+
 /// Runs `f` on a rayon pool of `threads` workers.
 pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
     rayon::ThreadPoolBuilder::new()

@@ -66,7 +66,7 @@ pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::
     let mut md = format!(
         "# Run time against error\n\nP̂ = {}, μ = {}; reference: N = {}, f = {}, Δt = {}, {} + {} cycles, M = {}, seeds 1–{}. \
          Errors are |Δ|/|G_ref| against the reference on the same seeds; the noise floor is the reference's \
-         seed-to-seed spread (sd/|mean|). Seconds: one thread per run, two runs sharing the two cores, mean per seed. \
+         spread between packings (sd/|mean|). Seconds: one thread per run, two runs sharing the two cores, mean per seed. \
          Settings with fewer cycles are read off the first w + m cycles of the same runs. Δt ×1.5 and ×2 are run \
          without the contact network's Δt guard, which refuses them in `run` (bound 0.064 for these packings).\n",
         a.pressure,
@@ -177,6 +177,7 @@ pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::
             points,
             line: false,
             marks: true,
+            y_err: Vec::new(),
         });
     }
     let all = overall(tables);
@@ -217,12 +218,14 @@ pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::
         points: front.iter().map(|&i| points[i]).collect(),
         line: true,
         marks: true,
+        y_err: Vec::new(),
     });
     series.push(Series {
         name: "front: ΔG′/G′ only, worst point".into(),
         points: storage_front.iter().map(|&i| storage_points[i]).collect(),
         line: true,
         marks: true,
+        y_err: Vec::new(),
     });
     let floor = tables
         .iter()
@@ -243,6 +246,7 @@ pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::
             points: vec![(lo, floor), (hi, floor)],
             line: true,
             marks: false,
+            y_err: Vec::new(),
         });
     }
     let has_data = series.iter().any(|s| {
