@@ -228,3 +228,80 @@ fn a_grown_plan_renumbers_results_as_its_list_does() {
         );
     }
 }
+
+/// Every point of a plan started at once into one new folder, as a job
+/// array does: each packing is prepared once (the others wait for it), and
+/// every point gets its folder and its row, with no temporary left behind.
+#[test]
+fn every_point_started_at_once_into_one_folder_finishes() {
+    const SHARED: &str = r#"
+[grid]
+pressure = [1e-3]
+amplitude = [1e-4, 1e-3, 1e-2]
+friction = [1.0, 0.1]
+frequency = [1e-2]
+grains = [40]
+seed = [1]
+
+[run]
+warmup_cycles = 1
+cycles = 1
+samples_per_cycle = 40
+"#;
+    let dir = tempfile::tempdir().unwrap();
+    let plan = dir.path().join("plan.toml");
+    std::fs::write(&plan, SHARED).unwrap();
+    for trial in 0..8 {
+        let out = dir.path().join(format!("sweep{trial}"));
+        let children: Vec<_> = (0..6)
+            .map(|k| {
+                Command::new(env!("CARGO_BIN_EXE_granrheo"))
+                    .args(["sweep", "--quiet", "--threads", "1", "--plan"])
+                    .arg(&plan)
+                    .arg("--out")
+                    .arg(&out)
+                    .args(["--point", &k.to_string()])
+                    .stderr(std::process::Stdio::piped())
+                    .spawn()
+                    .unwrap()
+            })
+            .collect();
+        for (k, c) in children.into_iter().enumerate() {
+            let o = c.wait_with_output().unwrap();
+            assert!(
+                o.status.success(),
+                "trial {trial}, point {k}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        // One frictionless packing serves all six points.
+        let packings: Vec<_> = std::fs::read_dir(out.join("packings"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(
+            packings,
+            vec!["P1e-3_N40_seed1.ckpt".to_owned()],
+            "trial {trial}"
+        );
+        let points = std::fs::read_dir(out.join("points")).unwrap().count();
+        assert_eq!(points, 6, "trial {trial}");
+        // The rows appended by six processes, and the table rebuilt from the
+        // point folders, hold every point once.
+        assert_eq!(rows(&out).len(), 6, "trial {trial}: {:?}", rows(&out));
+        let (ok, _, err) = sweep(&[
+            "--plan",
+            plan.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        assert_eq!(rows(&out).len(), 6);
+        let leftovers: Vec<_> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with('.') || n.ends_with(".lock") || n.contains("partial"))
+            .collect();
+        assert!(leftovers.is_empty(), "{leftovers:?}");
+    }
+}

@@ -29,9 +29,12 @@ pub struct RunInfo {
     pub failure: Option<String>,
 }
 
-fn write_atomic(dir: &Path, name: &str, text: &str) -> anyhow::Result<()> {
+/// Writes `dir/name` through a temporary name unique to this process and a
+/// rename, so that a reader, or another process writing the same file (the
+/// points of a job array in one folder), never sees half of it.
+pub(crate) fn write_atomic(dir: &Path, name: &str, text: &str) -> anyhow::Result<()> {
     let path = dir.join(name);
-    let tmp = dir.join(format!(".{name}.partial"));
+    let tmp = dir.join(format!(".{name}.{}.partial", std::process::id()));
     std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))
 }

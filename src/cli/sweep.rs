@@ -262,9 +262,12 @@ fn prepare_folder(out: &Path, plan: &Plan, text: &str) -> anyhow::Result<()> {
             fingerprint
         ),
         Ok(_) => {}
-        Err(_) => std::fs::write(&fp_path, format!("{fingerprint}\n"))?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            output::write_atomic(out, "fingerprint", &format!("{fingerprint}\n"))?
+        }
+        Err(e) => return Err(e).with_context(|| format!("reading {}", fp_path.display())),
     }
-    std::fs::write(out.join("plan.toml"), text)?;
+    output::write_atomic(out, "plan.toml", text)?;
     Ok(())
 }
 
@@ -293,9 +296,17 @@ fn ensure_packing(
     stop: &AtomicBool,
 ) -> anyhow::Result<()> {
     let path = packing_path(out, p, run);
-    if Packing::load(&path).is_ok() || stop.load(Ordering::Relaxed) {
-        return Ok(());
-    }
+    // The points of a job array started at once into one folder share
+    // packings: one process prepares each, the others wait for it.
+    let _lock = loop {
+        if Packing::load(&path).is_ok() || stop.load(Ordering::Relaxed) {
+            return Ok(());
+        }
+        match PackingLock::take(&path)? {
+            Some(lock) => break lock,
+            None => std::thread::sleep(std::time::Duration::from_millis(200)),
+        }
+    };
     let prep = PrepareParams {
         grains: p.grains,
         seed: p.seed,
@@ -311,10 +322,49 @@ fn ensure_packing(
         Err(PrepareError::Interrupted) => return Ok(()),
         other => other.with_context(|| format!("preparing {}", p.packing_key(run.preparation)))?,
     };
-    // A job array may prepare the same packing twice: the save is atomic and
-    // both results are the same bits.
     prepared.save(&path, &sim)?;
     Ok(())
+}
+
+/// `PACKING.lock`, holding the preparing process's id, removed when dropped.
+struct PackingLock(PathBuf);
+
+impl PackingLock {
+    /// The lock of the packing at `path`, or `None` while another live
+    /// process holds it (a lock whose process is gone is removed).
+    fn take(path: &Path) -> anyhow::Result<Option<Self>> {
+        use std::io::Write;
+        let lock = path.with_extension("ckpt.lock");
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&lock)
+        {
+            Ok(mut f) => {
+                write!(f, "{}", std::process::id())
+                    .with_context(|| format!("writing {}", lock.display()))?;
+                Ok(Some(Self(lock)))
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let holder = std::fs::read_to_string(&lock).unwrap_or_default();
+                let gone = holder
+                    .trim()
+                    .parse::<u32>()
+                    .is_ok_and(|pid| !Path::new(&format!("/proc/{pid}")).exists());
+                if gone {
+                    std::fs::remove_file(&lock).ok();
+                }
+                Ok(None)
+            }
+            Err(e) => Err(e).with_context(|| format!("creating {}", lock.display())),
+        }
+    }
+}
+
+impl Drop for PackingLock {
+    fn drop(&mut self) {
+        std::fs::remove_file(&self.0).ok();
+    }
 }
 
 /// Runs one point; `None` when interrupted (nothing is kept of it).
@@ -495,10 +545,7 @@ fn rewrite_results(out: &Path, plan: Option<&[Point]>) -> anyhow::Result<()> {
     for (index, p, summary) in rows {
         text.push_str(&row(index, &p, &summary));
     }
-    let tmp = out.join(".results.csv.partial");
-    std::fs::write(&tmp, text)?;
-    std::fs::rename(&tmp, out.join("results.csv"))?;
-    Ok(())
+    output::write_atomic(out, "results.csv", &text)
 }
 
 /// `sweep merge`: copies the finished points of `sources` into `out`.

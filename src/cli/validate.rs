@@ -586,12 +586,6 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
-    let tmp = path.with_extension(format!("{}.tmp", std::process::id()));
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
-}
-
 fn write_csv(out: &Path, checks: &[Check]) -> anyhow::Result<()> {
     let mut s = String::from(
         "variable,value,modulus,gamma0_over_P,frequency,warmup_cycles,cycles,mean,sd,seeds,baseline_mean,baseline_sd,ratio,ratio_error,spread,expected,verdict,sliding_fraction,coordination,slip_parameter\n",
@@ -620,7 +614,7 @@ fn write_csv(out: &Path, checks: &[Check]) -> anyhow::Result<()> {
             slip_parameter(c.ratio_point, c.mu)
         );
     }
-    write_atomic(&out.join("validation.csv"), &s)
+    super::output::write_atomic(out, "validation.csv", &s)
 }
 
 fn claim_text(scale: &Scale, v: Variable) -> String {
@@ -753,7 +747,7 @@ fn write_markdown(
             );
         }
     }
-    write_atomic(&out.join("validation.md"), &s)
+    super::output::write_atomic(out, "validation.md", &s)
 }
 
 /// The rows of one curve of a figure: one modulus at one γ0/P̂ along a
