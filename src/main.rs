@@ -70,10 +70,19 @@ fn usage_error(e: &clap::Error) -> ExitCode {
         line = format!("{line} {what}");
     }
     // (Negative numbers reach their flags' parsers: `Cli::try_parse_args`.)
-    let line = line.replace(
+    let mut line = line.replace(
         "invalid digit found in string",
         "must be a whole number >= 0",
     );
+    // clap's suggestions ("tip: a similar argument exists: '--pressure'")
+    // stay on the line.
+    let tips: Vec<&str> = lines
+        .iter()
+        .filter_map(|l| l.strip_prefix("tip: "))
+        .collect();
+    if !tips.is_empty() {
+        line = format!("{line} ({})", tips.join("; "));
+    }
     let possible = lines.iter().find(|l| l.starts_with("[possible values:"));
     match possible {
         Some(p) => errln!("error: {line} {p}"),

@@ -275,6 +275,15 @@ fn command_line_errors_are_one_line_naming_the_flag() {
     assert_refused(&["run", "--preset", "bogus"], "possible values: quick");
     assert_refused(&["prepare"], "--out");
     assert_refused(&["run", "--no-such-flag"], "--no-such-flag");
+    // clap's suggestion stays on the line.
+    assert_refused(
+        &["run", "--presure", "1e-3"],
+        "a similar argument exists: '--pressure'",
+    );
+    assert_refused(
+        &["prepare", "--out", "x.ckpt", "--preparation", "frictionles"],
+        "[possible values: frictionless, frictional]",
+    );
     assert_refused(&["frobnicate"], "frobnicate");
     let (code, out, _) = granrheo(&["run", "--help"]);
     assert_eq!(code, 0);

@@ -686,3 +686,43 @@ fn bench_throughput_measures_the_hosts_capacity_round_by_round() {
     let err = bench_refusal(&packing, "--capacity");
     assert!(err.contains("--capacity") && err.contains("none"), "{err}");
 }
+
+/// `run --help` states each state-point flag's default where a scene sets
+/// it, and the built-in scene's values it states are that scene's.
+#[test]
+fn run_help_states_the_built_in_scenes_defaults() {
+    let out = granrheo().args(["run", "--help"]).output().unwrap();
+    assert!(out.status.success());
+    let help = String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ");
+    let scene =
+        granrheo::protocol::scene::Scene::parse(granrheo::DEFAULT_SCENE, "default").unwrap();
+    let packing = scene.packing.unwrap();
+    let r = scene.rheometer.clone().unwrap();
+    let fmt = |v: f64| {
+        let s = format!("{v:e}");
+        // 1e0 is written 1 in the help, 5e-2 as 0.05 for Δt.
+        if v == 1.0 { "1".to_owned() } else { s }
+    };
+    for stated in [
+        format!("built-in scene: {}]", fmt(packing.pressure)),
+        format!("built-in scene: {}]", fmt(r.strain_amplitude)),
+        format!("built-in scene: {}]", fmt(scene.material.friction_coeff)),
+        format!("built-in scene: {}]", fmt(r.frequency)),
+        format!("built-in scene: {}]", packing.grains),
+        format!("built-in scene: {}]", packing.seed),
+        format!("built-in scene: {}]", packing.preparation),
+        format!("built-in scene: {}]", r.warmup_cycles),
+        format!("built-in scene: {}]", r.cycles),
+        format!("built-in scene: {}]", r.samples_per_cycle),
+        format!("built-in scene: {}]", scene.numerics.dt),
+    ] {
+        assert!(
+            help.contains(&stated),
+            "`run --help` lacks {stated:?}:\n{help}"
+        );
+    }
+    assert_eq!(help.matches("built-in scene:").count(), 12, "{help}");
+}

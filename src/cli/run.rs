@@ -33,26 +33,32 @@ pub struct StatePointArgs {
     /// paper's settings). Measured by `granrheo bench accuracy`.
     #[arg(long, value_enum)]
     pub preset: Option<PresetArg>,
-    /// Wall pressure P̂ (and the preparation's).
+    /// Wall pressure P̂, held while shearing and used by the preparation
+    /// [scene: [walls] pressure or [packing] pressure; built-in scene: 1e-3].
     #[arg(long, allow_hyphen_values = true)]
     pub pressure: Option<f64>,
-    /// Strain amplitude γ0 = 2A/L_0.
+    /// Strain amplitude γ0 = 2A/L_0 [scene: [rheometer] strain_amplitude;
+    /// built-in scene: 2e-3].
     #[arg(long, allow_hyphen_values = true)]
     pub amplitude: Option<f64>,
-    /// Friction coefficient μ.
+    /// Friction coefficient μ of the shear [scene: [material]
+    /// friction_coeff; built-in scene: 1].
     #[arg(long, allow_hyphen_values = true)]
     pub friction: Option<f64>,
-    /// Drive frequency f = Ω̂/2π.
+    /// Drive frequency f = Ω̂/2π [scene: [rheometer] frequency; built-in
+    /// scene: 1e-3].
     #[arg(long, allow_hyphen_values = true)]
     pub frequency: Option<f64>,
-    /// Number of grains of a generated packing.
+    /// Number of grains of a generated packing [scene: [packing] grains;
+    /// built-in scene: 1000].
     #[arg(long)]
     pub grains: Option<usize>,
-    /// Seed of a generated packing.
+    /// Seed of a generated packing [scene: [packing] seed; built-in scene: 1].
     #[arg(long)]
     pub seed: Option<u64>,
     /// Friction while a generated packing is made: frictionless (the
-    /// paper's protocol, default) or frictional (for comparison).
+    /// paper's protocol) or frictional (for comparison) [scene: [packing]
+    /// preparation; built-in scene: frictionless].
     #[arg(long, value_enum)]
     pub preparation: Option<super::prepare::PreparationArg>,
 }
@@ -90,19 +96,22 @@ pub struct RunArgs {
     /// P̂, γ0, μ, f, N, seed.
     #[command(flatten)]
     pub point: StatePointArgs,
-    /// Cycles discarded before measuring (N_ini).
+    /// Cycles discarded before measuring, N_ini [scene: [rheometer]
+    /// warmup_cycles; built-in scene: 2].
     #[arg(long)]
     pub warmup_cycles: Option<u32>,
-    /// Cycles measured (N_T).
+    /// Cycles measured, N_T [scene: [rheometer] cycles; built-in scene: 4].
     #[arg(long)]
     pub cycles: Option<u32>,
-    /// Samples per cycle in timeseries.csv and for the moduli (multiple of 4).
+    /// Samples per cycle in timeseries.csv and for the moduli, a multiple
+    /// of 4 [scene: [rheometer] samples_per_cycle; built-in scene: 200].
     #[arg(long)]
     pub samples_per_cycle: Option<u32>,
-    /// Time step Δt.
+    /// Time step Δt [scene: [numerics] dt; built-in scene: 0.05].
     #[arg(long, allow_hyphen_values = true)]
     pub dt: Option<f64>,
-    /// Worker threads (0 = all cores).
+    /// Worker threads, 0 = all cores [scene: [run] threads; built-in
+    /// scene: 0].
     #[arg(long)]
     pub threads: Option<usize>,
     /// Reuse a prepared packing (a checkpoint of `granrheo prepare`).
@@ -111,7 +120,7 @@ pub struct RunArgs {
     /// Output folder of a measurement.
     #[arg(long, default_value = "granrheo-out")]
     pub out: PathBuf,
-    /// Integration mode: steps to run (overrides `[run] steps`).
+    /// Integration mode: steps to run [scene: [run] steps, default 1000].
     #[arg(long)]
     pub steps: Option<u64>,
     /// Integration mode: write the final state as JSON.
