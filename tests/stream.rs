@@ -271,3 +271,38 @@ fn live_samples_match_measure() {
         );
     }
 }
+
+/// A live amplitude or frequency the integrator cannot follow (the walls
+/// moving more than `MAX_WALL_STEP` per step) is refused with the field
+/// named, and the drive keeps its old values.
+#[test]
+fn live_controls_refuse_a_drive_the_walls_cannot_follow() {
+    use granrheo::protocol::shear::MAX_WALL_STEP;
+    let world = common::small_packing().world.clone();
+    let per_product = 0.5 * world.lx * std::f64::consts::TAU * world.params.numerics.dt;
+    // γ0 f at which the walls move MAX_WALL_STEP per step.
+    let limit = MAX_WALL_STEP / per_product;
+    let mut live = LiveRheometer::new(world, 1e-3, 0.5, 0.2 * limit, 40).unwrap();
+    let e = live
+        .set_frequency(4.0 * limit)
+        .expect_err("γ0 f = 2 × the bound");
+    assert!(e.to_string().contains("amplitude"), "{e}");
+    live.set_strain_amplitude(1.0).unwrap();
+    let e = live
+        .set_frequency(1.8 * limit)
+        .expect_err("γ0 f = 1.8 × the bound");
+    assert!(e.to_string().contains("walls would move"), "{e}");
+    let c = live.controls();
+    assert_eq!((c.strain_amplitude, c.frequency), (1.0, 0.2 * limit));
+    live.set_strain_amplitude(0.5).unwrap();
+    live.set_frequency(1.6 * limit).unwrap();
+    let e = live
+        .set_strain_amplitude(1.0)
+        .expect_err("γ0 f = 1.6 × the bound");
+    assert!(e.to_string().contains("amplitude"), "{e}");
+    let c = live.controls();
+    assert_eq!((c.strain_amplitude, c.frequency), (0.5, 1.6 * limit));
+    for _ in 0..50 {
+        live.step(&mut |_| {}).unwrap();
+    }
+}

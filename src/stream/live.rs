@@ -7,7 +7,7 @@
 use super::message::{Controls, LiveCycle};
 use crate::protocol::moduli::cycle_moduli;
 use crate::protocol::rheometer::Sample;
-use crate::protocol::shear::start_shear;
+use crate::protocol::shear::{check_wall_step, start_shear};
 use crate::sim::error::{ParamError, SimError};
 use crate::sim::observe::StressContacts;
 use crate::sim::params::in_range;
@@ -177,13 +177,19 @@ impl LiveRheometer {
             range::STRAIN_AMPLITUDE.0,
             range::STRAIN_AMPLITUDE.1,
         )?;
+        // The same wall-speed bound as a measurement's start: the drive
+        // the integrator cannot follow is refused, the old one kept.
+        check_wall_step(&self.world, g, self.frequency)?;
         self.strain_amplitude = g;
         self.restart_drive()
     }
 
     /// f, phase continuous; capped at 1/(M Δt). Returns the value used.
+    /// Refused, the old f kept, where the walls would move too far per step.
     pub fn set_frequency(&mut self, f: f64) -> Result<f64, ParamError> {
-        self.frequency = self.clamp_frequency(f)?;
+        let f = self.clamp_frequency(f)?;
+        check_wall_step(&self.world, self.strain_amplitude, f)?;
+        self.frequency = f;
         self.restart_drive()?;
         Ok(self.frequency)
     }
