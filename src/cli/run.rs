@@ -28,9 +28,11 @@ use super::output;
 #[derive(Clone, Debug, Default, Args)]
 pub struct StatePointArgs {
     /// Accuracy preset (N, f, warm-up and measured cycles; explicit flags
-    /// override it): quick (8 s per state point, G′ within 1–11 %, G″
-    /// unreliable), standard (4 min, G′ ≤ 4 %, G″ ≤ 9 %), paper (9 min, the
-    /// paper's settings). Measured by `granrheo bench accuracy`.
+    /// override it): quick (10 s per state point, G′ within 1.2 % of the
+    /// paper's settings up to γ0/P̂ = 1, G″ unreliable), standard (4 min, G′
+    /// and G″ inside the spread between packings up to γ0/P̂ = 1), paper
+    /// (8 min, the paper's settings, needed above γ0/P̂ = 1). Measured by
+    /// `granrheo bench accuracy`.
     #[arg(long, value_enum)]
     pub preset: Option<PresetArg>,
     /// Wall pressure P̂, held while shearing and used by the preparation
@@ -671,6 +673,7 @@ fn print_comparability(world: &World, params: &RheometerParams, prep: Option<&Pr
         world.params.numerics.dt,
         params.warmup_cycles,
         params.cycles,
+        params.strain_amplitude / pressure,
         prep.map(|p| p.params.preparation),
     );
     let say = |r: &Result<(), String>| match r {
@@ -678,7 +681,7 @@ fn print_comparability(world: &World, params: &RheometerParams, prep: Option<&Pr
         Err(why) => format!("no ({why})"),
     };
     outln!(
-        "comparable with the paper (--preset standard or paper): G' {}; G'' {}",
+        "comparable with the paper (--preset standard up to γ0/P̂ = 1, paper above): G' {}; G'' {}",
         say(&c.storage),
         say(&c.loss)
     );

@@ -72,6 +72,9 @@ struct Scale {
     pressure: f64,
     /// γ0/P̂ of the state points.
     ratios: Vec<f64>,
+    /// Smaller γ0/P̂ run for the μ series only: where contacts stick at
+    /// every μ, the paper's μ claim is tested apart from sliding.
+    stick_ratios: Vec<f64>,
     seeds: u64,
     /// Baseline N and μ.
     grains: usize,
@@ -102,7 +105,8 @@ impl Scale {
             name: "full",
             series: Variable::ALL.to_vec(),
             pressure: 1e-3,
-            ratios: vec![0.01, 0.1, 1.0, 10.0],
+            ratios: vec![0.1, 1.0, 10.0],
+            stick_ratios: vec![0.01],
             seeds: 3,
             grains: 4000,
             friction: 1.0,
@@ -139,6 +143,7 @@ impl Scale {
             series: Variable::ALL.to_vec(),
             pressure: 1e-3,
             ratios: vec![0.01, 0.1, 1.0],
+            stick_ratios: Vec::new(),
             seeds: 3,
             grains: 400,
             friction: 1.0,
@@ -152,6 +157,26 @@ impl Scale {
             friction_stick_limit: Some(0.1),
             claim_frequency: Some((3e-4, 1e-3)),
         }
+    }
+
+    /// The γ0/P̂ of a series, ascending.
+    fn ratios(&self, v: Variable) -> Vec<f64> {
+        let mut r = self.ratios.clone();
+        if v == Variable::Friction {
+            r.extend(&self.stick_ratios);
+        }
+        r.sort_by(f64::total_cmp);
+        r.dedup();
+        r
+    }
+
+    /// Every γ0/P̂ of the scale, ascending.
+    fn all_ratios(&self) -> Vec<f64> {
+        let mut r = self.ratios.clone();
+        r.extend(&self.stick_ratios);
+        r.sort_by(f64::total_cmp);
+        r.dedup();
+        r
     }
 
     fn key(
@@ -323,7 +348,7 @@ fn keys(scale: &Scale, prep: Preparation) -> Vec<RunKey> {
     for &v in &scale.series {
         for value in values(scale, v) {
             for m in [Modulus::Storage, Modulus::Loss] {
-                for &ratio in &scale.ratios {
+                for ratio in scale.ratios(v) {
                     for seed in 1..=scale.seeds {
                         let (n, mu, s) = point(scale, v, value, m);
                         out.push(scale.key(prep, ratio, n, mu, s, seed));
@@ -387,7 +412,7 @@ fn claim(scale: &Scale, v: Variable, value: f64, m: Modulus, ratio_point: f64) -
         }
         (Variable::Frequency, Modulus::Storage) => (1.0, inside(scale.claim_frequency)),
         (Variable::Frequency, Modulus::Loss) => {
-            let smallest = scale.ratios.iter().copied().fold(f64::INFINITY, f64::min);
+            let smallest = scale.ratios(v)[0];
             (
                 value / scale.loss.frequency,
                 inside(scale.claim_frequency) && ratio_point == smallest,
@@ -438,7 +463,7 @@ fn checks(scale: &Scale, prep: Preparation, results: &[RunResult]) -> Vec<Check>
     for &v in &scale.series {
         let base_value = baseline(scale, v);
         for m in [Modulus::Storage, Modulus::Loss] {
-            for &ratio_point in &scale.ratios {
+            for ratio_point in scale.ratios(v) {
                 let base_point = point(scale, v, base_value, m);
                 let base = stat(results, scale, prep, ratio_point, base_point, m).map(|s| s.0);
                 for value in values(scale, v) {
@@ -673,12 +698,23 @@ fn write_markdown(
         crate::VERSION,
         scale.name,
         scale.pressure,
-        scale
-            .ratios
-            .iter()
-            .map(|r| r.to_string())
-            .collect::<Vec<_>>()
-            .join(", "),
+        {
+            let list = |r: &[f64]| {
+                r.iter()
+                    .map(|r| r.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            if scale.stick_ratios.is_empty() {
+                list(&scale.ratios)
+            } else {
+                format!(
+                    "{} ({} in the μ series only, where contacts stick)",
+                    list(&scale.all_ratios()),
+                    list(&scale.stick_ratios)
+                )
+            }
+        },
         scale.seeds,
         prep,
         scale.grains,
@@ -771,7 +807,7 @@ fn series_rows(checks: &[Check], v: Variable, m: Modulus, ratio_point: f64) -> V
 fn slip_figure(dir: &Path, scale: &Scale, checks: &[Check]) -> anyhow::Result<()> {
     let mut series = Vec::new();
     for m in [Modulus::Storage, Modulus::Loss] {
-        for &ratio_point in &scale.ratios {
+        for ratio_point in scale.ratios(Variable::Friction) {
             let rows = series_rows(checks, Variable::Friction, m, ratio_point);
             if rows.is_empty() {
                 continue;
@@ -815,7 +851,7 @@ fn write_figures(out: &Path, scale: &Scale, checks: &[Check]) -> anyhow::Result<
     for &v in &scale.series {
         let mut series = Vec::new();
         for m in [Modulus::Storage, Modulus::Loss] {
-            for &ratio_point in &scale.ratios {
+            for ratio_point in scale.ratios(v) {
                 let rows = series_rows(checks, v, m, ratio_point);
                 if rows.is_empty() {
                     continue;

@@ -1,8 +1,9 @@
 //! Named accuracy presets: N, f and the warm-up and measured cycles of a
-//! state point, chosen from the Pareto front of `granrheo bench accuracy`
-//! (docs/benchmarks.md). All keep Δt = 0.05 and N = 4000: fewer grains
-//! change G′ by 40–70 % (the walls' compliance is in series with the
-//! bulk), far beyond any saving they bring.
+//! state point, chosen from `granrheo bench accuracy` at P̂ = 1e-3
+//! (docs/accuracy/README.md), and the rule that says whether a
+//! measurement's settings are comparable with the paper's. All keep
+//! Δt = 0.05 and N = 4000: at N = 1000 G′ is 5–8 % lower, five to ten times
+//! the spread between packings.
 
 use serde::{Deserialize, Serialize};
 
@@ -10,13 +11,16 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Preset {
-    /// f = 1e-3, 1 + 2 cycles: 8 s per state point on one core (65× less
-    /// than `seed`). G′ within 1.3 % / 3.2 % / 11 % of the paper's at
-    /// γ0/P̂ = 0.1 / 1 / 10; G″ is 1.5–3.7× too large (the damping's share
-    /// grows with f): for G′ and for watching, not for G″.
+    /// f = 1e-3, 1 + 2 cycles: 2.4e8 grain-steps (1/65 of `paper`). G′
+    /// within 0.3 % / 1.2 % of the paper's settings at γ0/P̂ = 0.1 / 1
+    /// (inside the spread between packings), 14 % low at γ0/P̂ = 10; G″ 1.8
+    /// to 4 times too large (the dashpots' share grows with f): for G′ in
+    /// the elastic regime and for watching.
     Quick,
-    /// f = 1e-4, 5 + 5 cycles: 259 s (half of `seed`). G′ within 3.9 %, G″
-    /// within 8.9 %: inside the spread between packings (0.54 of it at worst).
+    /// f = 1e-4, 5 + 5 cycles: half of `paper`. G′ and G″ within the spread
+    /// between packings up to γ0/P̂ = 1 (G′ 0.2 %, G″ 3.8 % at worst); at
+    /// γ0/P̂ = 10 both 4.8 % off, where G′ is still relaxing over the first
+    /// ten cycles.
     Standard,
     /// The paper's settings (Ishima & Hayakawa 2020): f = 1e-4, 10 + 10
     /// cycles.
@@ -68,11 +72,11 @@ impl Preset {
     /// ASCII: the viewer's default font has no primes).
     pub fn summary(self) -> &'static str {
         match self {
-            Preset::Quick => "8 s/point, G' within 1-11 %, G'' unreliable",
+            Preset::Quick => "10 s/point, G' within 1.2 % up to g0/P = 1, G'' unreliable",
             Preset::Standard => {
-                "4 min/point, G' within 4 %, G'' within 9 % (inside the spread between packings)"
+                "4 min/point, G' and G'' inside the spread between packings up to g0/P = 1"
             }
-            Preset::Paper => "9 min/point, the paper's settings",
+            Preset::Paper => "8 min/point, the paper's settings (needed above g0/P = 1)",
         }
     }
 }
@@ -91,21 +95,34 @@ pub struct Comparability {
 /// `validate` compare with it.
 pub const PAPER_GRAINS: usize = 4000;
 
+/// Up to this γ0/P̂ (the elastic side of the crossover) the cheaper presets
+/// are within the spread between packings; above it only the paper's own
+/// f and cycles are (measured at γ0/P̂ = 10).
+pub const CHEAP_PRESETS_UP_TO_RATIO: f64 = 1.0;
+
 /// Compares settings with the paper's (N = 4000, f = 1e-4, Δt = 0.05,
 /// 10 + 10 cycles, frictionless packings) by what `bench accuracy` measures
-/// within the spread between packings: G′ does not depend on f up to 1e-3
-/// and needs 1 + 2 cycles (the `quick` preset); G″ grows with f above 1e-4
-/// (the dashpots' share) and needs the `standard` preset's 5 + 5.
+/// within the spread between packings. Up to
+/// [`CHEAP_PRESETS_UP_TO_RATIO`]: G′ does not depend on f up to 1e-3 and
+/// needs 1 + 2 cycles (the `quick` preset); G″ grows with f above 1e-4 (the
+/// dashpots' share) and needs the `standard` preset's 5 + 5. Above it G′
+/// relaxes over ten cycles and is 28 % lower at f = 1e-3: both need the
+/// paper's settings.
 pub fn comparability(
     grains: usize,
     frequency: f64,
     dt: f64,
     warmup_cycles: u32,
     cycles: u32,
+    strain_over_pressure: f64,
     preparation: Option<super::prepare::Preparation>,
 ) -> Comparability {
-    let quick = Preset::Quick.settings();
-    let standard = Preset::Standard.settings();
+    let elastic = strain_over_pressure <= CHEAP_PRESETS_UP_TO_RATIO * (1.0 + 1e-9);
+    let (for_storage, for_loss) = if elastic {
+        (Preset::Quick.settings(), Preset::Standard.settings())
+    } else {
+        (Preset::Paper.settings(), Preset::Paper.settings())
+    };
     let mut common = Vec::new();
     match preparation {
         Some(super::prepare::Preparation::Frictionless) => {}
@@ -138,9 +155,15 @@ pub fn comparability(
                 p.warmup_cycles, p.cycles
             ));
         }
+        if !why.is_empty() && !elastic {
+            why.push(format!(
+                "γ0/P̂ = {} > {CHEAP_PRESETS_UP_TO_RATIO} needs the paper's settings",
+                round_ratio(strain_over_pressure)
+            ));
+        }
         why
     };
-    let (storage, loss) = (short_of(quick), short_of(standard));
+    let (storage, loss) = (short_of(for_storage), short_of(for_loss));
     Comparability {
         storage: verdict(storage),
         loss: verdict(loss),
@@ -162,25 +185,42 @@ mod tests {
         let free = Some(Preparation::Frictionless);
         let s = |p: Preset| p.settings();
         let paper = s(Preset::Paper);
-        let c = comparability(4000, paper.frequency, 0.05, 10, 10, free);
-        assert_eq!(
-            c,
-            Comparability {
-                storage: Ok(()),
-                loss: Ok(())
-            }
-        );
-        let st = s(Preset::Standard);
-        let c = comparability(4000, st.frequency, 0.05, st.warmup_cycles, st.cycles, free);
+        for ratio in [0.01, 1.0, 10.0, 100.0] {
+            let c = comparability(4000, paper.frequency, 0.05, 10, 10, ratio, free);
+            assert_eq!(
+                c,
+                Comparability {
+                    storage: Ok(()),
+                    loss: Ok(())
+                }
+            );
+        }
+        let at = |p: Preset, ratio| {
+            let p = s(p);
+            comparability(
+                4000,
+                p.frequency,
+                0.05,
+                p.warmup_cycles,
+                p.cycles,
+                ratio,
+                free,
+            )
+        };
+        let c = at(Preset::Standard, 1.0);
         assert!(c.storage.is_ok() && c.loss.is_ok());
-        let q = s(Preset::Quick);
-        let c = comparability(4000, q.frequency, 0.05, q.warmup_cycles, q.cycles, free);
+        let c = at(Preset::Standard, 10.0);
+        assert!(c.storage.unwrap_err().contains("5 + 5 cycles < 10 + 10"));
+        assert!(c.loss.unwrap_err().contains("γ0/P̂ = 10 > 1"));
+        let c = at(Preset::Quick, 0.1);
         assert!(c.storage.is_ok());
         assert!(c.loss.unwrap_err().contains("f = 1e-3"));
+        let c = at(Preset::Quick, 3.0);
+        assert!(c.storage.unwrap_err().contains("f = 1e-3 > 1e-4"));
         // The default scene: a demonstration.
-        let c = comparability(1000, 1e-3, 0.05, 2, 4, free);
+        let c = comparability(1000, 1e-3, 0.05, 2, 4, 2.0, free);
         assert!(c.storage.unwrap_err().contains("N = 1000 < 4000"));
-        let c = comparability(4000, 1e-4, 0.05, 10, 10, Some(Preparation::Frictional));
+        let c = comparability(4000, 1e-4, 0.05, 10, 10, 0.1, Some(Preparation::Frictional));
         assert!(c.storage.unwrap_err().contains("frictional preparation"));
     }
 }
