@@ -6,7 +6,7 @@
 //! `sim`, `protocol` or `stream` imports a front end.
 //!
 //! # Units
-//! Reduced units throughout (spec `model.md`): lengths in d0 (largest grain
+//! Reduced units throughout (docs/model.md): lengths in d0 (largest grain
 //! diameter), masses in m0 (mass of the largest grain), forces in k_n d0,
 //! time in sqrt(m0/k_n); 2D stresses and moduli in k_n.
 //!

@@ -5,14 +5,12 @@
 //! Why: the per-disk arrays (positions, velocities, forces, …) are split
 //! between the pass's threads at grain bounds that are multiples of 16
 //! (`sim::forces::BUDGET_BLOCK`). With the system's 16-byte alignment the
-//! line at each bound held grains of both chunks, so every step a handful
-//! of lines went back and forth between the cores, and a 32-byte pair
-//! straddled two lines every other pair. Aligned, every bound falls on a
-//! line boundary in every array. Measured with interleaved `bench
-//! throughput --capacity` runs: two-thread speed-up 1.825 → 1.848 on near
-//! cores, 1.46 → 1.50 on distant ones (docs/benchmarks.md). Results do not
-//! depend on it; the binary and the benchmarks install it with
-//! `#[global_allocator]`, a library user may or may not.
+//! line at each bound would hold grains of both chunks, so every step a
+//! handful of lines would go back and forth between the cores, and a 32-byte
+//! pair would straddle two lines every other pair. Aligned, every bound falls
+//! on a line boundary in every array (docs/performance.md has the speed-up it
+//! buys). Results do not depend on it; the binary and the benchmarks install
+//! it with `#[global_allocator]`, a library user may or may not.
 
 #![allow(unsafe_code)]
 

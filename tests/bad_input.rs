@@ -108,7 +108,7 @@ fn the_dt_bound_message_gives_the_allowed_range() {
     assert!(err.contains("stability bound"), "{err}");
 }
 
-/// Large μ at a Δt above the tangential stick bound blew up in the
+/// Large μ at a Δt above the tangential stick bound would blow up in the
 /// preparation; it is refused before anything runs, naming the bound.
 #[test]
 fn large_friction_needs_the_tangential_dt_bound() {
@@ -188,7 +188,8 @@ fn scene_errors_name_the_offending_entry() {
     let (_d, p) = scene(base);
     assert_refused(&["run", "--scene", &p], "no grains");
     // Boxes too large to size a grid or a wall row for: refused before
-    // anything is allocated (they aborted the process, out of memory).
+    // anything is allocated (sizing them would abort the process, out of
+    // memory).
     let grain = "[[grain]]\nx = 1.0\ny = 1.0\n";
     for (text, field) in [
         ("kind = \"periodic\"\nlx = 1e12\nly = 10.0", "box.lx"),
@@ -258,8 +259,8 @@ fn command_line_errors_are_one_line_naming_the_flag() {
         "for '--grains <GRAINS>': must be a whole number >= 0",
     );
     assert_refused(&["run", "--seed", "abc"], "--seed");
-    // A negative number reaches the flag's own range check (it read as an
-    // unknown flag).
+    // A negative number reaches the flag's own range check (not clap's
+    // unknown-flag message).
     assert_refused(
         &["bench", "live", "--seconds", "-0.5"],
         "invalid --seconds: must be > 0 (got -0.5)",
@@ -290,19 +291,20 @@ fn command_line_errors_are_one_line_naming_the_flag() {
     assert!(out.contains("Usage"), "{out}");
 }
 
-/// The viewer's inputs are checked before its window opens (they hung
-/// --screenshot and --bench-seconds, the failure shown only in the window).
+/// The viewer's inputs are checked before its window opens (a failure shown
+/// only in the window would hang --screenshot and --bench-seconds).
 #[cfg(feature = "gui")]
 #[test]
 fn viewer_inputs_are_refused_before_the_window_opens() {
     let rolling = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/rolling.toml");
     assert_refused(&["view", "--scene", rolling], "has no walls");
-    // A negative size read as an unknown flag (clap's generic message).
+    // A negative size is named as the window's, not read as an unknown flag
+    // (clap's generic message).
     assert_refused(
         &["view", "--window", "-5x900"],
         "invalid --window: expected WIDTHxHEIGHT with each in [200, 10000] (got -5x900)",
     );
-    // A state-point flag with --packing was silently ignored by the viewer.
+    // A state-point flag with --packing is refused, not silently ignored.
     assert_refused(
         &[
             "view",
@@ -477,8 +479,7 @@ fn walls_changed_behind_the_worlds_back_are_refused_by_the_step() {
 
 /// A checkpoint whose wall disk could move (a non-zero inverse mass, here
 /// the smallest subnormal) is refused when it is read: a rebuild would give
-/// the disk pairs of its own, which the pass's tables forbid (found by the
-/// resealed-checkpoint fuzz, which now also steps what loads).
+/// the disk pairs of its own, which the pass's tables forbid.
 #[test]
 fn a_checkpoint_with_a_movable_wall_disk_is_refused() {
     let mut w = walled_world(&[GrainSpec::at_rest(DVec2::new(2.0, 0.0), 1.0)]);

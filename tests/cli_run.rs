@@ -313,8 +313,8 @@ fn ctrl_c_stops_an_integration_soon_and_writes_its_state() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // It looked at the flag every steps/200 steps: here 5·10⁸ steps, ~45 s,
-    // and then reported success.
+    // The flag is polled within the run, not every steps/200 steps (here
+    // 5·10⁸ steps, ~45 s).
     let err = interrupt_after(
         &mut child,
         Duration::from_millis(1500),

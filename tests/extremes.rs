@@ -117,8 +117,8 @@ fn amplitude_10_runs_slowly_and_is_refused_when_the_walls_would_jump() {
     let out = dir.path().join("g10");
     let (code, err) = measure_cli(&out, &["--amplitude", "10", "--frequency", "1e-3"]);
     assert_runs_correctly(&out, code, &err, "γ0 = 10, f = 1e-3");
-    // At f = 1e-2 the walls would move 0.1 d0 per step (it blew up at step 36
-    // before this check): refused before the shear starts.
+    // At f = 1e-2 the walls would move 0.1 d0 per step (unchecked, it blows
+    // up at step 36): refused before the shear starts.
     let (code, err) = measure_cli(&dir.path().join("bad"), &["--amplitude", "10"]);
     assert_refused(code, &err, "amplitude", "γ0 = 10, f = 1e-2");
     assert!(err.contains("per step"), "{err}");

@@ -1,9 +1,8 @@
 //! Golden state hashes: the full dynamical state (positions, velocities,
 //! angles, spins, pair histories, walls, step count, bit for bit) after fixed
-//! scenes, recorded from the build before the engine was restructured and
-//! before the default preparation became frictionless. A change of these
-//! numbers is a change of behaviour: intended ones (a new contact law, a
-//! new default) update them with the reason in the commit message.
+//! scenes. A change of these numbers is a change of behaviour: intended ones
+//! (a new contact law, a new default) update them with the reason in the
+//! commit message.
 
 mod common;
 
@@ -52,8 +51,8 @@ fn measured(w: &World) -> (u64, u64) {
     (m.state_hash(), c.moduli.storage.to_bits())
 }
 
-/// The frictional preparation is the old default path, bit for bit, and so
-/// are its shear (1, 2, 3 threads) and a measurement on it.
+/// The frictional preparation keeps its golden bits, and so do its shear
+/// (1, 2, 3 threads) and a measurement on it.
 #[test]
 fn the_frictional_preparation_and_its_shear_keep_their_bits() {
     let w = prepared(1.0, Preparation::Frictional);
@@ -68,8 +67,8 @@ fn the_frictional_preparation_and_its_shear_keep_their_bits() {
     assert_eq!(measured(&w), (0xa635_97c2_3e67_a0e5, 0x3f90_e915_250d_526c));
 }
 
-/// A frictionless packing is the old μ = 0 packing whatever the run's μ;
-/// sheared and measured at μ = 0 it keeps the old bits.
+/// A frictionless packing is the μ = 0 packing whatever the run's μ;
+/// sheared and measured at μ = 0 it keeps its golden bits.
 #[test]
 fn the_frictionless_preparation_is_the_old_mu_0_packing() {
     for mu in [1.0, 0.0] {

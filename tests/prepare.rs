@@ -34,7 +34,7 @@ fn after_compression_the_walls_feel_p_and_the_grains_are_at_rest() {
         "walls still moving: {:?}",
         w.vy
     );
-    // Jammed: grains carry contacts, φ near the spec's target.
+    // Jammed: grains carry contacts, φ near the target of docs/model.md.
     assert!(r.coordination > 2.0, "z = {}", r.coordination);
     assert!(
         (0.74..0.86).contains(&r.packing_fraction),
@@ -164,8 +164,8 @@ fn a_frictionless_preparation_does_not_depend_on_mu() {
     assert!(hashes.iter().all(|&h| h == hashes[0]), "{hashes:x?}");
 }
 
-/// Checkpoints say how they were prepared; one written before that field
-/// existed is refused with a message that says what to do.
+/// Checkpoints say how they were prepared; one without that field
+/// (granrheo 0.1) is refused with a message that says what to do.
 #[test]
 fn a_checkpoint_records_its_preparation_and_an_old_one_is_refused() {
     let dir = tempfile::tempdir().unwrap();
@@ -176,8 +176,7 @@ fn a_checkpoint_records_its_preparation_and_an_old_one_is_refused() {
     assert_eq!(back.report, p.report);
     assert_eq!(back.world.state_hash(), p.world.state_hash());
 
-    // The metadata an earlier granrheo wrote: `growth_friction`, no
-    // `preparation`.
+    // The metadata of granrheo 0.1: `growth_friction`, no `preparation`.
     let mut meta = serde_json::json!({ "prepare": p.report, "sim": SimParams::default() });
     let params = meta["prepare"]["params"].as_object_mut().unwrap();
     params.remove("preparation");

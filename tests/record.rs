@@ -544,7 +544,8 @@ fn a_recording_of_a_failed_run_still_verifies() {
 
 /// A viewer that is not there does not hold the process: the measurement's
 /// results are written and the recording gives up after its flush timeout
-/// with one line (it waited for ever, Ctrl-C or not).
+/// with one line (without the timeout it would wait for ever, Ctrl-C or
+/// not).
 #[test]
 fn recording_to_an_absent_viewer_gives_up_with_one_line() {
     let dir = tempfile::tempdir().unwrap();

@@ -251,8 +251,8 @@ const PROBE_SWEEPS: usize = 41;
 /// the same core; a shared core (a time slice, a guest on the sibling
 /// hardware thread or in the caches) slows it as it slows the step. The
 /// capacity copies cannot tell that: they are measured against the
-/// one-thread block, and when the host slows both alike the round looked
-/// free while its speed-up was inflated.
+/// one-thread block, and when the host slows both alike a round looks
+/// free while its speed-up is inflated.
 struct HostProbe {
     law: crate::sim::contact::ContactLaw,
     pairs: Vec<(crate::sim::contact::PairState, f64)>,

@@ -102,7 +102,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 
 /// `run`'s flags as the bare `granrheo` gets them: clap's defaults (a
 /// derived `Default` misses those declared on the flags, such as `--out`,
-/// and wrote the results into the working directory).
+/// and would write the results into the working directory).
 fn default_run_args() -> anyhow::Result<run::RunArgs> {
     use clap::{Args, FromArgMatches};
     let cmd = run::RunArgs::augment_args(clap::Command::new("granrheo"));

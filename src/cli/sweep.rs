@@ -175,7 +175,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
 
     // Points in parallel across cores when there are enough, else inside.
     // One pool for everything: a rayon worker that installs into a second
-    // pool spins while it waits, which halved the throughput. A point runs
+    // pool spins while it waits, which halves the throughput. A point runs
     // serially (its world's parallel threshold lifted) when there are enough
     // points to fill the cores, else its steps use the whole pool.
     let serial_points = todo.len() >= threads;

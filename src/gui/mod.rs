@@ -50,11 +50,10 @@ pub fn run_native(
 
 /// Keeps large freed blocks in the heap. By default glibc serves blocks
 /// above its mmap threshold with fresh mappings and returns them on free, so
-/// the software renderer's per-frame vertex and upload buffers came back as
-/// zeroed pages every frame: page faults were in 42 % of the UI thread's
-/// samples under `perf`, and keeping the memory took the N = 4000 window at
-/// 1500×900 from 29.9 to 36.5 fps (same as `MALLOC_MMAP_THRESHOLD_` and
-/// `MALLOC_TRIM_THRESHOLD_` in the environment).
+/// the software renderer's per-frame vertex and upload buffers would come
+/// back as zeroed pages every frame (page faults in 42 % of the UI thread's
+/// samples under `perf`). The same as `MALLOC_MMAP_THRESHOLD_` and
+/// `MALLOC_TRIM_THRESHOLD_` in the environment.
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 #[allow(unsafe_code)]
 fn keep_freed_memory() {
@@ -70,11 +69,11 @@ fn keep_freed_memory() {
 fn keep_freed_memory() {}
 
 /// Mesa's software rasteriser (llvmpipe, on machines without a GPU) starts
-/// one thread per core by default and then competes with the simulation:
-/// on 2 cores, N = 4000, 41.7 fps but the simulation at 75 % of its headless
-/// rate, against 35.6–36.4 fps and 92–93 % with one rasteriser thread. So,
-/// unless the user set it, `LP_NUM_THREADS` is the cores the simulation
-/// does not use (at least 1). GPU drivers ignore it.
+/// one thread per core by default and then competes with the simulation (on 2
+/// cores at N = 4000 the simulation keeps 75 % of its headless rate against a
+/// rasteriser thread per core, 92 % against one). So, unless the user set it,
+/// `LP_NUM_THREADS` is the cores the simulation does not use (at least 1).
+/// GPU drivers ignore it.
 #[allow(unsafe_code)]
 fn give_the_rasteriser_the_free_cores(sim_threads: usize) {
     if std::env::var_os("LP_NUM_THREADS").is_some() {

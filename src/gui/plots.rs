@@ -201,7 +201,7 @@ enum Glyph {
 
 /// One entry of a key drawn above a plot: its glyph painted in the plot's
 /// colour (the default font has no ● or ◆), then what it stands for. A key
-/// outside the plot never covers the newest points (egui_plot's legend sat
+/// outside the plot never covers the newest points (egui_plot's legend sits
 /// over the latest cycles).
 fn key(ui: &mut egui::Ui, glyph: Glyph, color: Color32, what: &str) {
     let (rect, _) = ui.allocate_exact_size(egui::vec2(14.0, 12.0), egui::Sense::hover());
@@ -466,7 +466,7 @@ mod tests {
     use super::*;
 
     /// A 160 px plot spanning ±0.4 (a σ/P loop) gets its ticks labelled at
-    /// every 0.1; powers of ten alone labelled only 0.
+    /// every 0.1; powers of ten alone label only 0.
     #[test]
     fn a_small_plot_gets_several_labelled_ticks() {
         let px_per_unit = 160.0 / 0.8;

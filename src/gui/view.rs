@@ -169,7 +169,7 @@ fn world_rect(frame: &Frame) -> Rect {
 
 /// Draws the packing into the available space; handles pan and zoom.
 pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Response {
-    // Never more than the space left: a minimum size here painted the
+    // Never more than the space left: a minimum size here would paint the
     // packing over the side panel of a small window.
     let size = ui.available_size().max(Vec2::ZERO);
     let (response, painter) = ui.allocate_painter(size, Sense::click_and_drag());

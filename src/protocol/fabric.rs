@@ -1,6 +1,6 @@
 //! Contact-force fabric: angular histograms of the contact normals and the
 //! normal and tangential forces, ζ_N, ζ_T, their fits and the
-//! phenomenological stress they imply (spec: "Angular distributions").
+//! phenomenological stress they imply (docs/model.md, "Measurement").
 //!
 //! θ is the direction of n = (r_i − r_j)/|r_i − r_j|; each contact counts at
 //! θ and θ + π, so the distributions are π-periodic. With f = F_N n + F_T t
@@ -64,7 +64,8 @@ pub struct Fabric {
     /// Mean measured σ_xy over the snapshots.
     pub stress_xy: f64,
     /// σ_xy ≈ −2P ∫ [ζ_N n_x n_y + ζ_T (n_x t_y + t_x n_y)/2] dθ from the
-    /// fits, = −πP(b + c) (the spec's form with t → −t, our tangent).
+    /// fits, = −πP(b + c) (the form of docs/model.md with t → −t, our
+    /// tangent).
     pub stress_xy_phenomenological: f64,
     /// The same integral over the measured ζ's (no fit).
     pub stress_xy_from_bins: f64,

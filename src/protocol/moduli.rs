@@ -8,9 +8,9 @@ use serde::{Deserialize, Serialize};
 /// The moduli of one cycle.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct CycleModuli {
-    /// Seed's G′: σ̃ at Ωt = π/2 (γ = +γ0), over γ0.
+    /// The paper's G′: σ̃ at Ωt = π/2 (γ = +γ0), over γ0.
     pub storage: f64,
-    /// Seed's G″: σ̃ at Ωt = 0 (γ = 0, rising strain), over γ0.
+    /// The paper's G″: σ̃ at Ωt = 0 (γ = 0, rising strain), over γ0.
     pub loss: f64,
     /// G′₁ = (1/(π γ0)) ∫ σ sin(Ωt) d(Ωt).
     pub storage_fourier: f64,

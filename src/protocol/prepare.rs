@@ -65,7 +65,7 @@ impl std::fmt::Display for Preparation {
     }
 }
 
-/// Settings of the protocol; defaults follow the spec.
+/// Settings of the protocol; defaults follow docs/model.md.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PrepareParams {
@@ -331,7 +331,7 @@ pub enum PackingError {
         /// What is missing.
         reason: String,
     },
-    /// Written before packings recorded their preparation.
+    /// A packing of granrheo 0.1, whose report has no `preparation` field.
     #[error(
         "the packing {path} does not say how it was prepared (written by granrheo 0.1, whose default had friction on while the packing jammed); prepare it again with `granrheo prepare` (`--preparation frictional` for that old path)"
     )]
@@ -365,8 +365,8 @@ impl Packing {
         })
     }
 
-    /// The report in a checkpoint's metadata; `Err(None)` when it predates
-    /// the `preparation` field.
+    /// The report in a checkpoint's metadata; `Err(None)` when it has no
+    /// `preparation` field (granrheo 0.1).
     fn report_of(metadata: &str) -> Result<PrepareReport, Option<String>> {
         let v: serde_json::Value = serde_json::from_str(metadata)
             .map_err(|e| Some(format!("its metadata is not JSON ({e})")))?;

@@ -17,7 +17,7 @@ use crate::sim::observe::{self, StressContacts};
 use crate::sim::params::{in_range, positive};
 use crate::sim::world::{EnergyBudget, World};
 
-/// Settings of a measurement; defaults follow the spec.
+/// Settings of a measurement; defaults follow docs/model.md.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RheometerParams {

@@ -10,7 +10,7 @@ use crate::sim::world::World;
 /// peak speed v overlaps its neighbour by about v √(m*/k_n) before it
 /// rebounds; at 0.025 d0 per step (v = 0.5 at Δt = 0.05) that stays below
 /// 0.2 d0 for the lightest pair. γ0 = 10 at f = 1e-2 (0.126 d0 per step,
-/// N = 64) blew up within 40 steps; at f = 1e-3 (0.013) it runs.
+/// N = 64) blows up within 40 steps; at f = 1e-3 (0.013) it runs.
 pub const MAX_WALL_STEP: f64 = 0.025;
 
 /// Checks that the walls move at most [`MAX_WALL_STEP`] per step at (γ0, f)

@@ -1,5 +1,5 @@
-//! The contact law of the spec (Cundall–Strack linear spring–dashpot with
-//! Coulomb friction): one inlined, pure function per pair, shared by the
+//! The contact law of docs/model.md (Cundall–Strack linear spring–dashpot
+//! with Coulomb friction): one inlined, pure function per pair, shared by the
 //! step kernels, the observers and the state dump so that they can never
 //! disagree.
 
@@ -87,7 +87,8 @@ pub struct ContactForce {
 }
 
 impl ContactForce {
-    /// Torque on grain i; on j it is the same with d_j (spec: T = −(d/2) t·f).
+    /// Torque on grain i; on j it is the same with d_j (docs/model.md:
+    /// T = −(d/2) t·f).
     #[inline(always)]
     pub fn torque_on(&self, diameter: f64) -> f64 {
         -(0.5 * diameter) * self.tangential
@@ -250,7 +251,7 @@ mod tests {
         assert_eq!(c.force.x, 0.0);
     }
 
-    /// The law as the spec writes it, without fused operations, for
+    /// The law as docs/model.md writes it, without fused operations, for
     /// comparison.
     fn textbook(law: &ContactLaw, s: &PairState, history: f64) -> Option<ContactForce> {
         let dij = 0.5 * (s.di + s.dj);

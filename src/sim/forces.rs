@@ -17,13 +17,11 @@
 //!   its task, the halo grains an eighth into its walk; a chunk waits for
 //!   the stamps it needs just before it reads (k's chunk at once, i's chunk
 //!   at its first pair with a halo j: between walls, near the end of its
-//!   run).
-//!   Before, the stepping thread copied all of it before posting the pass:
-//!   1.3 µs of a 40 µs two-thread step at N = 4000 spent reading the other
-//!   core's grains, 4–5 µs when the host puts the two vCPUs far apart. When
-//!   the tasks may not run at once (rayon's join, used whenever no team of
-//!   one thread per chunk is at hand), the stepping thread exports every
-//!   share before the pass.
+//!   run). No thread copies another core's grains serially before the
+//!   pass: such a copy costs ~1.3 µs of a 40 µs two-thread step at
+//!   N = 4000. When the tasks may not run at once (rayon's join, used
+//!   whenever no team of one thread per chunk is at hand), the stepping
+//!   thread exports every share before the pass.
 //! - Pass (one parallel task per chunk, on the stepping thread and the
 //!   helpers of a [`Team`], or rayon's join): the chunk first
 //!   evaluates the cross pairs into its grains from the exports (their
@@ -36,8 +34,8 @@
 //!   is evaluated twice, from the same inputs to the same bits; only i's
 //!   chunk keeps its new history. No task writes what another reads except
 //!   the stamped exports, and no grain waits for a serial phase after the
-//!   pass (which on two cores cost more in cache lines fetched from the
-//!   other core than in arithmetic).
+//!   pass (on two cores such a phase costs more in cache lines fetched from
+//!   the other core than in arithmetic).
 //! - Wall disks own no pairs: their sums are the j side only. A wall row
 //!   whose pairs all lie in one chunk (the usual case: each row touches
 //!   only the grains next to it) is that chunk's: it forms the disks' sums
@@ -46,8 +44,8 @@
 //!   when they span chunks. The pair loop reads the wall disks from the
 //!   chunk's own copy, written at the start of its task from the rows'
 //!   motion ([`WallMotion`]), not from the disk arrays: the stepping thread
-//!   rewrites those every step (the drive), and with two threads ~30 lines
-//!   of them, and ~25 of the top row's sums, crossed between the cores.
+//!   rewrites those every step (the drive), so reading them would move
+//!   ~30 of their lines between the cores with two threads.
 //! - Runs of steps ([`run_steps`], what `World::run` uses when the walls'
 //!   rows each have a home chunk): one team job steps up to a rebalance, a
 //!   health check or a flagged step. After its chunk each thread hands its
@@ -55,8 +53,8 @@
 //!   copy of the walls from all of them, so every thread takes the same
 //!   decision and starts the next step at once. A step then costs one
 //!   exchange between the cores instead of the join, the stepping thread's
-//!   serial walls and prologue, and the next post, each of which moved
-//!   lines between far-apart cores for 0.5–1 µs (traced).
+//!   serial walls and prologue, and the next post, each of which moves
+//!   lines between far-apart cores for 0.5–1 µs.
 //!
 //! The per-pair reads of the pass skip the bounds checks: every index is a
 //! pair end that `check_pair_tables` checks whenever the list changes, or an
@@ -68,10 +66,8 @@
 //! lines were last read (or written) by another core, so a chunk asks for
 //! all of them before it writes its share (a prefetch for writing) and
 //! reads one word of each line before the loop that uses them: fetched one
-//! by one from inside the latency-bound loops, each cost ~0.25 µs when the
-//! host puts the two vCPUs far apart (two-thread speed-up in that
-//! placement, four interleaved capacity campaigns pooled: 1.67 before,
-//! 1.74 after, with the helper's frame prefetch in `team`).
+//! by one from inside the latency-bound loops, each costs ~0.25 µs when the
+//! host puts the two vCPUs far apart.
 //!
 //! The sums and their order do not depend on C, so neither do the bits; with
 //! C = 1 there are no cross pairs and no thread is involved.
@@ -177,7 +173,7 @@ impl Partition {
         // in i order): the pairs themselves are not read but for the cross
         // pairs (the earlier chunk's, mostly on this core), since in a
         // parallel run their lines sit, freshly written, in the other
-        // cores' caches (a rebalance that read them all took ~280 µs with
+        // cores' caches (reading them all costs a rebalance ~280 µs with
         // distant cores).
         let first_pair = |b: usize| nl.pair_start[b];
         // The chunk of pair e (of its i end).
@@ -392,8 +388,8 @@ pub struct Stamp(AtomicU64);
 /// that say it is in. Nothing in it outlives a pass, so a copy of a world
 /// starts with none (sized at its first step, which partitions afresh).
 /// On lines of its own: every helper reads it at the start of each pass,
-/// and a field the stepping thread writes each step beside it cost the
-/// helper one line's move between the cores in each.
+/// and a field the stepping thread writes each step beside it would cost
+/// the helper one line's move between the cores in each.
 #[derive(Debug, Default)]
 #[repr(align(128))]
 pub struct Exports {
@@ -1376,7 +1372,8 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     let (wall_pos, wall_vel) = (&mut wall_pos[..nw], &mut wall_vel[..nw]);
     // The wall disks this chunk may meet, where their rows put them, in a
     // copy of its own: the stepping thread rewrites the disk arrays every
-    // step (the drive), so reading them moved ~30 lines between the cores.
+    // step (the drive), so reading them would move ~30 lines between the
+    // cores.
     for side in [0, 1] {
         if inp.part.row_home[side].is_none_or(|home| home == chunk) {
             let disks = side * inp.walls.n_disks..(side + 1) * inp.walls.n_disks;
@@ -1391,8 +1388,8 @@ fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     }
     if halo_due {
         // The lines of the halo export, an eighth into the walk: here by
-        // then. Asked for only now, so that the reads of the cross terms
-        // just before did not queue behind them.
+        // then. Asked for only here, so that the reads of the cross terms
+        // just before do not queue behind them.
         for w in shadow_lines(inp.part, inp.exports, chunk..chunk + 1) {
             prefetch::<true>((w as *const AtomicU64).cast());
         }

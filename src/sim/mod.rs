@@ -1,6 +1,6 @@
 //! The engine: a pure 2D discrete-element model of frictional disks between
-//! rough, pressure-controlled walls (spec: Units to Integrator). No files, no
-//! threads but the parallel pass's (`team`, or rayon), no UI.
+//! rough, pressure-controlled walls (docs/model.md, Units to Integrator). No
+//! files, no threads but the parallel pass's (`team`, or rayon), no UI.
 
 pub mod contact;
 pub mod error;

@@ -166,7 +166,7 @@ pub fn contact_totals(world: &World) -> (Vec<DVec2>, Vec<f64>) {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum StressContacts {
-    /// Grain–grain contacts only (the spec's choice).
+    /// Grain–grain contacts only (the choice of docs/model.md).
     #[default]
     GrainGrain,
     /// Grain–grain and grain–wall contacts.
@@ -327,9 +327,9 @@ pub fn network_per_grain(world: &World) -> (Network, Vec<u32>, Vec<bool>) {
 /// stiffer and more damped than the single contact of
 /// [`super::params::stable_dt_bound`]; above this bound its explicit damping
 /// overshoots, and the moduli and the energy books go wrong without a
-/// blow-up. Measured (`bench stability`, 400 grains at P̂ = 1e-3): books
-/// closed at Δt = 0.065 and missed by 92 % at 0.073; this estimate is 0.064
-/// there (a 0.7 d0 grain with 5 contacts). Returns (bound, grain, contacts).
+/// blow-up (`bench stability`, 400 grains at P̂ = 1e-3: the books close at
+/// Δt = 0.065 and miss by 92 % at 0.073, where this bound is 0.064).
+/// Returns (bound, grain, contacts).
 pub fn network_dt_bound(world: &World) -> (f64, usize, usize) {
     let (_, z, _) = network_per_grain(world);
     let m = &world.params.material;

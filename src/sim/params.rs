@@ -1,12 +1,13 @@
-//! Material and numerical parameters of the engine, their spec defaults and
-//! their validation. Everything is in the reduced units of `crate` docs
-//! (d0 = m0 = k_n = 1 unless a field says otherwise).
+//! Material and numerical parameters of the engine, their defaults and their
+//! validation (docs/model.md). Everything is in the reduced units of `crate`
+//! docs (d0 = m0 = k_n = 1 unless a field says otherwise).
 
 use serde::{Deserialize, Serialize};
 
 use super::error::ParamError;
 
-/// The Cundall–Strack contact law's coefficients (spec: "Contact law").
+/// The Cundall–Strack contact law's coefficients (docs/model.md, "Contact
+/// law").
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Material {
@@ -60,14 +61,14 @@ impl Material {
     }
 }
 
-/// Parameters of the two rough walls (spec: "Box and walls").
+/// Parameters of the two rough walls (docs/model.md, "Box and walls").
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WallParams {
     /// Diameter d_w of the wall disks (default d0 = 1).
     pub disk_diameter: f64,
     /// Mass of one wall per wall disk, in m0; the wall mass is this times
-    /// n_w (spec choice: m_w = n_w m0, so default 1).
+    /// n_w (the choice of docs/model.md: m_w = n_w m0, so default 1).
     pub mass_per_disk: f64,
     /// Damping ξ_d of the wall's y motion (default ξ_n = 1).
     pub damping: f64,

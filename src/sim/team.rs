@@ -4,18 +4,16 @@
 //!
 //! A step's pass is short (tens of µs); between two passes the helpers would
 //! go to sleep in a work-stealing pool, and waking a sleeping thread on a
-//! virtual machine takes 10–50 µs, which is where two threads lost most of
-//! their speed-up. Helpers here spin for a while after each job and only
-//! then park, so a run that steps continuously never sleeps, and an idle one
-//! costs no CPU.
+//! virtual machine takes 10–50 µs, as long as the pass itself or longer.
+//! Helpers here spin for a while after each job and only then park, so a run
+//! that steps continuously never sleeps, and an idle one costs no CPU.
 //!
 //! A helper *claims* its part before it touches the job, and the stepping
 //! thread takes every part that is still unclaimed when it has done its own
 //! (or sooner, through [`Steal`]). A helper that the host has descheduled
 //! (another process on its core, a vCPU the hypervisor stopped) then costs
 //! the step its part's time on this thread, not the milliseconds until the
-//! helper runs again: with one busy process beside it, two threads ran at
-//! half the speed of one before.
+//! helper runs again.
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::{self, JoinHandle, Thread};
@@ -433,7 +431,7 @@ impl Backoff {
 /// its callers' frames), that a helper asks for at once when it takes a
 /// job: the job reaches its inputs through a chain of references into
 /// those frames, freshly written on the other core, and each link fetched
-/// in turn cost ~0.25 µs when the host puts the cores far apart.
+/// in turn costs ~0.25 µs when the host puts the cores far apart.
 const FRAME_PREFETCH_BYTES: usize = 4096;
 
 /// Asks for the line at `at`, to be read or (`WRITE`) written: a hint that

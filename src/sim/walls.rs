@@ -1,6 +1,6 @@
 //! The two rigid rough walls: rows of touching disks with imposed x motion
 //! x_G^± = ±A sin(phase) and, under pressure control, the damped y dynamics
-//! m_w dv^±/dt = ±(P_w^± − P) L_x − ξ_d v^± of the spec.
+//! m_w dv^±/dt = ±(P_w^± − P) L_x − ξ_d v^± of docs/model.md.
 
 use glam::DVec2;
 
@@ -234,10 +234,10 @@ impl RowMotion {
 }
 
 /// Where the wall disks are, from each row's rigid motion and the disks'
-/// unshifted x: what the contact pass copies for each of its chunks (the
-/// disk arrays are rewritten by the stepping thread every step, and with two
-/// threads reading them moved ~30 lines between the cores). The same bits as
-/// the arrays: [`Walls::write_disks`] uses [`WallMotion::disk`].
+/// unshifted x: what the contact pass copies for each of its chunks (the disk
+/// arrays are rewritten by the stepping thread every step, and with two
+/// threads reading them would move ~30 lines between the cores). The same
+/// bits as the arrays: [`Walls::write_disks`] uses [`WallMotion::disk`].
 #[derive(Clone, Copy, Debug)]
 pub struct WallMotion<'a> {
     /// Disks per row (the bottom row's are `0..n_disks`).

@@ -128,11 +128,10 @@ impl PartialEq for World {
     }
 }
 
-/// μ from which Δt must also resolve the tangential stick mode. Measured
-/// (`granrheo prepare --grains 200 --friction μ`, Δt = 0.05, above the stick
-/// bound of the 0.3 d0 grains the growth starts with): μ = 2, 3, 4 prepare,
-/// μ = 5 and 10 blow up within 600 steps; both prepare at Δt = 0.025, below
-/// that bound. Up to μ ≈ 4 the Coulomb cap keeps the stick chatter bounded.
+/// μ from which Δt must also resolve the tangential stick mode: up to μ ≈ 4
+/// the Coulomb cap keeps the stick chatter bounded (`granrheo prepare
+/// --grains 200` at Δt = 0.05, above the stick bound of the growth's 0.3 d0
+/// grains, succeeds for μ ≤ 4 and blows up for μ ≥ 5).
 pub const TANGENTIAL_DT_FRICTION: f64 = 4.5;
 
 /// Refuses Δt at or above the tangential stick bound of the lightest pair
@@ -816,7 +815,7 @@ impl World {
     }
 
     /// The periodic check of the step loop: in a parallel run each chunk's
-    /// thread checks its own grains and pairs (the serial check read the
+    /// thread checks its own grains and pairs (a serial check would read the
     /// other cores' lines, all of them, every `health_interval` steps: ~280
     /// µs with distant cores); the serial check then only names a fault.
     fn check_health_in_pass(&self) -> Result<(), SimError> {
