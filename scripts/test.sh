@@ -39,12 +39,13 @@ if ((${#apt_need[@]})); then
 fi
 
 # The Rerun tools of the SDK's exact version, for reading recordings back,
-# and pandas, for the snippets of docs/python.md.
+# pandas, for the snippets of docs/python.md, and OVITO's Python module,
+# which reads the LAMMPS dumps back.
 venv="${GRANRHEO_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/granrheo/rerun-venv}"
-if ! "$venv/bin/python" -c "import rerun, pandas, sys; sys.exit(rerun.__version__ != '0.36.3' or pandas.__version__ != '2.3.3')" 2>/dev/null; then
-    echo "== pip install rerun-sdk==0.36.3 pandas==2.3.3 into $venv"
+if ! "$venv/bin/python" -c "import rerun, pandas, ovito, sys; sys.exit(rerun.__version__ != '0.36.3' or pandas.__version__ != '2.3.3' or ovito.version != (3, 17, 0))" 2>/dev/null; then
+    echo "== pip install rerun-sdk==0.36.3 pandas==2.3.3 ovito==3.17.0 into $venv"
     python3 -m venv "$venv"
-    "$venv/bin/pip" install -q "rerun-sdk==0.36.3" "pandas==2.3.3"
+    "$venv/bin/pip" install -q "rerun-sdk==0.36.3" "pandas==2.3.3" "ovito==3.17.0"
 fi
 "$venv/bin/rerun" analytics disable >/dev/null 2>&1 || true
 export GRANRHEO_PYTHON="$venv/bin/python" GRANRHEO_RERUN="$venv/bin/rerun"

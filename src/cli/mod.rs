@@ -12,6 +12,7 @@ pub(crate) mod prepare;
 mod record;
 mod run;
 mod sweep;
+mod trajectory;
 mod validate;
 #[cfg(feature = "gui")]
 mod view;

@@ -135,8 +135,12 @@ pub struct RunArgs {
     /// `granrheo record`).
     #[arg(long, value_name = "FILE.rrd")]
     pub record: Option<PathBuf>,
+    /// LAMMPS dumps of the run (OVITO).
+    #[command(flatten)]
+    pub dumps: TrajectoryArgs,
 }
 
+use super::trajectory::{Trajectory, TrajectoryArgs};
 use crate::DEFAULT_SCENE;
 
 fn bar(quiet: bool, len: u64, template: &str) -> ProgressBar {
@@ -199,13 +203,12 @@ pub(crate) fn run_with_sink(
             "invalid --record: a flag of `run`; `granrheo {command}` sends the run its own way (see its --help)"
         );
     }
-    super::refuse_overwriting_inputs(
-        &a.input_files(),
-        &[
-            ("--record", a.record.as_deref()),
-            ("--dump", a.dump.as_deref()),
-        ],
-    )?;
+    let mut outputs = vec![
+        ("--record", a.record.as_deref()),
+        ("--dump", a.dump.as_deref()),
+    ];
+    outputs.extend(a.dumps.outputs());
+    super::refuse_overwriting_inputs(&a.input_files(), &outputs)?;
     let threads = a.threads.unwrap_or(scene.run.threads);
     let stop = super::stop_on_ctrl_c();
     if scene.rheometer.is_none() && a.packing.is_none() {
@@ -549,11 +552,27 @@ fn rheometer(
             );
         }
     }
+    let stride = if a.dumps.any() {
+        a.dumps.sample_stride(params.samples_per_cycle)?
+    } else {
+        1
+    };
+    let mut trajectory = Trajectory::open(&a.dumps)?;
+    // A write error stops the dumps, not the measurement; it is reported
+    // once the results are written.
+    let mut trajectory_error: Option<anyhow::Error> = None;
     let mut feed = sink.as_deref_mut().map(|s| Feed::new(s, &params, &world));
     let t0 = Instant::now();
     let result = measure(&mut world, &params, stop, &mut |e| {
         if let Some(f) = &mut feed {
             f.event(&e);
+        }
+        if let (RheometerEvent::Observed { index, world }, Some(t)) = (&e, &mut trajectory)
+            && index.is_multiple_of(stride)
+            && trajectory_error.is_none()
+            && let Err(err) = t.frame(world)
+        {
+            trajectory_error = Some(err);
         }
         match e {
             RheometerEvent::Progress {
@@ -608,6 +627,23 @@ fn rheometer(
         failure: failure.as_ref().map(ToString::to_string),
     };
     output::write_all(&a.out, &world, &report, prep_report.as_ref(), &info)?;
+    if let Some(mut t) = trajectory {
+        // The state after the shear, or where it stopped.
+        if trajectory_error.is_none() && t.last_step() != Some(world.step) {
+            trajectory_error = t.frame(&world).err();
+        }
+        let written = t.finish();
+        if let Some(e) = trajectory_error {
+            return Err(e.context(format!(
+                "results written to {}; the dumps stopped",
+                a.out.display()
+            )));
+        }
+        let written = written?;
+        if !a.quiet {
+            outln!("{written}");
+        }
+    }
     if let Some(s) = sink.as_deref_mut() {
         for (phase, f) in &report.fabric {
             s.fabric(*phase, f);
@@ -695,6 +731,9 @@ fn integrate(scene: &Scene, a: &RunArgs, threads: usize, stop: &AtomicBool) -> a
         steps,
         "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} steps",
     );
+    a.dumps.check_every()?;
+    let mut trajectory = Trajectory::open(&a.dumps)?;
+    let every = a.dumps.trajectory_every;
     let t0 = Instant::now();
     let (world, outcome, ran) = super::with_threads(threads, || -> anyhow::Result<_> {
         let (mut world, _) = scene.build(&mut |_| bar.tick())?;
@@ -704,13 +743,24 @@ fn integrate(scene: &Scene, a: &RunArgs, threads: usize, stop: &AtomicBool) -> a
         let chunk = (steps / 200).clamp(1, most);
         let mut done = 0;
         let mut outcome = Ok(());
+        if let Some(t) = &mut trajectory {
+            t.frame(&world)?;
+        }
         while done < steps && !stop.load(Ordering::Relaxed) {
-            let k = chunk.min(steps - done);
+            let mut k = chunk.min(steps - done);
+            if trajectory.is_some() {
+                k = k.min(every - done % every);
+            }
             if let Err(e) = world.run(k) {
                 outcome = Err(e);
                 break;
             }
             done += k;
+            if let Some(t) = &mut trajectory
+                && done.is_multiple_of(every)
+            {
+                t.frame(&world)?;
+            }
             bar.set_position(done);
         }
         Ok((world, outcome, done))
@@ -718,6 +768,16 @@ fn integrate(scene: &Scene, a: &RunArgs, threads: usize, stop: &AtomicBool) -> a
     bar.finish_and_clear();
     if let Some(path) = &a.dump {
         write_dump(path, &world)?;
+    }
+    if let Some(mut t) = trajectory {
+        // The last state, whatever stopped the run.
+        if t.last_step() != Some(world.step) {
+            t.frame(&world)?;
+        }
+        let written = t.finish()?;
+        if !a.quiet {
+            outln!("{written}");
+        }
     }
     outcome?;
     anyhow::ensure!(
