@@ -104,3 +104,58 @@ fn a_small_sweep_gives_every_figure_and_the_fits() {
         );
     }
 }
+
+/// `plot RUN_DIR` on one measurement's folder: every figure of the run.
+#[test]
+fn plot_of_a_single_run_writes_its_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .args([
+            "run",
+            "--grains",
+            "40",
+            "--frequency",
+            "1e-2",
+            "--warmup-cycles",
+            "1",
+            "--cycles",
+            "2",
+            "--quiet",
+            "--out",
+        ])
+        .arg(d.join("run"))
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{run:?}");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .arg("plot")
+        .arg(d.join("run"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(said.contains("9 figures"), "{said}");
+    for name in [
+        "lissajous",
+        "timeseries_stress",
+        "timeseries_strain",
+        "timeseries_height",
+        "timeseries_packing_fraction",
+        "timeseries_coordination",
+        "fabric_normal",
+        "fabric_tangential",
+        "moduli_per_cycle",
+    ] {
+        for ext in ["png", "svg"] {
+            let p = d.join("run/figures").join(format!("{name}.{ext}"));
+            let size = std::fs::metadata(&p)
+                .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+                .len();
+            assert!(size > 1000, "{} is {size} bytes", p.display());
+        }
+    }
+    // The per-cycle moduli figure shows both measured cycles' G′.
+    let svg = std::fs::read_to_string(d.join("run/figures/moduli_per_cycle.svg")).unwrap();
+    assert!(svg.contains("G′") && svg.contains("G″"));
+}

@@ -7,6 +7,7 @@ mod bench;
 mod campaign;
 mod output;
 mod plot;
+mod plot_run;
 pub(crate) mod prepare;
 #[cfg(feature = "record")]
 mod record;
@@ -53,6 +54,8 @@ fn allow_negative_numbers(cmd: clap::Command) -> clap::Command {
 }
 
 /// Subcommands.
+// Parsed once per process: the size of its largest variant costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Prepare a packing at constant pressure and save it as a checkpoint.

@@ -18,7 +18,9 @@ use crate::protocol::fits::{
 /// Flags of `plot`.
 #[derive(Debug, Args)]
 pub struct PlotArgs {
-    /// A sweep folder (with results.csv and points/).
+    /// A sweep folder (with results.csv and points/), or the folder of one
+    /// measurement (with summary.json: its Lissajous loops, time series,
+    /// fabric and per-cycle moduli).
     pub dir: PathBuf,
     /// Where to write the figures (default DIR/figures).
     #[arg(long)]
@@ -265,6 +267,9 @@ where
     let fmt = |log: bool, v: f64| {
         if log {
             format!("{:.1e}", 10f64.powf(v))
+        } else if v != 0.0 && v.abs() < 1e-2 {
+            // Stresses in units of k_n are 1e-3 and smaller.
+            format!("{v:.2e}")
         } else {
             format!("{v:.3}")
         }
@@ -362,7 +367,7 @@ pub(crate) fn figure(
     Ok(())
 }
 
-fn read_csv(path: &Path) -> anyhow::Result<(Vec<String>, Vec<Vec<f64>>)> {
+pub(crate) fn read_csv(path: &Path) -> anyhow::Result<(Vec<String>, Vec<Vec<f64>>)> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut lines = text.lines();
@@ -382,7 +387,7 @@ fn read_csv(path: &Path) -> anyhow::Result<(Vec<String>, Vec<Vec<f64>>)> {
     Ok((header, rows))
 }
 
-fn column(header: &[String], name: &str) -> anyhow::Result<usize> {
+pub(crate) fn column(header: &[String], name: &str) -> anyhow::Result<usize> {
     header
         .iter()
         .position(|h| h == name)
@@ -401,6 +406,17 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
         "invalid --bootstrap: must be in [2, 100000] resamples (got {})",
         a.bootstrap
     );
+    if !a.dir.join("results.csv").exists() && a.dir.join("summary.json").exists() {
+        let out = a.out.clone().unwrap_or_else(|| a.dir.join("figures"));
+        let made = super::plot_run::plot_run(&a.dir, &out)?;
+        outln!(
+            "{} figures (png and svg) written to {}: {}",
+            made.len(),
+            out.display(),
+            made.join(", ")
+        );
+        return Ok(());
+    }
     let rows = read_rows(&a.dir)?;
     // One μ asked for: its own files, so that a plot per μ keeps the others'.
     let suffix = a.friction.map_or(String::new(), |mu| format!("_mu{mu}"));
