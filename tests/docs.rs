@@ -6,6 +6,9 @@
 //! flag of the command line appears in docs/cli.md; and no link in them
 //! points outside the repository.
 
+// The documents show every subcommand, the front ends' included.
+#![cfg(all(feature = "gui", feature = "record"))]
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

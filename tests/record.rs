@@ -396,9 +396,12 @@ fn grain_pixels(png: &Path) -> usize {
     let img = image::open(png).unwrap().to_rgb8();
     img.pixels()
         .filter(|p| {
-            [[95, 125, 185], [150, 175, 215]]
-                .iter()
-                .any(|c: &[i32; 3]| (0..3).all(|k| (i32::from(p.0[k]) - c[k]).abs() <= 16))
+            [
+                granrheo::stream::palette::SMALL_GRAIN,
+                granrheo::stream::palette::LARGE_GRAIN,
+            ]
+            .iter()
+            .any(|c| (0..3).all(|k| (i32::from(p.0[k]) - i32::from(c[k])).abs() <= 16))
         })
         .count()
 }

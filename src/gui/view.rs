@@ -7,6 +7,7 @@ use std::sync::Arc;
 use eframe::egui::{self, Color32, Mesh, Pos2, Rect, Sense, Shape, Stroke, Vec2, pos2, vec2};
 
 use crate::stream::Frame;
+use crate::stream::palette;
 
 /// How grains are coloured.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -87,15 +88,18 @@ impl Default for ViewState {
     }
 }
 
-// Dark, like a photoelastic image: bright chains over dim grains. The
+// The colours of `stream::palette`, as the recordings use them. The
 // background is the panels' colour, so the window's clear colour can stand
 // in for it (a software rasteriser then fills the view's pixels once less).
-const SMALL: Color32 = Color32::from_rgb(92, 110, 142);
-const LARGE: Color32 = Color32::from_rgb(64, 82, 116);
-const WALL: Color32 = Color32::from_rgb(135, 135, 135);
-const CHAIN: Color32 = Color32::from_rgb(255, 190, 60);
-const SLIDING: Color32 = Color32::from_rgb(80, 200, 255);
-const RATTLER: Color32 = Color32::from_rgb(50, 50, 50);
+const fn rgb([r, g, b]: palette::Rgb) -> Color32 {
+    Color32::from_rgb(r, g, b)
+}
+const SMALL: Color32 = rgb(palette::SMALL_GRAIN);
+const LARGE: Color32 = rgb(palette::LARGE_GRAIN);
+const WALL: Color32 = rgb(palette::WALL_DISK);
+const CHAIN: Color32 = rgb(palette::CHAIN);
+const SLIDING: Color32 = rgb(palette::SLIDING);
+const RATTLER: Color32 = rgb(palette::RATTLER);
 
 fn diverging(x: f32) -> Color32 {
     // x in [-1, 1]: blue, white, red.

@@ -19,7 +19,7 @@ use rerun::{
 
 use crate::protocol::fabric::Fabric;
 use crate::protocol::rheometer::Sample;
-use crate::stream::{Controls, Frame, FrameRequest, LiveCycle, Sink};
+use crate::stream::{Controls, Frame, FrameRequest, LiveCycle, Sink, palette};
 use layout::class;
 
 /// Where the recording goes.
@@ -403,6 +403,39 @@ fn record_loop(
     }
 }
 
+/// The run's parameters as a Markdown table, nested keys joined by dots
+/// (`material.friction_coeff`), for the viewer's text view.
+fn parameters_table(v: &serde_json::Value) -> String {
+    fn rows(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, String)>) {
+        match v {
+            serde_json::Value::Object(map) => {
+                for (k, v) in map {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    rows(&key, v, out);
+                }
+            }
+            serde_json::Value::String(s) => out.push((prefix.to_owned(), s.clone())),
+            other => out.push((prefix.to_owned(), other.to_string())),
+        }
+    }
+    let mut list = Vec::new();
+    rows("", v, &mut list);
+    let mut text = String::from("| parameter | value |\n| --- | --- |\n");
+    for (k, v) in list {
+        text.push_str(&format!("| `{k}` | {} |\n", v.replace('|', "\\|")));
+    }
+    text
+}
+
+/// The panel's colours (`stream::palette`).
+fn rgb([r, g, b]: palette::Rgb) -> Rgba32 {
+    Rgba32::from_rgb(r, g, b)
+}
+
 fn err(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
@@ -411,20 +444,16 @@ fn log_statics(rec: &RecordingStream, options: &RecordOptions) -> Result<(), Str
     rec.log_static(
         "packing",
         &AnnotationContext::new([
-            (class::SMALL, "small grain", Rgba32::from_rgb(150, 175, 215)),
-            (class::LARGE, "large grain", Rgba32::from_rgb(95, 125, 185)),
-            (class::CHAIN, "force chain", Rgba32::from_rgb(150, 20, 20)),
-            (
-                class::SLIDING,
-                "sliding contact",
-                Rgba32::from_rgb(240, 150, 0),
-            ),
-            (class::WALL, "wall disk", Rgba32::from_rgb(120, 120, 120)),
-            (class::RATTLER, "rattler", Rgba32::from_rgb(205, 205, 205)),
+            (class::SMALL, "small grain", rgb(palette::SMALL_GRAIN)),
+            (class::LARGE, "large grain", rgb(palette::LARGE_GRAIN)),
+            (class::CHAIN, "force chain", rgb(palette::CHAIN)),
+            (class::SLIDING, "sliding contact", rgb(palette::SLIDING)),
+            (class::WALL, "wall disk", rgb(palette::WALL_DISK)),
+            (class::RATTLER, "rattler", rgb(palette::RATTLER)),
         ]),
     )
     .map_err(err)?;
-    let text = serde_json::to_string_pretty(&options.parameters).map_err(err)?;
+    let text = parameters_table(&options.parameters);
     rec.log_static(
         layout::PARAMETERS,
         &TextDocument::new(text).with_media_type(rerun::MediaType::markdown()),
@@ -725,4 +754,26 @@ fn log_fabric(rec: &RecordingStream, phase: f64, f: &Fabric, st: &State) -> Resu
             .with_component::<rerun::components::Scalar>("c", [f.c]),
     )
     .map_err(err)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn parameters_read_as_a_table() {
+        let v = serde_json::json!({
+            "strain_amplitude": 2e-3,
+            "material": {"friction_coeff": 1.0, "k_t": 0.5},
+            "preparation": "frictionless",
+            "fabric_phases": [0.0, 0.25],
+        });
+        let t = super::parameters_table(&v);
+        assert!(
+            t.starts_with("| parameter | value |\n| --- | --- |\n"),
+            "{t}"
+        );
+        assert!(t.contains("| `material.friction_coeff` | 1.0 |"), "{t}");
+        assert!(t.contains("| `preparation` | frictionless |"), "{t}");
+        assert!(t.contains("| `fabric_phases` | [0.0,0.25] |"), "{t}");
+        assert!(t.contains("| `strain_amplitude` | 0.002 |"), "{t}");
+    }
 }

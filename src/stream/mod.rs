@@ -8,6 +8,7 @@ pub mod frame;
 pub mod live;
 pub mod mailbox;
 pub mod message;
+pub mod palette;
 pub mod runner;
 
 pub use mailbox::Mailbox;
