@@ -159,21 +159,12 @@ impl Scale {
         }
     }
 
-    /// The γ0/P̂ of a series, ascending.
+    /// The γ0/P̂ of a series, ascending (the μ series has them all).
     fn ratios(&self, v: Variable) -> Vec<f64> {
         let mut r = self.ratios.clone();
         if v == Variable::Friction {
             r.extend(&self.stick_ratios);
         }
-        r.sort_by(f64::total_cmp);
-        r.dedup();
-        r
-    }
-
-    /// Every γ0/P̂ of the scale, ascending.
-    fn all_ratios(&self) -> Vec<f64> {
-        let mut r = self.ratios.clone();
-        r.extend(&self.stick_ratios);
         r.sort_by(f64::total_cmp);
         r.dedup();
         r
@@ -710,7 +701,7 @@ fn write_markdown(
             } else {
                 format!(
                     "{} ({} in the μ series only, where contacts stick)",
-                    list(&scale.all_ratios()),
+                    list(&scale.ratios(Variable::Friction)),
                     list(&scale.stick_ratios)
                 )
             }
