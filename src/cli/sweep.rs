@@ -476,18 +476,51 @@ fn append_result(
     summary: &serde_json::Value,
 ) -> anyhow::Result<()> {
     use std::io::Write;
+    let _lock = ResultsLock::take(out)?;
     let path = out.join("results.csv");
-    let fresh = !path.exists();
+    let existing = std::fs::read_to_string(&path).unwrap_or_default();
+    // Another process's rewrite may already hold this point's row.
+    if existing
+        .lines()
+        .any(|l| l.split(',').nth(1) == Some(p.key().as_str()))
+    {
+        return Ok(());
+    }
     let mut f = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(&path)?;
-    if fresh {
+    if existing.is_empty() {
         f.write_all(header().as_bytes())?;
     }
     f.write_all(row(index, p, summary).as_bytes())?;
     f.sync_data()?;
     Ok(())
+}
+
+/// An exclusive lock on the folder's `results.csv` across processes: the
+/// points of a job array share one table, and a rewrite that read the point
+/// folders before another process finished its point must not replace the
+/// table after that process appended its row (nor take an append into the
+/// file it replaces). The lock is on the `points` directory, which is never
+/// replaced, so no lock file is left in the folder. Released when dropped.
+struct ResultsLock(std::fs::File);
+
+impl ResultsLock {
+    fn take(out: &Path) -> anyhow::Result<Self> {
+        let points = out.join("points");
+        let dir = std::fs::File::open(&points)
+            .with_context(|| format!("opening {}", points.display()))?;
+        dir.lock()
+            .with_context(|| format!("locking {}", points.display()))?;
+        Ok(Self(dir))
+    }
+}
+
+impl Drop for ResultsLock {
+    fn drop(&mut self) {
+        self.0.unlock().ok();
+    }
 }
 
 /// Every finished point of `out`, with the index it was run with (in the
@@ -534,6 +567,7 @@ fn rewrite_results(out: &Path, plan: Option<&[Point]>) -> anyhow::Result<()> {
         .enumerate()
         .map(|(k, p)| (p.key(), k))
         .collect();
+    let _lock = ResultsLock::take(out)?;
     let mut rows = finished_points(out)?;
     for r in &mut rows {
         if let Some(&k) = current.get(&r.1.key()) {
