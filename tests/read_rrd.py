@@ -1,6 +1,8 @@
 """Reads a granrheo .rrd with the Rerun SDK's own reader and prints a JSON
 summary: recordings, per-entity row counts and timelines, and the values of
-the scalar series asked for on the command line (step, sim_time, value)."""
+the scalar series asked for on the command line (step, sim_time, value).
+With `--chains`, also the force chains' contact values per step:
+{step: [[i, j, normal_force, tangential_force, sliding], ...]}."""
 
 import json
 import sys
@@ -10,7 +12,8 @@ from rerun.experimental import RrdReader
 
 def main() -> None:
     path = sys.argv[1]
-    wanted = set(sys.argv[2:])
+    chains = "--chains" in sys.argv[2:]
+    wanted = set(a for a in sys.argv[2:] if a != "--chains")
     rd = RrdReader(path)
     out = {
         "recordings": [
@@ -19,6 +22,7 @@ def main() -> None:
         ],
         "entities": {},
         "series": {w: [] for w in wanted},
+        "chains": {},
     }
     for ch in rd.stream():
         e = out["entities"].setdefault(
@@ -35,6 +39,14 @@ def main() -> None:
         for c in rb.schema.names:
             if c not in e["columns"] and not c.startswith("rerun.controls"):
                 e["columns"].append(c)
+        if chains and ch.entity_path == "/packing/chains" and not ch.is_static:
+            names = {n.split(":")[-1]: n for n in rb.schema.names}
+            fields = ["i", "j", "normal_force", "tangential_force", "sliding"]
+            if all(f in names for f in fields):
+                steps = rb.column("step").to_pylist()
+                cols = [rb.column(names[f]).to_pylist() for f in fields]
+                for r, s in enumerate(steps):
+                    out["chains"][str(s)] = [list(t) for t in zip(*(c[r] for c in cols))]
         if ch.entity_path in wanted and not ch.is_static:
             steps = rb.column("step").to_pylist()
             times = rb.column("sim_time").cast("int64").to_pylist()

@@ -199,8 +199,9 @@ fn a_recording_verifies_and_holds_the_run() {
             "timeline {t}"
         );
     }
-    // Frames: 10 per cycle × 3 cycles; positions, then angle/omega rows.
-    assert_eq!(e["/packing/chains"]["rows"], 30);
+    // Frames: 10 per cycle × 3 cycles; positions, then angle/omega rows;
+    // strips, then their contact values.
+    assert_eq!(e["/packing/chains"]["rows"], 60);
     assert_eq!(e["/packing/walls"]["rows"], 30);
     assert_eq!(e["/packing/grains"]["rows"], 60);
     assert_eq!(e["/moduli/storage"]["rows"], 3);
@@ -501,7 +502,7 @@ fn record_connects_to_a_running_viewer() {
         v["series"]["/series/sigma_xy"].as_array().unwrap().len(),
         120
     );
-    assert_eq!(v["entities"]["/packing/chains"]["rows"], 30);
+    assert_eq!(v["entities"]["/packing/chains"]["rows"], 60);
 }
 
 /// A run that blows up mid-measurement still finalises its recording and
@@ -626,5 +627,80 @@ fn serve_binds_the_grpc_server_where_it_is_asked() {
     assert!(
         !loopback,
         "gRPC answers on 127.0.0.1:{grpc}, not only where it was bound"
+    );
+}
+
+#[path = "common/lammps.rs"]
+mod lammps;
+
+/// The chain strips carry the contact numbers (|f_n|, f_t, i, j, sliding)
+/// that the `--contacts` dump of the same run holds at the same steps, and
+/// every entity is on the `cycle` and `phase` timelines beside `step` and
+/// `sim_time`.
+#[test]
+fn chain_values_equal_the_contact_dump_and_cycle_and_phase_are_timelines() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("run.rrd");
+    let contacts = dir.path().join("contacts.dump");
+    let st = granrheo()
+        .arg("record")
+        .args(SMALL)
+        .args(["--frames-per-cycle", "10", "--trajectory-frames", "10"])
+        .arg("--contacts")
+        .arg(&contacts)
+        .arg("--save")
+        .arg(&rrd)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let v = read(&rrd, &["--chains"]);
+    for path in [
+        "/packing/grains",
+        "/packing/chains",
+        "/series/sigma_xy",
+        "/series/sigma_tilde",
+        "/moduli/storage",
+    ] {
+        let timelines = v["entities"][path]["timelines"].as_array().unwrap();
+        for t in ["step", "sim_time", "cycle", "phase"] {
+            assert!(timelines.iter().any(|x| x == t), "{path}: no timeline {t}");
+        }
+    }
+    let chains = v["chains"].as_object().unwrap();
+    let dumped = lammps::frames(&contacts);
+    let mut compared = 0;
+    for frame in &dumped {
+        let Some(rec) = chains.get(&frame.step.to_string()) else {
+            continue;
+        };
+        let rec = rec.as_array().unwrap();
+        assert_eq!(
+            rec.len(),
+            frame.rows.len(),
+            "contacts at step {}",
+            frame.step
+        );
+        let col = |name: &str| frame.columns.iter().position(|c| c == name).unwrap();
+        let (i1, i2, fnc, ftc, sl) = (col("id1"), col("id2"), col("fn"), col("ft"), col("sliding"));
+        for (r, d) in rec.iter().zip(&frame.rows) {
+            let r = r.as_array().unwrap();
+            // Rerun instances count from 0, LAMMPS ids from 1.
+            assert_eq!(r[0].as_f64().unwrap() + 1.0, d[i1]);
+            assert_eq!(r[1].as_f64().unwrap() + 1.0, d[i2]);
+            assert_eq!(r[2].as_f64().unwrap(), f64::from(d[fnc].abs() as f32));
+            assert_eq!(r[3].as_f64().unwrap(), f64::from(d[ftc] as f32));
+            assert_eq!(r[4].as_bool().unwrap(), d[sl] == 1.0);
+        }
+        compared += 1;
+    }
+    // 10 frames per cycle in each of the 3 cycles, at the same steps.
+    assert_eq!(
+        compared,
+        30,
+        "frames compared ({} recorded, {} dumped)",
+        chains.len(),
+        dumped.len()
     );
 }

@@ -319,13 +319,18 @@ struct State {
     radii_logged_for: usize,
     loop_points: Vec<[f32; 2]>,
     loop_cycle: u32,
-    /// (step, t, γ, σ_xy) of the current cycle's samples.
-    loop_raw: Vec<(u64, f64, f64, f64)>,
+    /// (step, t, Ωt, γ, σ_xy) of the current cycle's samples.
+    loop_raw: Vec<RawSample>,
     prev_cycle: u32,
-    prev_raw: Vec<(u64, f64, f64, f64)>,
+    prev_raw: Vec<RawSample>,
     last_time: f64,
     last_step: u64,
+    last_phase: f64,
 }
+
+/// (step, t, Ωt, γ, σ_xy) of a sample, kept until its cycle's mean stress
+/// is known.
+type RawSample = (u64, f64, f64, f64, f64);
 
 /// How long the end of a recording waits for a viewer to take what is left.
 const VIEWER_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
@@ -345,6 +350,7 @@ fn record_loop(
         prev_raw: Vec::new(),
         last_time: 0.0,
         last_step: 0,
+        last_phase: 0.0,
     };
     let mut first_error: Option<String> = None;
     let mut note = |r: Result<(), String>| {
@@ -361,7 +367,7 @@ fn record_loop(
             Msg::Finish => break,
             Msg::Controls(c, t) => {
                 let _ = t;
-                note(log_controls(&rec, &c, st.last_step, st.last_time));
+                note(log_controls(&rec, &c, &st));
             }
             Msg::Frame(f) => {
                 counters.frames_in_flight.fetch_sub(1, Ordering::Relaxed);
@@ -502,13 +508,31 @@ fn log_statics(rec: &RecordingStream, options: &RecordOptions) -> Result<(), Str
     Ok(())
 }
 
-fn set_time(rec: &RecordingStream, step: u64, time: f64) {
-    rec.set_time_sequence("step", step as i64);
-    rec.set_duration_secs("sim_time", time.max(0.0));
+/// Thousandths of a cycle in the `phase` timeline.
+pub const PHASE_STEPS_PER_CYCLE: i64 = 1000;
+
+/// The `cycle` and `phase` timeline values of the drive's phase Ωt: cycle
+/// ⌊Ωt/2π⌋ and the phase within it in thousandths of a cycle, rounded
+/// together so a sample at an exact phase 2πk/M never lands one tick early.
+pub fn cycle_and_phase(phase: f64) -> (i64, i64) {
+    let ticks =
+        (phase.max(0.0) / std::f64::consts::TAU * PHASE_STEPS_PER_CYCLE as f64).round() as i64;
+    (
+        ticks.div_euclid(PHASE_STEPS_PER_CYCLE),
+        ticks.rem_euclid(PHASE_STEPS_PER_CYCLE),
+    )
 }
 
-fn log_controls(rec: &RecordingStream, c: &Controls, step: u64, time: f64) -> Result<(), String> {
-    set_time(rec, step, time);
+fn set_time(rec: &RecordingStream, step: u64, time: f64, phase: f64) {
+    rec.set_time_sequence("step", step as i64);
+    rec.set_duration_secs("sim_time", time.max(0.0));
+    let (cycle, in_cycle) = cycle_and_phase(phase);
+    rec.set_time_sequence("cycle", cycle);
+    rec.set_time_sequence("phase", in_cycle);
+}
+
+fn log_controls(rec: &RecordingStream, c: &Controls, st: &State) -> Result<(), String> {
+    set_time(rec, st.last_step, st.last_time, st.last_phase);
     for (k, v) in [
         ("pressure", c.pressure),
         ("strain_amplitude", c.strain_amplitude),
@@ -522,7 +546,7 @@ fn log_controls(rec: &RecordingStream, c: &Controls, step: u64, time: f64) -> Re
 }
 
 fn log_frame(rec: &RecordingStream, f: &Frame, st: &mut State) -> Result<(), String> {
-    set_time(rec, f.step, f.time);
+    set_time(rec, f.step, f.time, f.phase);
     let n = f.positions.len();
     if st.radii_logged_for != n {
         let r_max = f.radii.iter().copied().fold(0.0, f32::max);
@@ -621,12 +645,40 @@ fn log_frame(rec: &RecordingStream, f: &Frame, st: &mut State) -> Result<(), Str
                 .with_draw_order(40.0),
         )
         .map_err(err)?;
+        rec.log(layout::CHAINS, &chain_values(&f.chains))
+            .map_err(err)?;
     }
     if !f.zeta_n.is_empty() {
         rec.log(format!("{}/now", layout::FABRIC), &polar(&f.zeta_n))
             .map_err(err)?;
     }
     Ok(())
+}
+
+/// The contact data of the chain strips, instance by instance: the strip
+/// radius is a display choice, these are the numbers (docs/outputs.md).
+fn chain_values(chains: &[crate::stream::Chain]) -> AnyValues {
+    use rerun::external::arrow::array::{BooleanArray, Float32Array, UInt32Array};
+    let f32s = |v: fn(&crate::stream::Chain) -> f32| {
+        std::sync::Arc::new(Float32Array::from_iter_values(chains.iter().map(v)))
+    };
+    let u32s = |v: fn(&crate::stream::Chain) -> u32| {
+        std::sync::Arc::new(UInt32Array::from_iter_values(chains.iter().map(v)))
+    };
+    AnyValues::default()
+        .with_component_from_data("normal_force", f32s(|c| c.normal_force))
+        .with_component_from_data("tangential_force", f32s(|c| c.tangential_force))
+        .with_component_from_data("i", u32s(|c| c.i))
+        .with_component_from_data("j", u32s(|c| c.j))
+        .with_component_from_data(
+            "sliding",
+            std::sync::Arc::new(
+                chains
+                    .iter()
+                    .map(|c| Some(c.sliding))
+                    .collect::<BooleanArray>(),
+            ),
+        )
 }
 
 fn polar(zeta: &[f64]) -> LineStrips2D {
@@ -642,9 +694,10 @@ fn polar(zeta: &[f64]) -> LineStrips2D {
 }
 
 fn log_sample(rec: &RecordingStream, step: u64, s: &Sample, st: &mut State) -> Result<(), String> {
-    set_time(rec, step, s.time);
+    set_time(rec, step, s.time, s.phase);
     st.last_step = step;
     st.last_time = s.time;
+    st.last_phase = s.phase;
     let values = [
         s.stress_xy,
         s.stress_xx,
@@ -672,12 +725,13 @@ fn log_sample(rec: &RecordingStream, step: u64, s: &Sample, st: &mut State) -> R
         st.loop_raw.clear();
         st.loop_cycle = s.cycle;
     }
-    st.loop_raw.push((step, s.time, s.strain, s.stress_xy));
+    st.loop_raw
+        .push((step, s.time, s.phase, s.strain, s.stress_xy));
     Ok(())
 }
 
 fn log_cycle(rec: &RecordingStream, c: &LiveCycle, st: &mut State) -> Result<(), String> {
-    set_time(rec, st.last_step, st.last_time);
+    set_time(rec, st.last_step, st.last_time, st.last_phase);
     for (path, v) in [
         ("storage", c.moduli.storage),
         ("loss", c.moduli.loss),
@@ -703,14 +757,15 @@ fn log_cycle(rec: &RecordingStream, c: &LiveCycle, st: &mut State) -> Result<(),
         let mean = c.moduli.mean_stress;
         let peak = raw
             .iter()
-            .map(|&(_, _, _, s)| (s - mean).abs())
+            .map(|&(_, _, _, _, s)| (s - mean).abs())
             .fold(0.0, f64::max)
             .max(f64::MIN_POSITIVE);
         st.loop_points.clear();
-        st.loop_points
-            .extend(raw.iter().map(|&(_, _, g, s)| {
+        st.loop_points.extend(
+            raw.iter().map(|&(_, _, _, g, s)| {
                 [(g / c.strain_amplitude) as f32, ((s - mean) / peak) as f32]
-            }));
+            }),
+        );
         if let Some(&first) = st.loop_points.first() {
             st.loop_points.push(first);
         }
@@ -719,10 +774,14 @@ fn log_cycle(rec: &RecordingStream, c: &LiveCycle, st: &mut State) -> Result<(),
         let steps = rerun::TimeColumn::new_sequence("step", raw.iter().map(|r| r.0 as i64));
         let times =
             rerun::TimeColumn::new_duration_secs("sim_time", raw.iter().map(|r| r.1.max(0.0)));
+        let cycles =
+            rerun::TimeColumn::new_sequence("cycle", raw.iter().map(|r| cycle_and_phase(r.2).0));
+        let phases =
+            rerun::TimeColumn::new_sequence("phase", raw.iter().map(|r| cycle_and_phase(r.2).1));
         rec.send_columns(
             format!("{}/sigma_tilde", layout::SERIES),
-            [steps, times],
-            Scalars::new(raw.iter().map(|r| r.3 - mean))
+            [steps, times, cycles, phases],
+            Scalars::new(raw.iter().map(|r| r.4 - mean))
                 .columns_of_unit_batches()
                 .map_err(err)?,
         )
@@ -740,7 +799,7 @@ fn log_cycle(rec: &RecordingStream, c: &LiveCycle, st: &mut State) -> Result<(),
 }
 
 fn log_fabric(rec: &RecordingStream, phase: f64, f: &Fabric, st: &State) -> Result<(), String> {
-    set_time(rec, st.last_step, st.last_time);
+    set_time(rec, st.last_step, st.last_time, st.last_phase);
     rec.log(
         format!("{}/phase_{phase:.3}", layout::FABRIC),
         &polar(&f.zeta_n),
@@ -758,6 +817,28 @@ fn log_fabric(rec: &RecordingStream, phase: f64, f: &Fabric, st: &State) -> Resu
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn sample_phases_land_on_their_cycle_and_thousandth() {
+        use std::f64::consts::TAU;
+        let m = 200u32;
+        for cycle in [0u32, 1, 7, 123] {
+            for k in 0..m {
+                // The phase as the rheometer accumulates it: step by step,
+                // so it is off the exact 2π(c + k/M) by rounding.
+                let exact = TAU * (f64::from(cycle) + f64::from(k) / f64::from(m));
+                for phase in [exact, exact * (1.0 + 1e-15), exact * (1.0 - 1e-15)] {
+                    assert_eq!(
+                        super::cycle_and_phase(phase),
+                        (i64::from(cycle), i64::from(5 * k)),
+                        "cycle {cycle}, sample {k}"
+                    );
+                }
+            }
+        }
+        assert_eq!(super::cycle_and_phase(-1e-12), (0, 0));
+        assert_eq!(super::cycle_and_phase(TAU * 0.9996), (1, 0));
+    }
+
     #[test]
     fn parameters_read_as_a_table() {
         let v = serde_json::json!({

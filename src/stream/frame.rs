@@ -61,9 +61,12 @@ pub fn fill_frame(world: &World, request: FrameRequest, clock: (f64, f64, f64), 
             sum += f64::from(fnorm);
             frame.max_normal_force = frame.max_normal_force.max(fnorm);
             frame.chains.push(Chain {
+                i: i as u32,
+                j: c.j as u32,
                 from: pi,
                 to,
                 normal_force: fnorm,
+                tangential_force: c.force.tangential as f32,
                 sliding: c.force.sliding,
                 wall: c.j >= ng,
             });
@@ -99,7 +102,8 @@ pub fn estimate_bytes(
     chains: bool,
 ) -> u64 {
     let per_grain = 8 + 8 + 8;
-    let per_chain = 16 + 4 + 2 + 8;
+    // Segment, radius, class, overhead; then f_n, f_t, i, j, sliding.
+    let per_chain = 16 + 4 + 2 + 8 + 17;
     let chains_n = if chains {
         (contacts_per_grain * grains as f64 * 0.5) as u64
     } else {

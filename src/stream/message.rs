@@ -186,12 +186,18 @@ pub enum Event {
 /// contact partner (the minimum image, so it may leave the box).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Chain {
+    /// Grain i (the lower index).
+    pub i: u32,
+    /// Disk j: a grain, or wall disk j − N when j ≥ N.
+    pub j: u32,
     /// Centre of i.
     pub from: [f32; 2],
     /// Centre of j's image next to i.
     pub to: [f32; 2],
     /// |f_n|.
     pub normal_force: f32,
+    /// Signed f_t along t = ẑ × n (0 without friction).
+    pub tangential_force: f32,
     /// At the Coulomb limit.
     pub sliding: bool,
     /// j is a wall disk.
