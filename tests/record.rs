@@ -1,7 +1,8 @@
 //! Recordings read back with the real Rerun tools of the same version
 //! (`rerun` CLI and the Python SDK's reader, rerun-sdk 0.36.3, installed by
 //! `scripts/test.sh`): the file verifies, holds the documented entities,
-//! timelines and frame counts, its σ_xy series equals `timeseries.csv`, a
+//! timelines and frame counts, its σ_xy series equals `timeseries.csv`,
+//! its force chains carry the `--contacts` dump's numbers, a
 //! recording cut by SIGINT still verifies, and `granrheo serve` feeds the
 //! web viewer in headless Chromium.
 #![cfg(feature = "record")]
@@ -154,10 +155,14 @@ fn a_recording_verifies_and_holds_the_run() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("run.rrd");
     let out = dir.path().join("out");
+    let contacts = dir.path().join("contacts.dump");
     let st = granrheo()
         .arg("record")
         .args(SMALL)
-        .args(["--frames-per-cycle", "10", "--save"])
+        .args(["--frames-per-cycle", "10", "--trajectory-frames", "10"])
+        .arg("--contacts")
+        .arg(&contacts)
+        .arg("--save")
         .arg(&rrd)
         .arg("--out")
         .arg(&out)
@@ -166,7 +171,7 @@ fn a_recording_verifies_and_holds_the_run() {
     assert!(st.success());
     assert!(verify(&rrd), "rerun rrd verify");
     let sigma = "/series/sigma_xy";
-    let v = read(&rrd, &[sigma]);
+    let v = read(&rrd, &[sigma, "--chains"]);
     assert_eq!(v["recordings"].as_array().unwrap().len(), 1);
     assert_eq!(v["recordings"][0]["application_id"], "granrheo");
     let e = &v["entities"];
@@ -189,16 +194,6 @@ fn a_recording_verifies_and_holds_the_run() {
     }
     let grains = &e["/packing/grains"];
     assert!(grains["static"].as_bool().unwrap(), "radii logged static");
-    for t in ["step", "sim_time"] {
-        assert!(
-            grains["timelines"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .any(|x| x == t),
-            "timeline {t}"
-        );
-    }
     // Frames: 10 per cycle × 3 cycles; positions, then angle/omega rows;
     // strips, then their contact values.
     assert_eq!(e["/packing/chains"]["rows"], 60);
@@ -231,6 +226,55 @@ fn a_recording_verifies_and_holds_the_run() {
         );
         assert_eq!(rs, *s, "σ_xy at t = {t}");
     }
+    // Every entity is on the drive's clock too, and the chain strips carry
+    // the contact numbers the --contacts dump holds at the same steps.
+    for path in [
+        "/packing/grains",
+        "/packing/chains",
+        "/series/sigma_xy",
+        "/series/sigma_tilde",
+        "/moduli/storage",
+    ] {
+        let timelines = v["entities"][path]["timelines"].as_array().unwrap();
+        for t in ["step", "sim_time", "cycle", "phase"] {
+            assert!(timelines.iter().any(|x| x == t), "{path}: no timeline {t}");
+        }
+    }
+    let chains = v["chains"].as_object().unwrap();
+    let dumped = lammps::frames(&contacts);
+    let mut compared = 0;
+    for frame in &dumped {
+        let Some(rec) = chains.get(&frame.step.to_string()) else {
+            continue;
+        };
+        let rec = rec.as_array().unwrap();
+        assert_eq!(
+            rec.len(),
+            frame.rows.len(),
+            "contacts at step {}",
+            frame.step
+        );
+        let col = |name: &str| frame.columns.iter().position(|c| c == name).unwrap();
+        let (i1, i2, fnc, ftc, sl) = (col("id1"), col("id2"), col("fn"), col("ft"), col("sliding"));
+        for (r, d) in rec.iter().zip(&frame.rows) {
+            let r = r.as_array().unwrap();
+            // Rerun instances count from 0, LAMMPS ids from 1.
+            assert_eq!(r[0].as_f64().unwrap() + 1.0, d[i1]);
+            assert_eq!(r[1].as_f64().unwrap() + 1.0, d[i2]);
+            assert_eq!(r[2].as_f64().unwrap(), f64::from(d[fnc].abs() as f32));
+            assert_eq!(r[3].as_f64().unwrap(), f64::from(d[ftc] as f32));
+            assert_eq!(r[4].as_bool().unwrap(), d[sl] == 1.0);
+        }
+        compared += 1;
+    }
+    // 10 frames per cycle in each of the 3 cycles, at the same steps.
+    assert_eq!(
+        compared,
+        30,
+        "frames compared ({} recorded, {} dumped)",
+        chains.len(),
+        dumped.len()
+    );
 }
 
 #[test]
@@ -632,75 +676,3 @@ fn serve_binds_the_grpc_server_where_it_is_asked() {
 
 #[path = "common/lammps.rs"]
 mod lammps;
-
-/// The chain strips carry the contact numbers (|f_n|, f_t, i, j, sliding)
-/// that the `--contacts` dump of the same run holds at the same steps, and
-/// every entity is on the `cycle` and `phase` timelines beside `step` and
-/// `sim_time`.
-#[test]
-fn chain_values_equal_the_contact_dump_and_cycle_and_phase_are_timelines() {
-    let dir = tempfile::tempdir().unwrap();
-    let rrd = dir.path().join("run.rrd");
-    let contacts = dir.path().join("contacts.dump");
-    let st = granrheo()
-        .arg("record")
-        .args(SMALL)
-        .args(["--frames-per-cycle", "10", "--trajectory-frames", "10"])
-        .arg("--contacts")
-        .arg(&contacts)
-        .arg("--save")
-        .arg(&rrd)
-        .arg("--out")
-        .arg(dir.path().join("out"))
-        .status()
-        .unwrap();
-    assert!(st.success());
-    let v = read(&rrd, &["--chains"]);
-    for path in [
-        "/packing/grains",
-        "/packing/chains",
-        "/series/sigma_xy",
-        "/series/sigma_tilde",
-        "/moduli/storage",
-    ] {
-        let timelines = v["entities"][path]["timelines"].as_array().unwrap();
-        for t in ["step", "sim_time", "cycle", "phase"] {
-            assert!(timelines.iter().any(|x| x == t), "{path}: no timeline {t}");
-        }
-    }
-    let chains = v["chains"].as_object().unwrap();
-    let dumped = lammps::frames(&contacts);
-    let mut compared = 0;
-    for frame in &dumped {
-        let Some(rec) = chains.get(&frame.step.to_string()) else {
-            continue;
-        };
-        let rec = rec.as_array().unwrap();
-        assert_eq!(
-            rec.len(),
-            frame.rows.len(),
-            "contacts at step {}",
-            frame.step
-        );
-        let col = |name: &str| frame.columns.iter().position(|c| c == name).unwrap();
-        let (i1, i2, fnc, ftc, sl) = (col("id1"), col("id2"), col("fn"), col("ft"), col("sliding"));
-        for (r, d) in rec.iter().zip(&frame.rows) {
-            let r = r.as_array().unwrap();
-            // Rerun instances count from 0, LAMMPS ids from 1.
-            assert_eq!(r[0].as_f64().unwrap() + 1.0, d[i1]);
-            assert_eq!(r[1].as_f64().unwrap() + 1.0, d[i2]);
-            assert_eq!(r[2].as_f64().unwrap(), f64::from(d[fnc].abs() as f32));
-            assert_eq!(r[3].as_f64().unwrap(), f64::from(d[ftc] as f32));
-            assert_eq!(r[4].as_bool().unwrap(), d[sl] == 1.0);
-        }
-        compared += 1;
-    }
-    // 10 frames per cycle in each of the 3 cycles, at the same steps.
-    assert_eq!(
-        compared,
-        30,
-        "frames compared ({} recorded, {} dumped)",
-        chains.len(),
-        dumped.len()
-    );
-}
