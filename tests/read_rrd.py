@@ -2,7 +2,8 @@
 summary: recordings, per-entity row counts and timelines, and the values of
 the scalar series asked for on the command line (step, sim_time, value).
 With `--chains`, also the force chains' contact values per step:
-{step: [[i, j, normal_force, tangential_force, sliding], ...]}."""
+{step: [[i, j, normal_force, tangential_force, sliding], ...]}. Text
+documents (the run's parameters) come under "texts", the last one logged."""
 
 import json
 import sys
@@ -23,6 +24,7 @@ def main() -> None:
         "entities": {},
         "series": {w: [] for w in wanted},
         "chains": {},
+        "texts": {},
     }
     for ch in rd.stream():
         e = out["entities"].setdefault(
@@ -39,6 +41,12 @@ def main() -> None:
         for c in rb.schema.names:
             if c not in e["columns"] and not c.startswith("rerun.controls"):
                 e["columns"].append(c)
+        text_col = next((n for n in rb.schema.names if n.endswith("TextDocument:text")), None)
+        if text_col is not None:
+            # The last logged document of the entity (a later one replaces it).
+            texts = [t for t in rb.column(text_col).to_pylist() if t]
+            if texts:
+                out["texts"][ch.entity_path] = texts[-1][0] if isinstance(texts[-1], list) else texts[-1]
         if chains and ch.entity_path == "/packing/chains" and not ch.is_static:
             names = {n.split(":")[-1]: n for n in rb.schema.names}
             fields = ["i", "j", "normal_force", "tangential_force", "sliding"]

@@ -676,3 +676,71 @@ fn serve_binds_the_grpc_server_where_it_is_asked() {
 
 #[path = "common/lammps.rs"]
 mod lammps;
+
+/// The panel's record button: the recorder knows only its file, the
+/// simulation thread tells it the state point and the packing's origin,
+/// and tells it again when the panel prepares another packing.
+#[test]
+fn a_recording_from_the_panel_holds_the_state_point() {
+    use granrheo::stream::{Command, Event, RunnerConfig, Source};
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("live.rrd");
+    let scene = granrheo::protocol::scene::Scene::parse(
+        "[packing]\ngrains = 48\nseed = 2\npressure = 1e-3\n\n[rheometer]\nstrain_amplitude = 1e-2\nfrequency = 1e-2\nsamples_per_cycle = 40\n",
+        "test scene",
+    )
+    .unwrap();
+    let h = granrheo::stream::spawn(
+        RunnerConfig {
+            source: Source::Scene {
+                scene: Box::new(scene),
+                origin: "test scene".into(),
+            },
+            threads: 1,
+            paused: true,
+            ..Default::default()
+        },
+        None,
+    )
+    .unwrap();
+    let wait = |what: &dyn Fn(&Event) -> bool| {
+        let t0 = Instant::now();
+        loop {
+            assert!(t0.elapsed() < Duration::from_secs(60), "timed out");
+            if let Ok(e) = h.events.recv_timeout(Duration::from_millis(50))
+                && what(&e)
+            {
+                return;
+            }
+        }
+    };
+    wait(&|e| matches!(e, Event::World { .. }));
+    let options = granrheo::record::RecordOptions {
+        target: granrheo::record::Target::File(rrd.clone()),
+        parameters: serde_json::json!({ "source": "granrheo view" }),
+        ..Default::default()
+    };
+    let recorder = granrheo::record::Recorder::start(options, 40).unwrap();
+    h.send(Command::StartRecording(Box::new(recorder)));
+    h.send(Command::Reset {
+        grains: 40,
+        seed: 7,
+    });
+    wait(&|e| matches!(e, Event::World { grains: 40, .. }));
+    h.send(Command::StopRecording);
+    wait(&|e| matches!(e, Event::RecordingStopped(_)));
+    assert!(verify(&rrd));
+    let v = read(&rrd, &[]);
+    let table = v["texts"]["/run/parameters"].as_str().unwrap();
+    for row in [
+        "| `source` | granrheo view |",
+        "| `grains` | 40 |",
+        "| `samples_per_cycle` | 40 |",
+        "| `packing.kind` | prepared in the viewer |",
+        "| `packing.preparation.seed` | 7 |",
+        "| `packing.preparation.preparation` | frictionless |",
+        "| `sim.material.friction_coeff` | 1.0 |",
+    ] {
+        assert!(table.contains(row), "no {row} in\n{table}");
+    }
+}

@@ -88,6 +88,7 @@ enum Msg {
     Sample(u64, Sample),
     Cycle(LiveCycle),
     Fabric(f64, Box<Fabric>),
+    Parameters(Box<serde_json::Value>),
     Finish,
 }
 
@@ -123,6 +124,7 @@ impl std::fmt::Debug for Msg {
             Msg::Sample(..) => "Sample",
             Msg::Cycle(..) => "Cycle",
             Msg::Fabric(..) => "Fabric",
+            Msg::Parameters(_) => "Parameters",
             Msg::Finish => "Finish",
         })
     }
@@ -294,6 +296,20 @@ impl Sink for Recorder {
         self.log_fabric(phase, fabric);
     }
 
+    fn run_parameters(&mut self, parameters: &serde_json::Value) {
+        // What the front end said (e.g. its scene) wins over the simulation
+        // thread's view of the same key.
+        let mut merged = parameters.clone();
+        if let (serde_json::Value::Object(m), serde_json::Value::Object(own)) =
+            (&mut merged, &self.options.parameters)
+        {
+            for (k, v) in own {
+                m.insert(k.clone(), v.clone());
+            }
+        }
+        let _ = self.tx.send(Msg::Parameters(Box::new(merged)));
+    }
+
     fn describe(&self) -> String {
         self.description.clone()
     }
@@ -380,6 +396,7 @@ fn record_loop(
             }
             Msg::Cycle(c) => note(log_cycle(&rec, &c, &mut st)),
             Msg::Fabric(phase, f) => note(log_fabric(&rec, phase, &f, &st)),
+            Msg::Parameters(p) => note(log_parameters(&rec, &p)),
         }
     }
     match &options.target {
@@ -459,25 +476,7 @@ fn log_statics(rec: &RecordingStream, options: &RecordOptions) -> Result<(), Str
         ]),
     )
     .map_err(err)?;
-    let text = parameters_table(&options.parameters);
-    rec.log_static(
-        layout::PARAMETERS,
-        &TextDocument::new(text).with_media_type(rerun::MediaType::markdown()),
-    )
-    .map_err(err)?;
-    if let serde_json::Value::Object(map) = &options.parameters {
-        let mut props = AnyValues::default();
-        for (k, v) in map {
-            let s = match v {
-                serde_json::Value::String(s) => s.clone(),
-                other => other.to_string(),
-            };
-            let field = rerun::external::re_types_core::ComponentIdentifier::try_new(k)
-                .map_err(|e| format!("property {k}: {e}"))?;
-            props = props.with_component::<rerun::components::Text>(field, [s]);
-        }
-        rec.send_property("parameters", &props).map_err(err)?;
-    }
+    log_parameters(rec, &options.parameters)?;
     rec.log_static(
         format!("{}/sigma_tilde", layout::SERIES),
         &SeriesLines::new().with_names(["σ̃ (σ_xy − cycle mean)"]),
@@ -521,6 +520,31 @@ pub fn cycle_and_phase(phase: f64) -> (i64, i64) {
         ticks.div_euclid(PHASE_STEPS_PER_CYCLE),
         ticks.rem_euclid(PHASE_STEPS_PER_CYCLE),
     )
+}
+
+/// The run's parameters as the `run/parameters` table and the recording
+/// property `parameters` (a later call replaces both).
+fn log_parameters(rec: &RecordingStream, parameters: &serde_json::Value) -> Result<(), String> {
+    let text = parameters_table(parameters);
+    rec.log_static(
+        layout::PARAMETERS,
+        &TextDocument::new(text).with_media_type(rerun::MediaType::markdown()),
+    )
+    .map_err(err)?;
+    if let serde_json::Value::Object(map) = parameters {
+        let mut props = AnyValues::default();
+        for (k, v) in map {
+            let s = match v {
+                serde_json::Value::String(s) => s.clone(),
+                other => other.to_string(),
+            };
+            let field = rerun::external::re_types_core::ComponentIdentifier::try_new(k)
+                .map_err(|e| format!("property {k}: {e}"))?;
+            props = props.with_component::<rerun::components::Text>(field, [s]);
+        }
+        rec.send_property("parameters", &props).map_err(err)?;
+    }
+    Ok(())
 }
 
 fn set_time(rec: &RecordingStream, step: u64, time: f64, phase: f64) {

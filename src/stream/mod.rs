@@ -42,6 +42,12 @@ pub trait Sink: Send + std::fmt::Debug {
     fn fabric(&mut self, phase: f64, fabric: &crate::protocol::fabric::Fabric) {
         let _ = (phase, fabric);
     }
+    /// The state point and the packing's origin, as the simulation thread
+    /// knows them (see [`runner`]'s `run_parameters`): sent when the sink is
+    /// attached and whenever a new packing is loaded while it records.
+    fn run_parameters(&mut self, parameters: &serde_json::Value) {
+        let _ = parameters;
+    }
     /// What it writes to, for messages.
     fn describe(&self) -> String;
     /// Flushes and finalises; returns a one-line summary or error.

@@ -168,6 +168,7 @@ pub fn spawn(config: RunnerConfig, waker: Option<Waker>) -> std::io::Result<SimH
         frame_interval: config.frame_interval,
         frame: Frame::default(),
         sink_frame: Frame::default(),
+        origin: serde_json::Value::Null,
         mailbox: mailbox.clone(),
         events: ev_tx,
         commands: cmd_rx,
@@ -211,6 +212,8 @@ struct Runner {
     samples_per_cycle: u32,
     /// How a reset prepares its packing: as the loaded scene or packing was.
     preparation: Preparation,
+    /// Where the current packing came from, for recordings.
+    origin: serde_json::Value,
     request: FrameRequest,
     frame_interval: f64,
     frame: Frame,
@@ -519,6 +522,9 @@ impl Runner {
                 self.stop_recording();
                 let mut sink = sink;
                 sink.controls(&self.controls, self.live.as_ref().map_or(0.0, |l| l.time()));
+                if let Some(p) = self.run_parameters() {
+                    sink.run_parameters(&p);
+                }
                 self.send(Event::RecordingStarted(sink.describe()));
                 self.sink = Some(sink);
             }
@@ -531,6 +537,25 @@ impl Runner {
     /// Brings the runner's copy of the controls in line with the world's
     /// (a refused value is replaced by the one in use), echoes them and
     /// tells the recorder.
+    /// The state point of the loaded world: its size, the model's
+    /// parameters, the drive and where the packing came from.
+    fn run_parameters(&self) -> Option<serde_json::Value> {
+        let live = self.live.as_ref()?;
+        let c = live.controls();
+        Some(serde_json::json!({
+            "granrheo": env!("CARGO_PKG_VERSION"),
+            "grains": live.world.n_grains(),
+            "lx": live.world.lx,
+            "pressure": c.pressure,
+            "strain_amplitude": c.strain_amplitude,
+            "frequency": c.frequency,
+            "friction_coeff": c.friction_coeff,
+            "samples_per_cycle": live.samples_per_cycle,
+            "sim": live.world.params,
+            "packing": self.origin,
+        }))
+    }
+
     fn sync_controls(&mut self) {
         if let Some(live) = &self.live {
             let l = live.controls();
@@ -610,13 +635,19 @@ impl Runner {
             self.preparing(Self::progress_message(e));
         });
         match result {
-            Ok(p) => self.install(
-                p.world,
-                self.controls.pressure,
-                self.controls.strain_amplitude,
-                self.controls.frequency,
-                format!("prepared packing, N = {grains}, seed {seed}"),
-            ),
+            Ok(p) => {
+                self.origin = serde_json::json!({
+                    "kind": "prepared in the viewer",
+                    "preparation": p.report.params,
+                });
+                self.install(
+                    p.world,
+                    self.controls.pressure,
+                    self.controls.strain_amplitude,
+                    self.controls.frequency,
+                    format!("prepared packing, N = {grains}, seed {seed}"),
+                )
+            }
             Err(e) => self.fail_load(e),
         }
     }
@@ -640,13 +671,16 @@ impl Runner {
                 pressure,
                 strain_amplitude,
                 frequency,
-            } => self.install(
-                *world,
-                pressure,
-                strain_amplitude,
-                frequency,
-                "a prepared world".into(),
-            ),
+            } => {
+                self.origin = serde_json::json!({ "kind": "a prepared world" });
+                self.install(
+                    *world,
+                    pressure,
+                    strain_amplitude,
+                    frequency,
+                    "a prepared world".into(),
+                )
+            }
             Source::Checkpoint(path) => self.load_checkpoint(&path),
             Source::Scene { scene, origin } => {
                 self.interrupt.store(false, Ordering::Relaxed);
@@ -677,6 +711,11 @@ impl Runner {
                 if let Some(p) = scene.packing {
                     self.preparation = p.preparation;
                 }
+                self.origin = serde_json::json!({
+                    "kind": "scene",
+                    "scene": origin,
+                    "preparation": scene.packing.map(|p| p.prepare_params()),
+                });
                 self.install(world, pressure, gamma0, f, origin);
             }
         }
@@ -686,6 +725,13 @@ impl Runner {
         match Packing::load(path) {
             Ok(c) => {
                 self.preparation = c.report.params.preparation;
+                self.origin = serde_json::json!({
+                    "kind": "checkpoint",
+                    "checkpoint": path.display().to_string(),
+                    "preparation": c.report.params,
+                    "packing_fraction": c.report.packing_fraction,
+                    "coordination": c.report.coordination,
+                });
                 let pressure = match c.world.walls.as_ref().map(|w| w.control) {
                     Some(WallControl::Pressure(p)) => p,
                     _ => self.controls.pressure,
@@ -723,6 +769,9 @@ impl Runner {
                     }
                 });
                 self.live = Some(live);
+                if let (Some(p), Some(sink)) = (self.run_parameters(), &mut self.sink) {
+                    sink.run_parameters(&p);
+                }
                 self.frame.positions.clear();
                 self.sync_controls();
                 self.publish_frame();
