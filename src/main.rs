@@ -16,6 +16,10 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(e) => return usage_error(&e),
     };
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    for note in granrheo::cli::deprecation_notes(&args) {
+        errln!("{note}");
+    }
     match granrheo::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

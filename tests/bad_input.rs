@@ -48,34 +48,51 @@ fn scene(text: &str) -> (tempfile::TempDir, String) {
 fn prepare_flags_out_of_range_are_refused_by_name() {
     let out = std::env::temp_dir().join("granrheo-never-written.ckpt");
     let out = out.to_str().unwrap();
-    assert_refused(&["prepare", "--grains", "10", "--out", out], "grains");
-    assert_refused(&["prepare", "--grains", "0", "--out", out], "multiple of 4");
+    assert_refused(&["prepare", "--grains", "10", "--packing", out], "grains");
     assert_refused(
-        &["prepare", "--friction", "-0.5", "--out", out],
+        &["prepare", "--grains", "0", "--packing", out],
+        "multiple of 4",
+    );
+    assert_refused(
+        &["prepare", "--friction", "-0.5", "--packing", out],
         "friction_coeff",
     );
-    assert_refused(&["prepare", "--pressure", "0", "--out", out], "pressure");
     assert_refused(
-        &["prepare", "--pressure", "-1e-3", "--out", out],
+        &["prepare", "--pressure", "0", "--packing", out],
         "pressure",
     );
     assert_refused(
-        &["prepare", "--dt", "0.6", "--grains", "40", "--out", out],
+        &["prepare", "--pressure", "-1e-3", "--packing", out],
+        "pressure",
+    );
+    assert_refused(
+        &["prepare", "--dt", "0.6", "--grains", "40", "--packing", out],
         "numerics.dt",
     );
     assert_refused(
-        &["prepare", "--grains", "4", "--out", out],
+        &["prepare", "--grains", "4", "--packing", out],
         "at least 12 grains",
     );
-    assert_refused(&["prepare", "--dt", "NaN", "--out", out], "numerics.dt");
-    assert_refused(&["prepare", "--dt", "-0.05", "--out", out], "numerics.dt");
+    assert_refused(&["prepare", "--dt", "NaN", "--packing", out], "numerics.dt");
+    assert_refused(
+        &["prepare", "--dt", "-0.05", "--packing", out],
+        "numerics.dt",
+    );
     // Valid for a step, too small for a preparation's step-counted jam test.
     assert_refused(
-        &["prepare", "--dt", "1e-6", "--grains", "40", "--out", out],
+        &[
+            "prepare",
+            "--dt",
+            "1e-6",
+            "--grains",
+            "40",
+            "--packing",
+            out,
+        ],
         "must be >= 1e-5 for a preparation",
     );
     assert_refused(
-        &["prepare", "--grains", "abc", "--out", out],
+        &["prepare", "--grains", "abc", "--packing", out],
         "invalid value",
     );
     assert_refused(
@@ -85,7 +102,7 @@ fn prepare_flags_out_of_range_are_refused_by_name() {
             "5000",
             "--grains",
             "8",
-            "--out",
+            "--packing",
             out,
         ],
         "threads",
@@ -101,7 +118,7 @@ fn the_dt_bound_message_gives_the_allowed_range() {
         "0.6",
         "--grains",
         "40",
-        "--out",
+        "--packing",
         "/tmp/x.ckpt",
     ]);
     assert!(err.contains("must be in (0, "), "{err}");
@@ -121,7 +138,7 @@ fn large_friction_needs_the_tangential_dt_bound() {
         "10",
         "--grains",
         "40",
-        "--out",
+        "--packing",
         out,
     ]);
     assert_ne!(code, 0);
@@ -137,7 +154,7 @@ fn large_friction_needs_the_tangential_dt_bound() {
         "0.025",
         "--grains",
         "40",
-        "--out",
+        "--packing",
         out,
         "--quiet",
     ]);
@@ -274,7 +291,7 @@ fn command_line_errors_are_one_line_naming_the_flag() {
         "invalid --bootstrap: must be in [2, 100000]",
     );
     assert_refused(&["run", "--preset", "bogus"], "possible values: quick");
-    assert_refused(&["prepare"], "--out");
+    assert_refused(&["prepare"], "--packing");
     assert_refused(&["run", "--no-such-flag"], "--no-such-flag");
     // clap's suggestion stays on the line.
     assert_refused(
@@ -282,7 +299,13 @@ fn command_line_errors_are_one_line_naming_the_flag() {
         "a similar argument exists: '--pressure'",
     );
     assert_refused(
-        &["prepare", "--out", "x.ckpt", "--preparation", "frictionles"],
+        &[
+            "prepare",
+            "--packing",
+            "x.ckpt",
+            "--preparation",
+            "frictionles",
+        ],
         "[possible values: frictionless, frictional]",
     );
     assert_refused(&["frobnicate"], "frobnicate");
@@ -344,7 +367,7 @@ fn run_flags_of_the_other_mode_are_refused() {
         "prepare",
         "--grains",
         "40",
-        "--out",
+        "--packing",
         packing.to_str().unwrap(),
         "--quiet",
     ]);
@@ -513,7 +536,15 @@ fn a_closed_stdout_pipe_neither_panics_nor_stops_the_job() {
     let out_dir = dir.path().join("run");
     let out_s = out_dir.to_str().unwrap().to_owned();
     let jobs: [Vec<&str>; 4] = [
-        vec!["prepare", "--grains", "40", "--seed", "3", "--out", &ckpt_s],
+        vec![
+            "prepare",
+            "--grains",
+            "40",
+            "--seed",
+            "3",
+            "--packing",
+            &ckpt_s,
+        ],
         vec![
             "run",
             "--packing",
@@ -601,4 +632,39 @@ fn a_fault_in_the_helper_threads_chunk_is_named_as_on_one_thread() {
         "{one}"
     );
     assert_eq!(fault(2), one);
+}
+
+/// A flag renamed in 0.3 still works under its old name, with a one-line
+/// note naming the new one; the new names give no note.
+#[test]
+fn renamed_flags_work_under_their_old_names_with_a_note() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("p.ckpt");
+    let c = ckpt.to_str().unwrap();
+    let (code, _, err) = granrheo(&["prepare", "--grains", "40", "--quiet", "--out", c]);
+    assert_eq!(code, 0, "{err}");
+    assert!(ckpt.exists());
+    assert_eq!(
+        err.trim(),
+        "note: --out of `granrheo prepare` is now --packing (the old name is accepted until 0.4)"
+    );
+    let args = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let notes = granrheo::cli::deprecation_notes(&args(&[
+        "bench",
+        "accuracy",
+        "--jobs=2",
+        "--reference-warmup",
+        "3",
+    ]));
+    assert_eq!(notes.len(), 2, "{notes:?}");
+    assert!(notes[0].contains("--jobs of `granrheo bench accuracy` is now --threads"));
+    assert!(notes[1].contains("is now --reference-warmup-cycles"));
+    let notes = granrheo::cli::deprecation_notes(&args(&["run", "--record", "x.rrd"]));
+    assert_eq!(notes.len(), 1);
+    assert!(notes[0].contains("is now --save"));
+    // `--out` is a folder of `run`, and the new names are quiet.
+    assert!(granrheo::cli::deprecation_notes(&args(&["run", "--out", "d"])).is_empty());
+    assert!(
+        granrheo::cli::deprecation_notes(&args(&["prepare", "--packing", "p.ckpt"])).is_empty()
+    );
 }

@@ -205,7 +205,9 @@ fn a_measurement_writes_summary_timeseries_fabric_and_loops() {
     assert_eq!(summary["params"]["seed"], 1);
     assert_eq!(summary["params"]["granrheo_version"], granrheo::VERSION);
     let ts = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
-    assert!(ts.starts_with("t,phase,cycle,gamma,sigma_xy,sigma_xx,sigma_yy,R,L_y,phi,z,"));
+    assert!(ts.starts_with(
+        "t,phase,cycle,strain,sigma_xy,sigma_xx,sigma_yy,coupled_stress,height,packing_fraction,coordination,"
+    ));
     assert_eq!(ts.lines().count(), 1 + 3 * 40);
     let loops = std::fs::read_to_string(out.join("lissajous.csv")).unwrap();
     assert_eq!(loops.lines().count(), 1 + 2 * 40);
@@ -334,7 +336,7 @@ fn an_output_that_names_an_input_is_refused_and_the_input_kept() {
     let ckpt = dir.path().join("p.ckpt");
     succeed(
         granrheo()
-            .args(["prepare", "--grains", "40", "--quiet", "--out"])
+            .args(["prepare", "--grains", "40", "--quiet", "--packing"])
             .arg(&ckpt),
     );
     let before = std::fs::read(&ckpt).unwrap();
@@ -345,16 +347,13 @@ fn an_output_that_names_an_input_is_refused_and_the_input_kept() {
         .arg(&ckpt)
         .arg("--out")
         .arg(dir.path().join("run"))
-        .arg("--record")
+        .arg("--save")
         .arg(&alias)
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(
-        err.contains("--record") && err.contains("--packing"),
-        "{err}"
-    );
+    assert!(err.contains("--save") && err.contains("--packing"), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert_eq!(std::fs::read(&ckpt).unwrap(), before);
     let scene = dir.path().join("s.toml");
@@ -470,7 +469,7 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
                 "64",
                 "--reference-frequency",
                 "1e-2",
-                "--reference-warmup",
+                "--reference-warmup-cycles",
                 "2",
                 "--reference-cycles",
                 "2",

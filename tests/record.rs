@@ -310,13 +310,13 @@ fn switches_record_only_what_is_asked() {
 }
 
 #[test]
-fn run_with_record_writes_the_same_kind_of_file() {
+fn run_with_save_writes_the_same_kind_of_file() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("run.rrd");
     let st = granrheo()
         .arg("run")
         .args(SMALL)
-        .arg("--record")
+        .arg("--save")
         .arg(&rrd)
         .arg("--out")
         .arg(dir.path().join("out"))
@@ -556,7 +556,7 @@ fn a_recording_of_a_failed_run_still_verifies() {
     let dir = tempfile::tempdir().unwrap();
     let packing = dir.path().join("p160.ckpt");
     let st = granrheo()
-        .args(["prepare", "--grains", "160", "--quiet", "--out"])
+        .args(["prepare", "--grains", "160", "--quiet", "--packing"])
         .arg(&packing)
         .status()
         .unwrap();

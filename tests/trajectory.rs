@@ -122,7 +122,7 @@ fn a_measurement_with_dumps_is_the_same_run_and_ovito_reads_them() {
             "--seed",
             "2",
             "--quiet",
-            "--out",
+            "--packing",
             "p.ckpt",
         ],
         d,

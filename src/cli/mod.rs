@@ -85,6 +85,40 @@ pub enum Command {
     Validate(validate::ValidateArgs),
 }
 
+/// Flags renamed in 0.3 so that one name has one meaning in every
+/// subcommand: (subcommand path, old name, new name). The old names are
+/// accepted, with a note, until 0.4.
+pub const RENAMED_FLAGS: [(&[&str], &str, &str); 4] = [
+    (&["prepare"], "--out", "--packing"),
+    (&["run"], "--record", "--save"),
+    (&["bench", "accuracy"], "--jobs", "--threads"),
+    (
+        &["bench", "accuracy"],
+        "--reference-warmup",
+        "--reference-warmup-cycles",
+    ),
+];
+
+/// The notes for renamed flags among `args` (the process's arguments
+/// after the program name), one line each.
+pub fn deprecation_notes(args: &[String]) -> Vec<String> {
+    let mut notes = Vec::new();
+    for (path, old, new) in RENAMED_FLAGS {
+        let in_subcommand = args.len() > path.len() && args.iter().zip(path).all(|(a, p)| a == p);
+        let used = args
+            .iter()
+            .skip(path.len())
+            .any(|a| a == old || a.starts_with(&format!("{old}=")));
+        if in_subcommand && used {
+            notes.push(format!(
+                "note: {old} of `granrheo {}` is now {new} (the old name is accepted until 0.4)",
+                path.join(" ")
+            ));
+        }
+    }
+    notes
+}
+
 /// Runs a parsed command line inside a rayon pool of the requested size.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
@@ -209,7 +243,7 @@ pub(crate) fn stop_on_ctrl_c() -> std::sync::Arc<std::sync::atomic::AtomicBool> 
     stop
 }
 
-/// The recorder of `run --record FILE` (an error without the `record` feature).
+/// The recorder of `run --save FILE` (an error without the `record` feature).
 #[cfg(feature = "record")]
 pub(crate) fn record_sink(
     path: &std::path::Path,
@@ -220,7 +254,7 @@ pub(crate) fn record_sink(
     record::file_sink(path, scene, params, run)
 }
 
-/// The recorder of `run --record FILE` (an error without the `record` feature).
+/// The recorder of `run --save FILE` (an error without the `record` feature).
 #[cfg(not(feature = "record"))]
 pub(crate) fn record_sink(
     _path: &std::path::Path,
@@ -228,5 +262,7 @@ pub(crate) fn record_sink(
     _params: &crate::protocol::rheometer::RheometerParams,
     _run: &run::RunArgs,
 ) -> anyhow::Result<Box<dyn crate::stream::Sink>> {
-    anyhow::bail!("--record needs a build with the `record` feature (on by default)")
+    anyhow::bail!(
+        "invalid --save: recordings need a build with the `record` feature (on by default)"
+    )
 }

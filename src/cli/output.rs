@@ -32,6 +32,23 @@ pub struct RunInfo {
 /// Writes `dir/name` through a temporary name unique to this process and a
 /// rename, so that a reader, or another process writing the same file (the
 /// points of a job array in one folder), never sees half of it.
+/// Columns of `timeseries.csv` and `lissajous.csv` renamed in 0.3 to the
+/// names the recordings, `summary.json` and `results.csv` use (new, old):
+/// readers of run folders accept either until 0.4.
+pub(crate) const RENAMED_COLUMNS: [(&str, &str); 11] = [
+    ("strain", "gamma"),
+    ("coupled_stress", "R"),
+    ("height", "L_y"),
+    ("packing_fraction", "phi"),
+    ("coordination", "z"),
+    ("energy_kinetic", "E_kin"),
+    ("energy_elastic", "E_el"),
+    ("wall_pressure_bottom", "P_wall_bottom"),
+    ("wall_pressure_top", "P_wall_top"),
+    ("wall_force_x_bottom", "F_x_bottom"),
+    ("wall_force_x_top", "F_x_top"),
+];
+
 pub(crate) fn write_atomic(dir: &Path, name: &str, text: &str) -> anyhow::Result<()> {
     let path = dir.join(name);
     let tmp = dir.join(format!(".{name}.{}.partial", std::process::id()));
@@ -205,7 +222,7 @@ fn wall_work_check(r: &RheometerReport) -> serde_json::Value {
 
 fn timeseries(r: &RheometerReport) -> String {
     let mut out = String::from(
-        "t,phase,cycle,gamma,sigma_xy,sigma_xx,sigma_yy,R,L_y,phi,z,non_rattlers,sliding_fraction,E_kin,E_el,P_wall_bottom,P_wall_top,F_x_bottom,F_x_top\n",
+        "t,phase,cycle,strain,sigma_xy,sigma_xx,sigma_yy,coupled_stress,height,packing_fraction,coordination,non_rattlers,sliding_fraction,energy_kinetic,energy_elastic,wall_pressure_bottom,wall_pressure_top,wall_force_x_bottom,wall_force_x_top\n",
     );
     for s in &r.samples {
         let _ = writeln!(
@@ -257,7 +274,7 @@ fn fabric(r: &RheometerReport) -> String {
 }
 
 fn lissajous(r: &RheometerReport) -> String {
-    let mut out = String::from("cycle,k,gamma_over_gamma0,sigma_tilde\n");
+    let mut out = String::from("cycle,k,strain_over_amplitude,sigma_tilde\n");
     let m = r.params.samples_per_cycle as usize;
     for c in r.measured() {
         let start = c.cycle as usize * m;

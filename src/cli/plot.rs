@@ -387,10 +387,18 @@ pub(crate) fn read_csv(path: &Path) -> anyhow::Result<(Vec<String>, Vec<Vec<f64>
     Ok((header, rows))
 }
 
+/// The index of column `name`, or of its name before 0.3 in folders
+/// written by older versions.
 pub(crate) fn column(header: &[String], name: &str) -> anyhow::Result<usize> {
+    let old = super::output::RENAMED_COLUMNS
+        .iter()
+        .chain(&[("strain_over_amplitude", "gamma_over_gamma0")])
+        .find(|(new, _)| *new == name)
+        .map(|(_, old)| *old);
     header
         .iter()
         .position(|h| h == name)
+        .or_else(|| old.and_then(|o| header.iter().position(|h| h == o)))
         .with_context(|| format!("no column {name}"))
 }
 
@@ -621,7 +629,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
         let (h, data) = read_csv(&dir.join("lissajous.csv"))?;
         let (ic, ig, is) = (
             column(&h, "cycle")?,
-            column(&h, "gamma_over_gamma0")?,
+            column(&h, "strain_over_amplitude")?,
             column(&h, "sigma_tilde")?,
         );
         let last = data.iter().map(|d| d[ic]).fold(f64::NEG_INFINITY, f64::max);
@@ -778,8 +786,8 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
         )?;
         let (h, data) = read_csv(&dir.join("timeseries.csv"))?;
         let (ig, ir, ixx, iyy, ic) = (
-            column(&h, "gamma")?,
-            column(&h, "R")?,
+            column(&h, "strain")?,
+            column(&h, "coupled_stress")?,
             column(&h, "sigma_xx")?,
             column(&h, "sigma_yy")?,
             column(&h, "cycle")?,

@@ -45,7 +45,7 @@ fn lissajous(dir: &Path, out: &Path, made: &mut Vec<String>) -> anyhow::Result<(
     let (h, rows) = read_csv(&dir.join("lissajous.csv"))?;
     let (c, g, s) = (
         column(&h, "cycle")?,
-        column(&h, "gamma_over_gamma0")?,
+        column(&h, "strain_over_amplitude")?,
         column(&h, "sigma_tilde")?,
     );
     let mut cycles: Vec<u64> = rows.iter().map(|r| r[c] as u64).collect();
@@ -85,10 +85,10 @@ fn time_series(dir: &Path, out: &Path, made: &mut Vec<String>) -> anyhow::Result
     let t = column(&h, "t")?;
     for (col, name, label) in [
         ("sigma_xy", "timeseries_stress", "σ_xy"),
-        ("gamma", "timeseries_strain", "γ"),
-        ("L_y", "timeseries_height", "L_y"),
-        ("phi", "timeseries_packing_fraction", "φ"),
-        ("z", "timeseries_coordination", "z"),
+        ("strain", "timeseries_strain", "γ"),
+        ("height", "timeseries_height", "L_y"),
+        ("packing_fraction", "timeseries_packing_fraction", "φ"),
+        ("coordination", "timeseries_coordination", "z"),
     ] {
         let k = column(&h, col)?;
         let points = rows.iter().map(|r| (r[t], r[k])).collect();

@@ -49,9 +49,9 @@ pub struct PrepareArgs {
     /// Seed of the random placement.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Output checkpoint file.
-    #[arg(long)]
-    pub out: PathBuf,
+    /// The checkpoint file to write (what `run --packing` reads).
+    #[arg(long, alias = "out", value_name = "FILE.ckpt")]
+    pub packing: PathBuf,
     /// Friction while the packing is made.
     #[arg(long, value_enum, default_value_t = PreparationArg::Frictionless)]
     pub preparation: PreparationArg,
@@ -137,10 +137,10 @@ pub fn run(a: PrepareArgs) -> anyhow::Result<()> {
     let secs = t0.elapsed().as_secs_f64();
     let r = &prepared.report;
     prepared
-        .save(&a.out, &sim)
-        .with_context(|| format!("writing {}", a.out.display()))?;
+        .save(&a.packing, &sim)
+        .with_context(|| format!("writing {}", a.packing.display()))?;
     print_report(r, Some(secs));
-    outln!("checkpoint: {}", a.out.display());
+    outln!("checkpoint: {}", a.packing.display());
     Ok(())
 }
 

@@ -20,9 +20,6 @@ pub struct RecordArgs {
     /// The run (same flags as `run`).
     #[command(flatten)]
     pub run: RunArgs,
-    /// The `.rrd` file (default `recordings/<scene>.rrd`).
-    #[arg(long, value_name = "FILE.rrd")]
-    pub save: Option<PathBuf>,
     /// Stream to a viewer started from `rerun` on PATH instead of a file.
     #[arg(long, conflicts_with_all = ["save", "connect"])]
     pub spawn: bool,
@@ -142,7 +139,7 @@ fn default_path(run: &RunArgs) -> PathBuf {
     PathBuf::from("recordings").join(format!("{stem}.rrd"))
 }
 
-/// The recorder of `run --record FILE`.
+/// The recorder of `run --save FILE`.
 pub(crate) fn file_sink(
     path: &Path,
     scene: &Scene,
@@ -170,7 +167,7 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
     } else if let Some(url) = &a.connect {
         Target::Connect(url.clone())
     } else {
-        Target::File(a.save.clone().unwrap_or_else(|| default_path(&a.run)))
+        Target::File(a.run.save.clone().unwrap_or_else(|| default_path(&a.run)))
     };
     if let Target::File(path) = &target {
         super::refuse_overwriting_inputs(&a.run.input_files(), &[("--save", Some(path))])?;

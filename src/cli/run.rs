@@ -131,10 +131,11 @@ pub struct RunArgs {
     /// No progress bar or per-cycle lines.
     #[arg(long)]
     pub quiet: bool,
-    /// Also write a Rerun recording of the run (default settings of
-    /// `granrheo record`).
-    #[arg(long, value_name = "FILE.rrd")]
-    pub record: Option<PathBuf>,
+    /// Write a Rerun recording of the run to FILE.rrd (`run`: with
+    /// `record`'s default content; `record`: default
+    /// recordings/<scene>.rrd).
+    #[arg(long, alias = "record", value_name = "FILE.rrd")]
+    pub save: Option<PathBuf>,
     /// LAMMPS dumps of the run (OVITO).
     #[command(flatten)]
     pub dumps: TrajectoryArgs,
@@ -167,7 +168,7 @@ impl RunArgs {
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
-    let record = a.record.clone();
+    let record = a.save.clone();
     run_with_sink(
         a,
         None,
@@ -197,16 +198,13 @@ pub(crate) fn run_with_sink(
         ),
     };
     apply_overrides(&mut scene, &a);
-    if let Some(command) = command {
+    if command == Some("serve") {
         anyhow::ensure!(
-            a.record.is_none(),
-            "invalid --record: a flag of `run`; `granrheo {command}` sends the run its own way (see its --help)"
+            a.save.is_none(),
+            "invalid --save: `granrheo serve` streams the run to the web viewer (`granrheo record --save FILE.rrd` writes a file)"
         );
     }
-    let mut outputs = vec![
-        ("--record", a.record.as_deref()),
-        ("--dump", a.dump.as_deref()),
-    ];
+    let mut outputs = vec![("--save", a.save.as_deref()), ("--dump", a.dump.as_deref())];
     outputs.extend(a.dumps.outputs());
     super::refuse_overwriting_inputs(&a.input_files(), &outputs)?;
     let threads = a.threads.unwrap_or(scene.run.threads);
@@ -218,8 +216,8 @@ pub(crate) fn run_with_sink(
             );
         }
         anyhow::ensure!(
-            a.record.is_none(),
-            "--record needs a measurement: a scene with [rheometer] or a --packing"
+            a.save.is_none(),
+            "invalid --save: a recording needs a measurement: a scene with [rheometer] or a --packing"
         );
         return integrate(&scene, &a, threads, &stop);
     }

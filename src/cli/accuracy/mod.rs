@@ -52,17 +52,17 @@ pub struct AccuracyArgs {
     #[arg(long, allow_hyphen_values = true, default_value_t = 0.05)]
     pub reference_dt: f64,
     /// Reference warm-up cycles.
-    #[arg(long, default_value_t = 10)]
-    pub reference_warmup: u32,
+    #[arg(long, alias = "reference-warmup", default_value_t = 10)]
+    pub reference_warmup_cycles: u32,
     /// Reference measured cycles.
     #[arg(long, default_value_t = 10)]
     pub reference_cycles: u32,
     /// Samples per cycle M.
     #[arg(long, default_value_t = 200)]
     pub samples_per_cycle: u32,
-    /// Runs at once, each on one thread (0 = one per core).
-    #[arg(long, default_value_t = 0)]
-    pub jobs: usize,
+    /// Worker threads: runs at once, each on one thread (0 = one per core).
+    #[arg(long, alias = "jobs", default_value_t = 0)]
+    pub threads: usize,
     /// Only print the runs that would be computed.
     #[arg(long)]
     pub dry_run: bool,
@@ -91,7 +91,7 @@ fn settings(a: &AccuracyArgs) -> Vec<Setting> {
         skin: SimParams::default().numerics.skin,
     };
     let all: Vec<u64> = (1..=a.seeds).collect();
-    let (w, m) = (a.reference_warmup, a.reference_cycles);
+    let (w, m) = (a.reference_warmup_cycles, a.reference_cycles);
     let quarter = (a.reference_grains / 16 * 4).max(4);
     let tenth = (a.reference_grains / 40 * 4).max(4);
     let with = |f: f64, n: usize, dt: f64, skin: f64| Numerics {
@@ -215,7 +215,7 @@ pub fn run(a: AccuracyArgs) -> anyhow::Result<()> {
     validate(&a)?;
     let stop = super::stop_on_ctrl_c();
     let settings = settings(&a);
-    let total_cycles = a.reference_warmup + a.reference_cycles;
+    let total_cycles = a.reference_warmup_cycles + a.reference_cycles;
     // Every run needed, once.
     let mut keys: Vec<RunKey> = Vec::new();
     for &ratio in &a.points {
@@ -239,7 +239,7 @@ pub fn run(a: AccuracyArgs) -> anyhow::Result<()> {
     }
     let campaign = Campaign {
         dir: &a.out,
-        jobs: a.jobs,
+        jobs: a.threads,
         quiet: a.quiet,
     };
     if a.dry_run {
@@ -316,8 +316,8 @@ fn validate(a: &AccuracyArgs) -> anyhow::Result<()> {
         a.reference_grains
     );
     anyhow::ensure!(
-        a.reference_warmup >= 1 && a.reference_cycles >= 1,
-        "invalid --reference-warmup/--reference-cycles: each must be >= 1"
+        a.reference_warmup_cycles >= 1 && a.reference_cycles >= 1,
+        "invalid --reference-warmup-cycles/--reference-cycles: each must be >= 1"
     );
     anyhow::ensure!(
         a.samples_per_cycle >= 4 && a.samples_per_cycle.is_multiple_of(4),
@@ -325,9 +325,9 @@ fn validate(a: &AccuracyArgs) -> anyhow::Result<()> {
         a.samples_per_cycle
     );
     anyhow::ensure!(
-        a.jobs <= 64,
-        "invalid --jobs: must be in [0, 64] (got {})",
-        a.jobs
+        a.threads <= 64,
+        "invalid --threads: must be in [0, 64] (got {})",
+        a.threads
     );
     Ok(())
 }

@@ -74,7 +74,7 @@ pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::
         a.reference_grains,
         a.reference_frequency,
         a.reference_dt,
-        a.reference_warmup,
+        a.reference_warmup_cycles,
         a.reference_cycles,
         a.samples_per_cycle,
         a.seeds
