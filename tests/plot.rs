@@ -158,4 +158,40 @@ fn plot_of_a_single_run_writes_its_figures() {
     // The per-cycle moduli figure shows both measured cycles' G′.
     let svg = std::fs::read_to_string(d.join("run/figures/moduli_per_cycle.svg")).unwrap();
     assert!(svg.contains("G′") && svg.contains("G″"));
+    // A folder written before 0.3, with the old column names, still plots
+    // to the same figures.
+    let old_names = [
+        ("strain_over_amplitude", "gamma_over_gamma0"),
+        ("coupled_stress", "R"),
+        ("strain", "gamma"),
+        ("height", "L_y"),
+        ("packing_fraction", "phi"),
+        ("coordination", "z"),
+    ];
+    for file in ["timeseries.csv", "lissajous.csv"] {
+        let path = d.join("run").join(file);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let (head, rest) = text.split_once('\n').unwrap();
+        let head = head
+            .split(',')
+            .map(|c| {
+                old_names
+                    .iter()
+                    .find(|(n, _)| *n == c)
+                    .map_or(c, |(_, o)| *o)
+            })
+            .collect::<Vec<_>>()
+            .join(",");
+        std::fs::write(&path, format!("{head}\n{rest}")).unwrap();
+    }
+    std::fs::remove_dir_all(d.join("run/figures")).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .arg("plot")
+        .arg(d.join("run"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("9 figures"));
+    let svg_old = std::fs::read_to_string(d.join("run/figures/timeseries_strain.svg")).unwrap();
+    assert!(svg_old.contains("γ"));
 }
