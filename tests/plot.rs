@@ -128,13 +128,16 @@ fn plot_of_a_single_run_writes_its_figures() {
         .output()
         .unwrap();
     assert!(run.status.success(), "{run:?}");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_granrheo"))
-        .arg("plot")
-        .arg(d.join("run"))
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{out:?}");
-    let said = String::from_utf8_lossy(&out.stdout);
+    let plot = || {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_granrheo"))
+            .arg("plot")
+            .arg(d.join("run"))
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{out:?}");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let said = plot();
     assert!(said.contains("9 figures"), "{said}");
     for name in [
         "lissajous",
@@ -185,13 +188,7 @@ fn plot_of_a_single_run_writes_its_figures() {
         std::fs::write(&path, format!("{head}\n{rest}")).unwrap();
     }
     std::fs::remove_dir_all(d.join("run/figures")).unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_granrheo"))
-        .arg("plot")
-        .arg(d.join("run"))
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{out:?}");
-    assert!(String::from_utf8_lossy(&out.stdout).contains("9 figures"));
+    assert!(plot().contains("9 figures"));
     let svg_old = std::fs::read_to_string(d.join("run/figures/timeseries_strain.svg")).unwrap();
     assert!(svg_old.contains("γ"));
 }
