@@ -12,6 +12,7 @@ pub(crate) mod prepare;
 #[cfg(feature = "record")]
 mod record;
 mod run;
+mod steps;
 mod sweep;
 mod trajectory;
 mod validate;

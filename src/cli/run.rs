@@ -139,6 +139,9 @@ pub struct RunArgs {
     /// LAMMPS dumps of the run (OVITO).
     #[command(flatten)]
     pub dumps: TrajectoryArgs,
+    /// Amplitude or frequency sweep on one packing.
+    #[command(flatten)]
+    pub step_sweep: super::steps::StepSweepArgs,
 }
 
 use super::trajectory::{Trajectory, TrajectoryArgs};
@@ -198,6 +201,11 @@ pub(crate) fn run_with_sink(
         ),
     };
     apply_overrides(&mut scene, &a);
+    if let (Some(command), Some(_)) = (command, a.step_sweep.sweep()) {
+        anyhow::bail!(
+            "invalid --amplitudes/--frequencies: a step sweep runs in `granrheo run` (not `{command}`)"
+        );
+    }
     if command == Some("serve") {
         anyhow::ensure!(
             a.save.is_none(),
@@ -510,6 +518,40 @@ fn rheometer(
     stop: &AtomicBool,
     sink: &mut Option<Box<dyn Sink>>,
 ) -> anyhow::Result<()> {
+    if let Some(sweep) = a.step_sweep.sweep() {
+        anyhow::ensure!(
+            sink.is_none() && !a.dumps.any(),
+            "invalid --save/--trajectory/--contacts: not with a step sweep (--amplitudes, --frequencies); record one step as its own run"
+        );
+        let run = super::steps::SweepRun {
+            sweep,
+            base: params,
+            out: &a.out,
+            quiet: a.quiet,
+            threads,
+            scene: origin,
+            dt: scene.numerics.dt,
+            state_point: serde_json::json!({
+                "scene": Scene { rheometer: None, ..scene.clone() },
+                "packing_file": a.packing,
+            }),
+        };
+        return super::steps::run(
+            run,
+            || {
+                let t_prep = Instant::now();
+                let (world, report, source) = measurement_world(scene, a, stop)?;
+                if let Some(r) = &report
+                    && !a.quiet
+                {
+                    let secs = a.packing.is_none().then(|| t_prep.elapsed().as_secs_f64());
+                    super::prepare::print_report(r, secs);
+                }
+                Ok((world, report, source))
+            },
+            stop,
+        );
+    }
     // The settings were checked against the scene's Δt before any sink or
     // preparation (`run_with_sink`); again here with the packing's own Δt.
     let t_prep = Instant::now();

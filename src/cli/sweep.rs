@@ -70,7 +70,7 @@ pub enum SweepCommand {
 
 /// The columns of `results.csv` after the point's parameters: every scalar
 /// of `summary.json`.
-const RESULT_COLUMNS: [&str; 17] = [
+pub(crate) const RESULT_COLUMNS: [&str; 17] = [
     "storage_modulus",
     "storage_modulus_spread",
     "loss_modulus",

@@ -13,4 +13,5 @@ pub mod rheometer;
 pub mod rng;
 pub mod scene;
 pub mod shear;
+pub mod step_sweep;
 pub mod sweep;

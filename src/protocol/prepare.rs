@@ -303,6 +303,20 @@ impl Prepared {
     }
 }
 
+impl Packing {
+    /// Writes `world` (e.g. as a measurement left it) as a checkpoint that
+    /// [`Packing::load`] reads back, with the report of the preparation it
+    /// came from: a run can continue from it as from a prepared packing.
+    pub fn save(
+        path: &std::path::Path,
+        world: &World,
+        report: &PrepareReport,
+    ) -> Result<(), super::checkpoint::CheckpointError> {
+        let metadata = serde_json::json!({ "prepare": report, "sim": world.params }).to_string();
+        super::checkpoint::save(path, world, None, &metadata)
+    }
+}
+
 /// A packing read back from a checkpoint of [`Prepared::save`].
 #[derive(Clone, Debug)]
 pub struct Packing {
