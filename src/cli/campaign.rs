@@ -282,7 +282,8 @@ impl Campaign<'_> {
         }
         let mut results: Vec<RunResult> = unique.iter().filter_map(|k| self.cached(k)).collect();
         let todo = self.todo(&unique);
-        let work: f64 = todo.iter().map(RunKey::grain_steps).sum();
+        // An empty f64 sum is −0.0, which would print as "-0.00e0".
+        let work = 0.0 + todo.iter().map(RunKey::grain_steps).sum::<f64>();
         errln!(
             "{} runs needed, {} cached, {} to compute ({:.2e} grain-steps)",
             unique.len(),

@@ -538,7 +538,8 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<()> {
     };
     if a.dry_run {
         let todo = campaign.todo(&keys);
-        let work: f64 = todo.iter().map(RunKey::grain_steps).sum();
+        // An empty f64 sum is −0.0, which would print as "-0.00e0".
+        let work = 0.0 + todo.iter().map(RunKey::grain_steps).sum::<f64>();
         errln!("{} runs to compute ({:.2e} grain-steps)", todo.len(), work);
         for k in &todo {
             errln!("  {} ({:.2e} grain-steps)", k.file_name(), k.grain_steps());
