@@ -206,7 +206,7 @@ fn a_measurement_writes_summary_timeseries_fabric_and_loops() {
     assert_eq!(summary["params"]["granrheo_version"], granrheo::VERSION);
     let ts = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
     assert!(ts.starts_with(
-        "t,phase,cycle,strain,sigma_xy,sigma_xx,sigma_yy,coupled_stress,height,packing_fraction,coordination,"
+        "sim_time,phase,cycle,strain,sigma_xy,sigma_xx,sigma_yy,coupled_stress,height,packing_fraction,coordination,"
     ));
     assert_eq!(ts.lines().count(), 1 + 3 * 40);
     let loops = std::fs::read_to_string(out.join("lissajous.csv")).unwrap();

@@ -166,6 +166,7 @@ fn plot_of_a_single_run_writes_its_figures() {
     let old_names = [
         ("strain_over_amplitude", "gamma_over_gamma0"),
         ("coupled_stress", "R"),
+        ("sim_time", "t"),
         ("strain", "gamma"),
         ("height", "L_y"),
         ("packing_fraction", "phi"),

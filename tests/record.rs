@@ -208,7 +208,7 @@ fn a_recording_verifies_and_holds_the_run() {
     let mut lines = csv.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = head.iter().position(|h| *h == "sigma_xy").unwrap();
-    let tcol = head.iter().position(|h| *h == "t").unwrap();
+    let tcol = head.iter().position(|h| *h == "sim_time").unwrap();
     let rows: Vec<(f64, f64)> = lines
         .map(|l| {
             let f: Vec<&str> = l.split(',').collect();

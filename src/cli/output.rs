@@ -35,7 +35,8 @@ pub struct RunInfo {
 /// Columns of `timeseries.csv` and `lissajous.csv` renamed in 0.3 to the
 /// names the recordings, `summary.json` and `results.csv` use (new, old):
 /// readers of run folders accept either until 0.4.
-pub(crate) const RENAMED_COLUMNS: [(&str, &str); 11] = [
+pub(crate) const RENAMED_COLUMNS: [(&str, &str); 12] = [
+    ("sim_time", "t"),
     ("strain", "gamma"),
     ("coupled_stress", "R"),
     ("height", "L_y"),
@@ -222,7 +223,7 @@ fn wall_work_check(r: &RheometerReport) -> serde_json::Value {
 
 fn timeseries(r: &RheometerReport) -> String {
     let mut out = String::from(
-        "t,phase,cycle,strain,sigma_xy,sigma_xx,sigma_yy,coupled_stress,height,packing_fraction,coordination,non_rattlers,sliding_fraction,energy_kinetic,energy_elastic,wall_pressure_bottom,wall_pressure_top,wall_force_x_bottom,wall_force_x_top\n",
+        "sim_time,phase,cycle,strain,sigma_xy,sigma_xx,sigma_yy,coupled_stress,height,packing_fraction,coordination,non_rattlers,sliding_fraction,energy_kinetic,energy_elastic,wall_pressure_bottom,wall_pressure_top,wall_force_x_bottom,wall_force_x_top\n",
     );
     for s in &r.samples {
         let _ = writeln!(

@@ -82,7 +82,7 @@ fn lissajous(dir: &Path, out: &Path, made: &mut Vec<String>) -> anyhow::Result<(
 /// σ_xy, γ, L_y, φ and z against time.
 fn time_series(dir: &Path, out: &Path, made: &mut Vec<String>) -> anyhow::Result<()> {
     let (h, rows) = read_csv(&dir.join("timeseries.csv"))?;
-    let t = column(&h, "t")?;
+    let t = column(&h, "sim_time")?;
     for (col, name, label) in [
         ("sigma_xy", "timeseries_stress", "σ_xy"),
         ("strain", "timeseries_strain", "γ"),
