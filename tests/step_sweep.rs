@@ -146,3 +146,70 @@ fn bad_sweeps_are_refused_by_name() {
     }
     assert!(!out.exists(), "a refused sweep created its folder");
 }
+
+/// Ctrl-C in a step: the step's partial results are kept (marked
+/// incomplete, under a name resume never reads), its finished folder does
+/// not appear, and the command says how to resume.
+#[test]
+fn ctrl_c_in_a_step_keeps_its_partial_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    // From a prepared packing, so that the signal finds the sweep in its
+    // first step however slow the machine is at preparing.
+    let packing = dir.path().join("p.ckpt");
+    let prepared = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .args(["prepare", "--grains", "160", "--quiet", "--packing"])
+        .arg(&packing)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(prepared.success());
+    let child = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .args(["run", "--packing"])
+        .arg(&packing)
+        .args([
+            "--frequency",
+            "1e-2",
+            "--warmup-cycles",
+            "0",
+            "--cycles",
+            "100000",
+            "--samples-per-cycle",
+            "40",
+            "--threads",
+            "1",
+            "--quiet",
+            "--amplitudes",
+            "1e-3,1e-2",
+            "--out",
+        ])
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while !out.join("sweep.json").exists() {
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(60),
+            "no sweep.json"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("interrupted in step 0 of 2"), "{err}");
+    assert!(err.contains("rerun the same command to resume"), "{err}");
+    let partial = out.join("steps/00_interrupted/summary.json");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&partial).unwrap()).unwrap();
+    assert_eq!(summary["complete"], false);
+    assert!(!out.join("steps/00_g1e-3").exists());
+    let table = std::fs::read_to_string(out.join("steps.csv")).unwrap();
+    assert_eq!(table.lines().count(), 1, "only the header: {table}");
+}

@@ -5,7 +5,8 @@
 //! from), and `steps.csv` holds one row per finished step in the columns of
 //! a sweep's `results.csv`. A step's folder appears by an atomic rename only
 //! when it is complete, so an interrupted sweep resumes at the first
-//! unfinished step from the state before it.
+//! unfinished step from the state before it; the interrupted step's partial
+//! results are kept in `steps/NN_interrupted/` until it is redone.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -247,11 +248,14 @@ pub(crate) fn run(
             )));
         }
         if !r.complete {
-            std::fs::remove_dir_all(&tmp).ok();
+            let kept = s.out.join("steps").join(format!("{k:02}_interrupted"));
+            std::fs::remove_dir_all(&kept).ok();
+            std::fs::rename(&tmp, &kept)?;
             rewrite_table(s.out, &dirs)?;
             anyhow::bail!(
-                "interrupted in step {k} of {}: the {k} finished step(s) are kept in {}; rerun the same command to resume",
+                "interrupted in step {k} of {}: its partial results (\"complete\": false) are in {}, the {k} finished step(s) in {}; rerun the same command to resume",
                 steps.len(),
+                kept.display(),
                 s.out.join("steps.csv").display()
             );
         }
@@ -261,6 +265,10 @@ pub(crate) fn run(
         }
         std::fs::rename(&tmp, &dirs[k])
             .with_context(|| format!("finishing {}", dirs[k].display()))?;
+        // What an earlier attempt at this step left is superseded.
+        for stale in ["interrupted", "failed"] {
+            std::fs::remove_dir_all(s.out.join("steps").join(format!("{k:02}_{stale}"))).ok();
+        }
         rewrite_table(s.out, &dirs)?;
         source = format!("state after step {k}");
         let (g1, _) = r.stat(|c| c.moduli.storage);
