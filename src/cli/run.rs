@@ -147,7 +147,8 @@ pub struct RunArgs {
 use super::trajectory::{Trajectory, TrajectoryArgs};
 use crate::DEFAULT_SCENE;
 
-fn bar(quiet: bool, len: u64, template: &str) -> ProgressBar {
+/// A progress bar of `len` with `template`, hidden with `--quiet`.
+pub(super) fn bar(quiet: bool, len: u64, template: &str) -> ProgressBar {
     let b = if quiet {
         ProgressBar::hidden()
     } else {
@@ -437,8 +438,26 @@ fn apply_overrides(scene: &mut Scene, a: &RunArgs) {
     }
 }
 
-/// The world of a measurement: the checkpoint, or the scene's packing.
+/// The world of a measurement, its preparation report printed (with the
+/// time it took when it was prepared here).
 fn measurement_world(
+    scene: &Scene,
+    a: &RunArgs,
+    stop: &AtomicBool,
+) -> anyhow::Result<(World, Option<PrepareReport>, String)> {
+    let t_prep = Instant::now();
+    let made = load_or_prepare(scene, a, stop)?;
+    if let Some(r) = &made.1
+        && !a.quiet
+    {
+        let secs = a.packing.is_none().then(|| t_prep.elapsed().as_secs_f64());
+        super::prepare::print_report(r, secs);
+    }
+    Ok(made)
+}
+
+/// The world of a measurement: the checkpoint, or the scene's packing.
+fn load_or_prepare(
     scene: &Scene,
     a: &RunArgs,
     stop: &AtomicBool,
@@ -536,33 +555,12 @@ fn rheometer(
                 "packing_file": a.packing,
             }),
         };
-        return super::steps::run(
-            run,
-            || {
-                let t_prep = Instant::now();
-                let (world, report, source) = measurement_world(scene, a, stop)?;
-                if let Some(r) = &report
-                    && !a.quiet
-                {
-                    let secs = a.packing.is_none().then(|| t_prep.elapsed().as_secs_f64());
-                    super::prepare::print_report(r, secs);
-                }
-                Ok((world, report, source))
-            },
-            stop,
-        );
+        return super::steps::run(run, || measurement_world(scene, a, stop), stop);
     }
     // The settings were checked against the scene's Δt before any sink or
     // preparation (`run_with_sink`); again here with the packing's own Δt.
-    let t_prep = Instant::now();
     let (mut world, prep_report, source) = measurement_world(scene, a, stop)?;
     params.validate(world.params.numerics.dt)?;
-    if let Some(r) = &prep_report
-        && !a.quiet
-    {
-        let secs = a.packing.is_none().then(|| t_prep.elapsed().as_secs_f64());
-        super::prepare::print_report(r, secs);
-    }
     let n = world.n_grains();
     let total_cycles = params.total_cycles();
     if !a.quiet {

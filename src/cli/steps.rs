@@ -97,10 +97,7 @@ fn step_dir(out: &Path, k: usize, p: &RheometerParams, quantity: SweptQuantity) 
 }
 
 fn is_finished(dir: &Path) -> bool {
-    std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .is_some_and(|s| s["complete"] == true)
+    super::sweep::read_summary(dir).is_some_and(|s| s["complete"] == true)
         && dir.join("state.ckpt").is_file()
 }
 
@@ -184,19 +181,12 @@ pub(crate) fn run(
             per_cycle * u64::from(p.total_cycles())
         })
         .collect();
-    let bar = if s.quiet {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(per_step.iter().sum())
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:30} {percent:>3}% step {msg} ETA {eta}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    let bar = super::run::bar(
+        s.quiet,
+        per_step.iter().sum(),
+        "{spinner} [{elapsed_precise}] {bar:30} {percent:>3}% step {msg} ETA {eta}",
     );
-    let done_before: u64 = per_step[..first].iter().sum();
-    bar.set_position(done_before);
+    bar.set_position(per_step[..first].iter().sum());
     for (k, p) in steps.iter().enumerate().skip(first) {
         let offset: u64 = per_step[..k].iter().sum();
         let t0 = Instant::now();
@@ -308,35 +298,27 @@ pub(crate) fn run(
 
 /// `steps.csv` from the finished step folders, in run order.
 fn rewrite_table(out: &Path, dirs: &[PathBuf]) -> anyhow::Result<()> {
-    let mut text = String::from("step,strain_amplitude,frequency");
-    for c in super::sweep::RESULT_COLUMNS {
-        text.push(',');
-        text.push_str(c);
-    }
-    text.push('\n');
+    let mut text = format!(
+        "step,strain_amplitude,frequency{}",
+        super::sweep::result_header()
+    );
     for (k, d) in dirs.iter().enumerate() {
         if !is_finished(d) {
             continue;
         }
-        let summary: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(d.join("summary.json"))?)?;
+        let summary = super::sweep::read_summary(d)
+            .with_context(|| format!("reading {}", d.join("summary.json").display()))?;
         let param = |key: &str| {
             summary["params"][key]
                 .as_f64()
                 .map_or(String::new(), |v| format!("{v:e}"))
         };
         text.push_str(&format!(
-            "{k},{},{}",
+            "{k},{},{}{}",
             param("strain_amplitude"),
-            param("frequency")
+            param("frequency"),
+            super::sweep::result_fields(&summary)
         ));
-        for c in super::sweep::RESULT_COLUMNS {
-            text.push(',');
-            if let Some(v) = summary[c].as_f64() {
-                text.push_str(&v.to_string());
-            }
-        }
-        text.push('\n');
     }
     output::write_atomic(out, "steps.csv", &text)
 }

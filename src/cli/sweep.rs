@@ -279,7 +279,8 @@ fn is_finished(out: &Path, p: &Point) -> bool {
     read_summary(&point_dir(out, p)).is_some_and(|s| s["complete"] == true)
 }
 
-fn read_summary(dir: &Path) -> Option<serde_json::Value> {
+/// A run folder's `summary.json`, if it is there and parses.
+pub(crate) fn read_summary(dir: &Path) -> Option<serde_json::Value> {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()
 }
 
@@ -447,18 +448,21 @@ fn point_fields(p: &Point, sep: char) -> String {
 fn header() -> String {
     let mut h =
         String::from("index,key,pressure,amplitude,friction,frequency,grains,seed,preparation");
-    for c in RESULT_COLUMNS {
-        h.push(',');
-        h.push_str(c);
-    }
+    h.push_str(&result_header());
+    h
+}
+
+/// `,column` for each of [`RESULT_COLUMNS`], and the line's end.
+pub(crate) fn result_header() -> String {
+    let mut h: String = RESULT_COLUMNS.iter().map(|c| format!(",{c}")).collect();
     h.push('\n');
     h
 }
 
-fn row(index: usize, p: &Point, summary: &serde_json::Value) -> String {
-    let mut r = format!("{index},{}", point_fields(p, ','));
-    r.push(',');
-    r.push_str(summary["params"]["preparation"].as_str().unwrap_or(""));
+/// `,value` of each of [`RESULT_COLUMNS`] in `summary` (empty when absent),
+/// and the line's end.
+pub(crate) fn result_fields(summary: &serde_json::Value) -> String {
+    let mut r = String::new();
     for c in RESULT_COLUMNS {
         r.push(',');
         if let Some(v) = summary[c].as_f64() {
@@ -466,6 +470,14 @@ fn row(index: usize, p: &Point, summary: &serde_json::Value) -> String {
         }
     }
     r.push('\n');
+    r
+}
+
+fn row(index: usize, p: &Point, summary: &serde_json::Value) -> String {
+    let mut r = format!("{index},{}", point_fields(p, ','));
+    r.push(',');
+    r.push_str(summary["params"]["preparation"].as_str().unwrap_or(""));
+    r.push_str(&result_fields(summary));
     r
 }
 
