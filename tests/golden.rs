@@ -86,6 +86,23 @@ fn the_frictionless_preparation_is_the_old_mu_0_packing() {
     assert_eq!(measured(&w), (0xe76c_dda4_15dd_fb62, 0x3f83_ed83_6c68_6fc1));
 }
 
+/// The default path: a frictionless packing sheared with friction on
+/// (μ = 1, every tangential spring from zero), on 1, 2 and 3 threads, and a
+/// measurement on it.
+#[test]
+fn the_default_path_frictionless_packing_sheared_at_mu_1_keeps_its_bits() {
+    let w = prepared(1.0, Preparation::Frictionless);
+    assert_eq!(w.params.material.friction_coeff, 1.0);
+    for threads in [1, 2, 3] {
+        assert_eq!(
+            sheared_on(threads, &w),
+            0xe27c_d9a5_9d85_c36a,
+            "{threads} threads"
+        );
+    }
+    assert_eq!(measured(&w), (0x5e0e_43b8_1ea3_f95d, 0x3fc6_06b9_9fab_9046));
+}
+
 /// Frictional grains without walls, 1, 2 and 3 threads.
 #[test]
 fn a_periodic_frictional_gas_keeps_its_bits() {
