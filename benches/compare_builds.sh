@@ -32,7 +32,7 @@ first="${builds[0]#*=}"
 first="${first%%:*}"
 for n in 1000 4000; do
     [ -f "$dir/p$n.ckpt" ] || "$first" prepare --grains "$n" --pressure 1e-3 --seed 1 \
-        --threads 1 --quiet --out "$dir/p$n.ckpt" > /dev/null
+        --threads 1 --quiet --packing "$dir/p$n.ckpt" > /dev/null
 done
 
 results="$dir/results.tsv"

@@ -4,7 +4,7 @@
 //!
 //! Why: the per-disk arrays (positions, velocities, forces, …) are split
 //! between the pass's threads at grain bounds that are multiples of 16
-//! (`sim::forces::BUDGET_BLOCK`). With the system's 16-byte alignment the
+//! (`sim::kernel::BUDGET_BLOCK`). With the system's 16-byte alignment the
 //! line at each bound would hold grains of both chunks, so every step a
 //! handful of lines would go back and forth between the cores, and a 32-byte
 //! pair would straddle two lines every other pair. Aligned, every bound falls

@@ -587,103 +587,39 @@ fn bench_throughput_times_two_thread_counts_on_one_world() {
     assert!(err.contains("--compare-threads"), "{err}");
 }
 
+/// The host-capacity harness (an example, not the CLI) runs its rounds and
+/// reports them: the copies' capacity, the speed-up, the hand-off and the
+/// probes, each positive and finite.
 #[test]
-fn bench_throughput_measures_the_hosts_capacity_round_by_round() {
-    let dir = tempfile::tempdir().unwrap();
-    let packing = dir.path().join("p.ckpt");
-    let j = bench_json(
-        &packing,
-        "--steps 400 --blocks 3 --threads 1 --compare-threads 2 --capacity",
-    );
-    let rounds = j["capacity_rounds"].as_array().unwrap();
-    assert_eq!(rounds.len(), 3);
-    let of = |key: &str| -> Vec<f64> { rounds.iter().map(|r| r[key].as_f64().unwrap()).collect() };
-    let (capacity, speedup, handoff) = (of("capacity"), of("speedup"), of("handoff_ns"));
-    for k in 0..3 {
-        // Each copy does the single-thread job, so the capacity is about the
-        // copy count; but it is measured against the round's solo block
-        // (0.25 ms here), which one preemption of the host can stretch
-        // tenfold (seen: 154 ns per grain-step against 15, capacity 20.8).
-        // What it must not be is a unit's factor off.
-        assert!(capacity[k] > 0.0 && capacity[k] < 1000.0, "{}", rounds[k]);
-        assert!(speedup[k] > 0.0 && speedup[k].is_finite(), "{}", rounds[k]);
-        // Half a round trip over one cache line: more than nothing, and far
-        // below a scheduler's time slice even on a busy machine (a median).
-        assert!(handoff[k] > 0.0 && handoff[k] < 1e6, "{}", rounds[k]);
-    }
-    let full = capacity.iter().filter(|&&c| c >= 0.95 * 2.0).count();
-    assert_eq!(j["full_capacity_rounds"], full);
-    assert_eq!(j["speedup_median_at_full_capacity"].is_null(), full == 0);
-    let range = j["capacity_range"].as_array().unwrap();
-    let median = j["capacity_median"].as_f64().unwrap();
-    assert!(range[0].as_f64().unwrap() <= median && median <= range[1].as_f64().unwrap());
-    // The summary's medians are those of the rounds (the efficiency is the
-    // speed-up over the capacity, round by round); serde_json reads a float
-    // back to within an ulp, not always exactly.
-    let efficiency: Vec<f64> = (0..3).map(|k| speedup[k] / capacity[k]).collect();
-    for (key, mut v) in [
-        ("efficiency_median", efficiency),
-        ("handoff_ns_median", handoff),
-    ] {
-        v.sort_by(f64::total_cmp);
-        let reported = j[key].as_f64().unwrap();
-        assert!(
-            (reported - v[1]).abs() <= 1e-12 * v[1],
-            "{key}: {reported} vs {v:?}"
-        );
-    }
-
-    // The host probes: positive, finite, and the quiet rounds those within
-    // 10 % of the fastest probe on both sides of the block(s).
-    let probes = |key: &str| -> Vec<[f64; 2]> {
-        rounds
-            .iter()
-            .map(|r| {
-                let p = r[key].as_array().unwrap();
-                [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]
-            })
-            .collect()
-    };
-    let (one, all) = (probes("probe_one"), probes("probe_all"));
-    let best = one
-        .iter()
-        .chain(&all)
-        .flatten()
-        .copied()
-        .fold(f64::INFINITY, f64::min);
-    assert!(best > 0.0 && best.is_finite(), "{j}");
-    assert!((j["probe_ns_best"].as_f64().unwrap() - best).abs() <= 1e-12 * best);
-    let quiet = |p: &[f64; 2]| p.iter().all(|&x| x <= 1.1 * best);
-    let quiet_one: Vec<usize> = (0..3).filter(|&k| quiet(&one[k])).collect();
-    let quiet_both: Vec<usize> = quiet_one
-        .iter()
-        .copied()
-        .filter(|&k| quiet(&all[k]))
-        .collect();
-    assert_eq!(j["quiet_one_thread_rounds"], quiet_one.len());
-    assert_eq!(j["quiet_rounds"], quiet_both.len());
-    assert_eq!(j["ns_per_grain_step_quiet"].is_null(), quiet_one.is_empty());
-    assert_eq!(j["speedup_median_quiet"].is_null(), quiet_both.is_empty());
-    if let [k] = quiet_one[..] {
-        let ns = rounds[k]["one_thread_ns"].as_f64().unwrap();
-        let reported = j["ns_per_grain_step_quiet"].as_f64().unwrap();
-        assert!((reported - ns).abs() <= 1e-12 * ns, "{reported} vs {ns}");
-    }
-    // A round's one-thread ns are its block's.
-    let ns_best = j["ns_per_grain_step_best"].as_f64().unwrap();
-    let fastest = of("one_thread_ns")
-        .into_iter()
-        .fold(f64::INFINITY, f64::min);
+fn the_host_capacity_harness_reports_its_rounds() {
+    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_granrheo"));
+    let example = exe.parent().unwrap().join("examples").join("host_capacity");
+    let out = std::process::Command::new(&example)
+        .args(["300", "60", "2", "2"])
+        .output()
+        .unwrap_or_else(|e| panic!("{}: {e}", example.display()));
     assert!(
-        (fastest - ns_best).abs() <= 1e-9 * ns_best,
-        "{fastest} vs {ns_best}"
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
     );
-
-    // Capacity is measured against one thread only.
-    let err = bench_refusal(&packing, "--threads 2 --compare-threads 2 --capacity");
-    assert!(err.contains("--capacity"), "{err}");
-    let err = bench_refusal(&packing, "--capacity");
-    assert!(err.contains("--capacity") && err.contains("none"), "{err}");
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3, "two rounds and a summary");
+    for r in &lines[..2] {
+        for key in ["one_thread_ns", "speedup", "capacity", "handoff_ns"] {
+            let v = r[key].as_f64().unwrap();
+            assert!(v > 0.0 && v.is_finite(), "{key}: {r}");
+        }
+        for key in ["probe_one", "probe_all"] {
+            let p = r[key].as_array().unwrap();
+            assert!(p.iter().all(|x| x.as_f64().unwrap() > 0.0), "{key}: {r}");
+        }
+    }
+    assert_eq!(lines[2]["grains"], 300);
+    assert!(lines[2]["speedup_median"].as_f64().unwrap() > 0.0);
 }
 
 /// `run --help` states each state-point flag's default where a scene sets

@@ -151,18 +151,10 @@ pub struct ThroughputArgs {
     /// Also time this many threads, alternating blocks with `--threads` on
     /// the same world, and report the speed-up block pair by block pair
     /// (robust against the machine's drift, which separate runs are not).
+    /// What the host gives the threads at that moment is studied by the
+    /// harness `cargo run --release --example host_capacity`.
     #[arg(long)]
     pub compare_threads: Option<usize>,
-    /// With `--threads 1 --compare-threads T`: also time, in each round, T
-    /// copies of the world stepping at once, one thread each, to measure what
-    /// the host gives T independent jobs at that moment (T when it has T
-    /// free cores; less when it shares them), and report the speed-up
-    /// against it. Also probe the host on either side of each block (the
-    /// contact law over a frozen copy of the pairs, on one thread and on T
-    /// at once), and report the one-thread speed and the speed-up in the
-    /// rounds that the probes show run on cores the host gave in full.
-    #[arg(long)]
-    pub capacity: bool,
 }
 
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
@@ -211,204 +203,6 @@ pub fn bench_packing(grains: usize, path: Option<&std::path::Path>) -> anyhow::R
 /// steps at N = 4000 take 4–8 ms).
 const SWITCH_WARMUP_STEPS: u64 = 100;
 
-/// One round of `--capacity`.
-#[derive(serde::Serialize)]
-struct CapacityRound {
-    /// The copies' summed speed over the one-thread block's.
-    capacity: f64,
-    /// The one-thread block's time over the compared thread count's.
-    speedup: f64,
-    /// See [`handoff_ns`].
-    handoff_ns: f64,
-    /// The one-thread block's ns per grain-step.
-    one_thread_ns: f64,
-    /// [`HostProbe`] on one thread just before and just after the
-    /// one-thread block, ns per pair.
-    probe_one: [f64; 2],
-    /// [`HostProbe`] on T threads at once (the slowest of them) just before
-    /// and just after the T-thread block, ns per pair.
-    probe_all: [f64; 2],
-}
-
-/// A block ran on cores the host gave in full: the probes on either side of
-/// it (`probe_one` or `probe_all`) ran within [`QUIET_PROBE`] of the fastest.
-fn quiet(probes: &[f64; 2], probe_best: f64) -> bool {
-    probes.iter().all(|&p| p <= QUIET_PROBE * probe_best)
-}
-
-/// A probe within this factor of the run's fastest counts as run on a
-/// core that the host gave in full.
-const QUIET_PROBE: f64 = 1.1;
-
-/// Sweeps of [`HostProbe::ns_per_pair`], of which the median is taken
-/// (41 sweeps at N = 4000: about 2 ms).
-const PROBE_SWEEPS: usize = 41;
-
-/// A fixed workload like the step's, timed on either side of each block of
-/// `--capacity` to tell the engine's speed from the host's: the contact law
-/// over a frozen copy of the world's pairs, laid out in a row. Nothing the
-/// run does changes it, so it runs at the same speed whenever the host gives
-/// the same core; a shared core (a time slice, a guest on the sibling
-/// hardware thread or in the caches) slows it as it slows the step. The
-/// capacity copies cannot tell that: they are measured against the
-/// one-thread block, and when the host slows both alike a round looks
-/// free while its speed-up is inflated.
-struct HostProbe {
-    law: crate::sim::contact::ContactLaw,
-    pairs: Vec<(crate::sim::contact::PairState, f64)>,
-}
-
-impl HostProbe {
-    fn new(world: &World) -> Self {
-        let g = &world.grains;
-        let pairs = world
-            .neighbors
-            .pairs
-            .iter()
-            .map(|p| {
-                let s = crate::sim::forces::pair_state(p, &g.pos, &g.vel, &g.omega, &g.diameter);
-                (s, p.history)
-            })
-            .collect();
-        Self {
-            law: world.law(),
-            pairs,
-        }
-    }
-
-    /// ns per pair of one sweep of the law over the pairs, the median of
-    /// [`PROBE_SWEEPS`] sweeps.
-    fn ns_per_pair(&self) -> f64 {
-        use crate::sim::contact::evaluate;
-        let mut sweeps = [0.0; PROBE_SWEEPS];
-        for t in &mut sweeps {
-            let t0 = Instant::now();
-            let mut sum = glam::DVec2::ZERO;
-            for (s, h) in &self.pairs {
-                if let Some(f) = evaluate::<true>(&self.law, std::hint::black_box(s), *h) {
-                    sum += f.force;
-                }
-            }
-            std::hint::black_box(sum);
-            *t = t0.elapsed().as_secs_f64() * 1e9 / self.pairs.len().max(1) as f64;
-        }
-        sweeps.sort_by(f64::total_cmp);
-        sweeps[PROBE_SWEEPS / 2]
-    }
-
-    /// [`HostProbe::ns_per_pair`] on `threads` threads at once, started
-    /// together: the slowest thread's.
-    fn ns_per_pair_on(&self, threads: usize) -> f64 {
-        side_by_side(&mut vec![(); threads], |_, start| {
-            start.wait();
-            self.ns_per_pair()
-        })
-        .into_iter()
-        // A probe thread that panicked measured nothing: infinitely slow.
-        .map(|r| r.unwrap_or(f64::INFINITY))
-        .fold(0.0, f64::max)
-    }
-}
-
-/// A round counts as run on free cores when the host stepped the
-/// `--capacity` copies at this fraction of one job's speed or better.
-const FULL_CAPACITY: f64 = 0.95;
-
-/// `job` on each of `items`, each on a thread of its own, all at once; the
-/// barrier (one place for every thread) lets them start together. One
-/// result per item, `Err` where its thread panicked.
-fn side_by_side<T: Send, R: Send>(
-    items: &mut [T],
-    job: impl Fn(&mut T, &std::sync::Barrier) -> R + Sync,
-) -> Vec<std::thread::Result<R>> {
-    let start = std::sync::Barrier::new(items.len());
-    std::thread::scope(|s| {
-        let handles: Vec<_> = items
-            .iter_mut()
-            .map(|item| {
-                let (start, job) = (&start, &job);
-                s.spawn(move || job(item, start))
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join()).collect()
-    })
-}
-
-/// Seconds each copy takes for `steps` steps (after `warmup` untimed ones),
-/// all stepping at once, each on a thread of its own.
-fn concurrent_secs(copies: &mut [World], warmup: u64, steps: u64) -> anyhow::Result<Vec<f64>> {
-    side_by_side(copies, |w, start| {
-        let warmed = w.run(warmup);
-        // Every copy reaches the barrier, failed or not.
-        start.wait();
-        warmed?;
-        let t0 = Instant::now();
-        w.run(steps)?;
-        Ok::<_, crate::sim::error::SimError>(t0.elapsed().as_secs_f64())
-    })
-    .into_iter()
-    .map(|r| {
-        let secs = r.map_err(|_| anyhow::anyhow!("a --capacity copy panicked"))?;
-        Ok(secs?)
-    })
-    .collect()
-}
-
-/// Round trips of [`handoff_ns`]: blocks of this many, timed together
-/// (one trip is close to the clock's resolution).
-const HANDOFF_TRIPS_PER_BLOCK: u64 = 100;
-/// Blocks of [`handoff_ns`].
-const HANDOFF_BLOCKS: u64 = 21;
-
-/// The time one thread takes to see a value another thread has just
-/// written (nanoseconds, half a ping-pong's round trip over one cache line,
-/// the median of blocks of trips): what a two-thread step pays at each
-/// hand-off, and what tells two cores near each other from two far apart on
-/// a shared host.
-fn handoff_ns() -> f64 {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    #[repr(align(128))]
-    struct Line(AtomicU64);
-    let ball = Line(AtomicU64::new(0));
-    // Spins until the ball holds `value`, yielding now and then: with
-    // fewer free cores than threads the other side must get to run.
-    let wait_for = |value: u64| {
-        let mut rounds = 0u32;
-        while ball.0.load(Ordering::Acquire) != value {
-            rounds = rounds.wrapping_add(1);
-            if rounds.is_multiple_of(1024) {
-                std::thread::yield_now();
-            } else {
-                std::hint::spin_loop();
-            }
-        }
-    };
-    // The pong side: answers every odd value with the next even one.
-    let trips = HANDOFF_TRIPS_PER_BLOCK * HANDOFF_BLOCKS;
-    let pong = || {
-        for k in 0..trips {
-            wait_for(2 * k + 1);
-            ball.0.store(2 * k + 2, Ordering::Release);
-        }
-    };
-    std::thread::scope(|s| {
-        s.spawn(pong);
-        let mut blocks = Vec::with_capacity(HANDOFF_BLOCKS as usize);
-        for b in 0..HANDOFF_BLOCKS {
-            let t0 = Instant::now();
-            for k in b * HANDOFF_TRIPS_PER_BLOCK..(b + 1) * HANDOFF_TRIPS_PER_BLOCK {
-                ball.0.store(2 * k + 1, Ordering::Release);
-                wait_for(2 * k + 2);
-            }
-            blocks.push(t0.elapsed().as_secs_f64() / HANDOFF_TRIPS_PER_BLOCK as f64);
-        }
-        // The median: the first block waits for the other thread to start,
-        // and the host may stop either thread in any block.
-        blocks.sort_by(f64::total_cmp);
-        0.5e9 * blocks[blocks.len() / 2]
-    })
-}
-
 fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps > 0, "invalid --steps: must be >= 1");
     anyhow::ensure!(
@@ -438,27 +232,8 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         .transpose()?;
     main_pool.install(|| world.run(1000))?;
     let z = observe::mean_coordination(&world);
-    let mut copies = Vec::new();
-    if a.capacity {
-        let t = compare.unwrap_or(0);
-        anyhow::ensure!(
-            threads == 1 && t >= 2,
-            "invalid --capacity: needs --threads 1 and --compare-threads >= 2 (got {threads} and {})",
-            a.compare_threads
-                .map_or("none".to_string(), |c| c.to_string())
-        );
-        copies = (0..t)
-            .map(|_| {
-                let mut copy = world.clone();
-                // One chunk: the copy is one single-thread job.
-                copy.parallel_min_pairs = usize::MAX;
-                copy
-            })
-            .collect();
-    }
     let grain_steps = a.grains as f64 * per_block as f64;
     let (mut secs, mut compare_secs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
-    let mut rounds: Vec<CapacityRound> = Vec::new();
     let mut rebuilds = 0;
     // Seconds for `per_block` steps on `pool`, counting their rebuilds.
     let mut timed = |world: &mut World, pool: &rayon::ThreadPool| -> anyhow::Result<f64> {
@@ -477,38 +252,15 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
     } else {
         0
     };
-    let probe = (!copies.is_empty()).then(|| HostProbe::new(&world));
-    let probe_one = || probe.as_ref().map_or(f64::NAN, HostProbe::ns_per_pair);
-    let probe_threads = copies.len();
-    let probe_all = || {
-        probe
-            .as_ref()
-            .map_or(f64::NAN, |p| p.ns_per_pair_on(probe_threads))
-    };
     for _ in 0..blocks {
         main_pool.install(|| world.run(switch_warmup))?;
-        let one_before = probe_one();
         let main = timed(&mut world, &main_pool)?;
-        let one_after = probe_one();
         secs.push(main);
         if let Some(p) = &compare_pool {
             p.install(|| world.run(switch_warmup))?;
-            let all_before = probe_all();
             let other = timed(&mut world, p)?;
-            let all_after = probe_all();
             compare_secs.push(other);
             ratios.push(main / other);
-            if !copies.is_empty() {
-                let each = concurrent_secs(&mut copies, switch_warmup, per_block)?;
-                rounds.push(CapacityRound {
-                    capacity: each.iter().map(|t| main / t).sum(),
-                    speedup: main / other,
-                    handoff_ns: handoff_ns(),
-                    one_thread_ns: main * 1e9 / grain_steps,
-                    probe_one: [one_before, one_after],
-                    probe_all: [all_before, all_after],
-                });
-            }
         }
     }
     let median_of = |v: &mut Vec<f64>| {
@@ -540,53 +292,6 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         // The fastest block of each: the speed-up the host's noise leaves
         // alone most (episodes of contention slow whole blocks).
         out["speedup_best"] = (secs[0] / compare_secs[0]).into();
-    }
-    if !rounds.is_empty() {
-        let median =
-            |f: fn(&CapacityRound) -> f64| median_of(&mut rounds.iter().map(f).collect::<Vec<_>>());
-        let capacity = rounds.iter().map(|r| r.capacity);
-        let range = [
-            capacity.clone().fold(f64::INFINITY, f64::min),
-            capacity.fold(0.0, f64::max),
-        ];
-        let median_or_null = |mut v: Vec<f64>| {
-            if v.is_empty() {
-                serde_json::Value::Null
-            } else {
-                median_of(&mut v).into()
-            }
-        };
-        // Rounds in which the host ran the copies at full speed (within 5 %):
-        // it had that many free cores then.
-        let full: Vec<f64> = rounds
-            .iter()
-            .filter(|r| r.capacity >= FULL_CAPACITY * copies.len() as f64)
-            .map(|r| r.speedup)
-            .collect();
-        out["capacity_rounds"] = serde_json::to_value(&rounds)?;
-        out["capacity_median"] = median(|r| r.capacity).into();
-        out["capacity_range"] = serde_json::json!(range);
-        out["efficiency_median"] = median(|r| r.speedup / r.capacity).into();
-        out["handoff_ns_median"] = median(|r| r.handoff_ns).into();
-        out["full_capacity_rounds"] = full.len().into();
-        out["speedup_median_at_full_capacity"] = median_or_null(full);
-        // Blocks the host ran on cores it gave in full, by the probes
-        // around them (against the fastest probe of the run).
-        let probe_best = rounds
-            .iter()
-            .flat_map(|r| r.probe_one.iter().chain(&r.probe_all))
-            .copied()
-            .fold(f64::INFINITY, f64::min);
-        let quiet_one = rounds.iter().filter(|r| quiet(&r.probe_one, probe_best));
-        let both = quiet_one
-            .clone()
-            .filter(|r| quiet(&r.probe_all, probe_best));
-        out["probe_ns_best"] = probe_best.into();
-        out["quiet_one_thread_rounds"] = quiet_one.clone().count().into();
-        out["quiet_rounds"] = both.clone().count().into();
-        out["ns_per_grain_step_quiet"] =
-            median_or_null(quiet_one.map(|r| r.one_thread_ns).collect());
-        out["speedup_median_quiet"] = median_or_null(both.map(|r| r.speedup).collect());
     }
     result_line!("{out}").context("writing the report to stdout")?;
     Ok(())

@@ -186,7 +186,7 @@ pub(crate) fn thread_pool(flag: &str, threads: usize) -> anyhow::Result<rayon::T
 /// A thread-count flag's value: 0 means all cores.
 pub(crate) fn resolve_threads(threads: usize) -> usize {
     if threads == 0 {
-        crate::sim::team::cores()
+        crate::sim::cores()
     } else {
         threads
     }

@@ -79,7 +79,7 @@ fn give_the_rasteriser_the_free_cores(sim_threads: usize) {
     if std::env::var_os("LP_NUM_THREADS").is_some() {
         return;
     }
-    let cores = crate::sim::team::cores();
+    let cores = crate::sim::cores();
     let sim = if sim_threads == 0 { cores } else { sim_threads };
     let free = cores.saturating_sub(sim).max(1);
     // SAFETY: called before the window, the renderer and the simulation

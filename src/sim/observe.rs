@@ -5,7 +5,7 @@
 use glam::DVec2;
 
 use super::contact::{ContactForce, evaluate, separation_squared};
-use super::forces::pair_state;
+use super::kernel::pair_state;
 use super::walls::{BOTTOM, TOP};
 use super::world::World;
 

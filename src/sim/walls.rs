@@ -190,6 +190,23 @@ impl Walls {
         }
     }
 
+    /// The walls' phase of a step, after the grains': the rows take their
+    /// contact forces and move under pressure control, then the drive puts
+    /// them where step `next_step` starts. Returns whether a row moved more
+    /// than half the skin from `refs` (where the last neighbour rebuild saw
+    /// them; `half_skin2` is (skin / 2)²).
+    pub fn step(
+        &mut self,
+        row_force: [DVec2; 2],
+        (lx, dt): (f64, f64),
+        next_step: u64,
+        (refs, half_skin2): (&[DVec2; 2], f64),
+    ) -> bool {
+        self.integrate(row_force, lx, dt);
+        self.drive_to(self.drive.phase_at(next_step, dt));
+        !(self.displacement2_from(refs) <= half_skin2)
+    }
+
     /// Takes the rows' contact forces `row_force` (each as [`row_force`]
     /// sums its disks'), then advances y under pressure control with the
     /// same symplectic Euler as the grains.

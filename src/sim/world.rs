@@ -9,17 +9,17 @@
 //! exactly the configuration, list and histories the next force evaluation
 //! will use.
 
-use std::ops::Range;
-
 use glam::DVec2;
 
 use super::contact::ContactLaw;
 use super::error::{ParamError, SimError};
-use super::forces::{self, Scratch, StepFlags, forces_and_integrate, headroom};
 use super::grains::{GrainSpec, Grains};
+use super::health::{escaped, speed_limit};
+use super::kernel::{self, StepConstants, StepFlags};
 use super::neighbors::{Geometry, NeighborList, RebuildError};
+use super::parallel::{self, Scratch, headroom};
 use super::params::{SimParams, stable_dt_bound, tangential_dt_bound};
-use super::walls::{ShearDrive, WallControl, WallMotion, Walls};
+use super::walls::{ShearDrive, WallControl, WallMotion, Walls, row_force};
 
 /// Pair-list length from which the parallel kernels are used.
 pub const PARALLEL_MIN_PAIRS: usize = 4096;
@@ -112,7 +112,7 @@ pub struct World {
     pub parallel_min_pairs: usize,
     /// Energy books (see [`EnergyBudget`]).
     pub budget: EnergyBudget,
-    scratch: Scratch,
+    pub(super) scratch: Scratch,
 }
 
 impl PartialEq for World {
@@ -186,12 +186,6 @@ pub fn check_dt(params: &SimParams, min_reduced_mass: f64) -> Result<(), ParamEr
     Ok(())
 }
 
-/// The fastest a disk of diameter `d` may move: half its diameter a step.
-/// Faster, it could pass through another between two steps unseen.
-fn speed_limit(d: f64, dt: f64) -> f64 {
-    0.5 * d / dt
-}
-
 /// Refuses, for any friction, a Δt above the tangential stick bound of the
 /// lightest pair of full-size grains (the preparation checks its final
 /// sizes; its growth's small grains are exempt). It binds only for stiff
@@ -203,15 +197,33 @@ pub fn check_stick_dt(params: &SimParams, min_reduced_mass: f64) -> Result<(), P
     tangential_dt_check(params, min_reduced_mass, "of full-size grains")
 }
 
-fn escaped(step: u64, grain: usize, y: f64, walls: Option<&Walls>) -> SimError {
-    let (y_bottom, y_top) = walls.map_or((f64::NAN, f64::NAN), |w| (w.y[0], w.y[1]));
-    SimError::Escaped {
-        step,
-        grain,
-        y,
-        y_bottom,
-        y_top,
+/// The kernel's step on this thread, and the rows' forces from their disks'
+/// (the wall disks are where the last drive put them).
+fn serial_forces<const FRICTION: bool, const BUDGET: bool>(
+    law: &ContactLaw,
+    g: &mut Grains,
+    nl: &mut NeighborList,
+    s: &mut Scratch,
+    constants: &StepConstants,
+) -> StepFlags {
+    let (ng, n) = (g.n_grains, g.len());
+    let key = (nl.rebuilds, ng, n);
+    if s.serial_tables_checked != Some(key) {
+        parallel::check_pair_tables(nl, ng, n);
+        s.serial_tables_checked = Some(key);
     }
+    if BUDGET && s.dissipation.len() != ng.div_ceil(kernel::BUDGET_BLOCK) {
+        s.dissipation
+            .resize(ng.div_ceil(kernel::BUDGET_BLOCK), [0.0; 4]);
+    }
+    let flags =
+        kernel::forces_and_integrate::<FRICTION, BUDGET>(law, g, nl, &mut s.dissipation, constants);
+    let n_disks = (n - ng) / 2;
+    for side in [0, 1] {
+        let disks = ng + side * n_disks..ng + (side + 1) * n_disks;
+        s.row_force[side] = row_force(&g.force[disks]);
+    }
+    flags
 }
 
 impl World {
@@ -688,7 +700,7 @@ impl World {
     }
 
     /// Up to `left` steps in one job on the pass's team
-    /// ([`forces::run_steps`]: one exchange between the cores per step),
+    /// ([`parallel::run_steps`]: one exchange between the cores per step),
     /// then what [`World::step`] does after a step (rebuild, health check);
     /// `None` when that run is not set up (one step at a time then).
     fn run_on_team(&mut self, left: u64) -> Result<Option<u64>, SimError> {
@@ -710,9 +722,9 @@ impl World {
             return Ok(None);
         };
         let run = if self.params.material.is_frictionless() {
-            forces::run_steps::<false>
+            parallel::run_steps::<false>
         } else {
-            forces::run_steps::<true>
+            parallel::run_steps::<true>
         };
         let Some(r) = run(
             &law,
@@ -723,9 +735,11 @@ impl World {
             &mut self.neighbors,
             &mut self.scratch,
             chunks,
-            dt,
-            half_skin * half_skin,
-            max_overlap,
+            &StepConstants {
+                dt,
+                half_skin2: half_skin * half_skin,
+                max_overlap_fraction: max_overlap,
+            },
             steps,
         ) else {
             return Ok(None);
@@ -737,6 +751,13 @@ impl World {
         Ok(Some(r.steps))
     }
 
+    /// One step, in the phases of every step (the team's runs of steps,
+    /// [`parallel::run_steps`], go through the same, without the books):
+    /// 1. contact forces and the grains' update: the kernel on this thread,
+    ///    or the parallel pass on `chunks` chunks (the same bits);
+    /// 2. the energy books (budget runs);
+    /// 3. the walls ([`Walls::step`]) and their disks;
+    /// 4. the neighbour list and health checks ([`World::after_step`]).
     fn advance<const FRICTION: bool, const BUDGET: bool>(
         &mut self,
         chunks: usize,
@@ -761,19 +782,33 @@ impl World {
             });
         }
         let walls = self.walls.as_ref().map_or(WallMotion::NONE, Walls::motion);
-        // Contact forces, then grain integration.
-        let flags = forces_and_integrate::<FRICTION, BUDGET>(
-            &law,
-            walls,
-            &mut self.grains,
-            &mut self.neighbors,
-            &mut self.scratch,
-            chunks,
+        let constants = StepConstants {
             dt,
             half_skin2,
-            self.params.numerics.max_overlap_fraction,
-        );
+            max_overlap_fraction: self.params.numerics.max_overlap_fraction,
+        };
+        // 1. Contact forces, then the grains' update.
+        let flags = if chunks > 1 {
+            parallel::forces_and_integrate::<FRICTION, BUDGET>(
+                &law,
+                walls,
+                &mut self.grains,
+                &mut self.neighbors,
+                &mut self.scratch,
+                chunks,
+                &constants,
+            )
+        } else {
+            serial_forces::<FRICTION, BUDGET>(
+                &law,
+                &mut self.grains,
+                &mut self.neighbors,
+                &mut self.scratch,
+                &constants,
+            )
+        };
 
+        // 2. The books.
         if BUDGET {
             let b = &mut self.budget;
             // Block order, each block summed in grain order by the chunk
@@ -790,119 +825,18 @@ impl World {
             }
         }
 
-        // Wall forces and pressure control.
-        if let Some(w) = &mut self.walls {
-            w.integrate(self.scratch.row_force, self.lx, dt);
-        }
+        // 3. The walls: contact forces and pressure control, then the drive
+        // to the next step, where the wall disks follow.
         self.step += 1;
-
-        // Drive for the next step, then the neighbour list.
-        self.apply_drive();
-        let walls_moved = self
-            .walls
-            .as_ref()
-            .is_some_and(|w| !(self.neighbors.wall_displacement2(w) <= half_skin2));
+        let ng = self.grains.n_grains;
+        let walls_moved = self.walls.as_mut().is_some_and(|w| {
+            let refs = (&self.neighbors.ref_walls, half_skin2);
+            let moved = w.step(self.scratch.row_force, (self.lx, dt), self.step, refs);
+            w.write_disks(&mut self.grains.pos[ng..], &mut self.grains.vel[ng..]);
+            moved
+        });
+        // 4. The neighbour list and the health checks.
         self.after_step(flags, walls_moved)
-    }
-
-    /// Full blow-up check: finite state, grains between the walls, overlaps
-    /// below `numerics.max_overlap_fraction` of d_ij.
-    pub fn check_health(&self) -> Result<(), SimError> {
-        match self.fault_in(0..self.grains.n_grains, 0..self.neighbors.pairs.len()) {
-            Some(fault) => Err(fault),
-            None => Ok(()),
-        }
-    }
-
-    /// The periodic check of the step loop: in a parallel run each chunk's
-    /// thread checks its own grains and pairs (a serial check would read the
-    /// other cores' lines, all of them, every `health_interval` steps: ~280
-    /// µs with distant cores); the serial check then only names a fault.
-    fn check_health_in_pass(&self) -> Result<(), SimError> {
-        let (ng, n) = (self.grains.n_grains, self.grains.len());
-        let healthy =
-            |grains: Range<usize>, pairs: Range<usize>| self.fault_in(grains, pairs).is_none();
-        match forces::on_pass_threads(&self.scratch, &self.neighbors, (ng, n), &healthy) {
-            Some(true) => Ok(()),
-            _ => self.check_health(),
-        }
-    }
-
-    /// The first fault among `grains` and `pairs`, in the order of
-    /// [`World::check_health`].
-    fn fault_in(&self, grains: Range<usize>, pairs: Range<usize>) -> Option<SimError> {
-        let g = &self.grains;
-        let step = self.step;
-        for i in grains.clone() {
-            if !g.pos[i].is_finite() {
-                return Some(SimError::NonFinite {
-                    step,
-                    grain: i,
-                    quantity: "position",
-                });
-            }
-            if !g.vel[i].is_finite() {
-                return Some(SimError::NonFinite {
-                    step,
-                    grain: i,
-                    quantity: "velocity",
-                });
-            }
-            if !g.omega[i].is_finite() {
-                return Some(SimError::NonFinite {
-                    step,
-                    grain: i,
-                    quantity: "angular velocity",
-                });
-            }
-            let limit = speed_limit(g.diameter[i], self.params.numerics.dt);
-            let speed = g.vel[i].length();
-            if g.is_mobile(i) && speed > limit {
-                return Some(SimError::TooFast {
-                    step,
-                    grain: i,
-                    speed,
-                    limit,
-                });
-            }
-        }
-        if let Some(w) = &self.walls {
-            if !(w.y[0].is_finite()
-                && w.y[1].is_finite()
-                && w.vy[0].is_finite()
-                && w.vy[1].is_finite())
-            {
-                return Some(SimError::NonFinite {
-                    step,
-                    grain: g.n_grains,
-                    quantity: "wall",
-                });
-            }
-            for i in grains {
-                let y = g.pos[i].y;
-                if g.is_mobile(i) && !(y > w.y[0] && y < w.y[1]) {
-                    return Some(escaped(step, i, y, Some(w)));
-                }
-            }
-        }
-        let limit = self.params.numerics.max_overlap_fraction;
-        for p in &self.neighbors.pairs[pairs] {
-            let (i, j) = (p.i as usize, p.j as usize);
-            let dij = 0.5 * (g.diameter[i] + g.diameter[j]);
-            let r = (g.pos[i] - g.pos[j] + p.image).length();
-            let fraction = (dij - r) / dij;
-            if fraction > limit {
-                return Some(SimError::Overlap {
-                    step,
-                    i,
-                    j,
-                    fraction,
-                    limit,
-                    n_grains: g.n_grains,
-                });
-            }
-        }
-        None
     }
 
     /// FNV-1a hash of the full dynamical state (bit patterns), for

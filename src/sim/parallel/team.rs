@@ -19,6 +19,8 @@ use std::sync::{Arc, Mutex};
 use std::thread::{self, JoinHandle, Thread};
 use std::time::{Duration, Instant};
 
+use crossbeam_utils::CachePadded;
+
 /// How long an idle helper yields (after its 2000 rounds of pure spinning)
 /// before it parks.
 const SPIN_BEFORE_PARK: Duration = Duration::from_micros(500);
@@ -37,11 +39,6 @@ pub const REPORT_WORDS: usize = 6;
 /// that the stepping thread has it with the signal (a line of its own
 /// would be one more move between the cores, each way, every job).
 pub type Report = [u64; REPORT_WORDS];
-
-/// A value alone on its cache lines (two, as the adjacent-line prefetcher
-/// pairs them), so that spinning on one does not slow writes to another.
-#[repr(align(128))]
-struct Line<T>(T);
 
 /// What the stepping thread writes to post a job, read by the spinning
 /// helpers: one line, so that posting moves one line between the cores.
@@ -63,10 +60,10 @@ struct Part {
     /// stepping thread only when `progress` shows no start: so in the usual
     /// case the line stays in the helper's cache and the claim costs no
     /// transfer between the cores.
-    claim: Line<AtomicU64>,
+    claim: CachePadded<AtomicU64>,
     /// 2e − 1 once the helper has claimed its part of job e, 2e once it has
     /// finished it (what the stepping thread waits on), with its report.
-    progress: Line<Progress>,
+    progress: CachePadded<Progress>,
 }
 
 /// A helper's progress word and its part's report, on one line.
@@ -78,13 +75,13 @@ struct Progress {
 impl Part {
     /// The helper holds its part of job `epoch` (claimed, perhaps finished).
     fn started(&self, epoch: u64) -> bool {
-        self.progress.0.word.load(Ordering::Acquire) >= 2 * epoch - 1
+        self.progress.word.load(Ordering::Acquire) >= 2 * epoch - 1
     }
 }
 
 /// The state the stepping thread shares with its helpers.
 struct Shared {
-    post: Line<Post>,
+    post: CachePadded<Post>,
     /// Index h − 1 for helper h.
     parts: Box<[Part]>,
     /// A helper's job panicked.
@@ -99,7 +96,7 @@ impl Shared {
     /// Claims part `h` (1..C) of job `epoch` for `who` (0: its helper,
     /// [`BY_CALLER`]); false when the other side holds it.
     fn claim(&self, h: usize, epoch: u64, who: u64) -> bool {
-        let word = &self.parts[h - 1].claim.0;
+        let word = &*self.parts[h - 1].claim;
         let v = word.load(Ordering::Acquire);
         v >> 1 == epoch - 1
             && word
@@ -240,14 +237,14 @@ impl Team {
             return None;
         }
         let shared = Arc::new(Shared {
-            post: Line(Post {
+            post: CachePadded::new(Post {
                 epoch: AtomicU64::new(0),
                 job: AtomicPtr::new(std::ptr::null_mut()),
             }),
             parts: (0..helpers)
                 .map(|_| Part {
-                    claim: Line(AtomicU64::new(0)),
-                    progress: Line(Progress {
+                    claim: CachePadded::new(AtomicU64::new(0)),
+                    progress: CachePadded::new(Progress {
                         word: AtomicU64::new(0),
                         report: Default::default(),
                     }),
@@ -315,7 +312,7 @@ impl Team {
         // A helper's failure in a job whose own part also failed was never
         // reported: it is not this job's.
         shared.take_panicked();
-        let post = &shared.post.0;
+        let post = &*shared.post;
         post.job
             .store(&job_ref as *const &Job<'_> as *mut (), Ordering::Relaxed);
         let epoch = post.epoch.fetch_add(1, Ordering::SeqCst) + 1;
@@ -342,7 +339,7 @@ impl Team {
                         continue;
                     }
                     let mut wait = Backoff::new();
-                    while part.progress.0.word.load(Ordering::Acquire) < 2 * epoch {
+                    while part.progress.word.load(Ordering::Acquire) < 2 * epoch {
                         // Never parks: the helper is working.
                         wait.snooze();
                     }
@@ -371,7 +368,6 @@ impl Team {
                 keep(
                     h,
                     part.progress
-                        .0
                         .report
                         .each_ref()
                         .map(|w| w.load(Ordering::Relaxed)),
@@ -387,7 +383,7 @@ impl Team {
 impl Drop for Team {
     fn drop(&mut self) {
         self.shared.quit.store(true, Ordering::SeqCst);
-        self.shared.post.0.epoch.fetch_add(1, Ordering::SeqCst);
+        self.shared.post.epoch.fetch_add(1, Ordering::SeqCst);
         for (handle, t) in self.helpers.drain(..) {
             t.unpark();
             let _ = handle.join();
@@ -463,7 +459,7 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
         // Spin, then park, until the epoch moves.
         let mut wait = Backoff::new();
         let epoch = loop {
-            let e = shared.post.0.epoch.load(Ordering::Acquire);
+            let e = shared.post.epoch.load(Ordering::Acquire);
             if e != seen {
                 break e;
             }
@@ -471,7 +467,7 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
                 shared.parked.fetch_add(1, Ordering::SeqCst);
                 // Re-check after announcing: the poster bumps the epoch and
                 // then reads `parked`, so one of us sees the other.
-                if shared.post.0.epoch.load(Ordering::SeqCst) == seen {
+                if shared.post.epoch.load(Ordering::SeqCst) == seen {
                     thread::park();
                 }
                 shared.parked.fetch_sub(1, Ordering::SeqCst);
@@ -487,9 +483,9 @@ fn helper_loop(shared: &Shared, index: usize, mut seen: u64) {
         if !shared.claim(index, epoch, 0) {
             continue;
         }
-        let progress = &shared.parts[index - 1].progress.0;
+        let progress = &*shared.parts[index - 1].progress;
         progress.word.store(2 * epoch - 1, Ordering::Release);
-        let ptr = shared.post.0.job.load(Ordering::Acquire) as *const &Job<'static>;
+        let ptr = shared.post.job.load(Ordering::Acquire) as *const &Job<'static>;
         for offset in (0..FRAME_PREFETCH_BYTES).step_by(64) {
             prefetch::<false>(ptr.cast::<u8>().wrapping_add(offset));
         }

@@ -1,0 +1,196 @@
+//! Drawing one figure (PNG and SVG) with plotters: series with lines,
+//! marks and error bars on linear or log10 axes.
+
+use std::path::Path;
+
+use anyhow::Context;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+const COLORS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
+    RGBColor(127, 127, 127),
+];
+
+/// One plotted series.
+pub(crate) struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+    pub line: bool,
+    pub marks: bool,
+    /// Error bars: ± this much in y at each point (none when empty).
+    pub y_err: Vec<f64>,
+}
+
+/// A figure: axes in log10 when asked (ticks printed as powers of ten).
+pub(crate) struct Figure<'a> {
+    pub title: &'a str,
+    pub x_label: &'a str,
+    pub y_label: &'a str,
+    pub log_x: bool,
+    pub log_y: bool,
+    pub square: bool,
+}
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    fig: &Figure,
+    series: &[Series],
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let tx = |v: f64| if fig.log_x { v.log10() } else { v };
+    let ty = |v: f64| if fig.log_y { v.log10() } else { v };
+    let all: Vec<(f64, f64)> = series
+        .iter()
+        .flat_map(|s| {
+            s.points.iter().enumerate().flat_map(|(k, &(x, y))| {
+                let e = s.y_err.get(k).copied().filter(|e| *e > 0.0).unwrap_or(0.0);
+                [(x, y), (x, y - e), (x, y + e)]
+            })
+        })
+        .filter(|&(x, y)| {
+            (!fig.log_x || x > 0.0) && (!fig.log_y || y > 0.0) && x.is_finite() && y.is_finite()
+        })
+        .map(|(x, y)| (tx(x), ty(y)))
+        .collect();
+    anyhow::ensure!(!all.is_empty(), "figure '{}' has no data", fig.title);
+    let (mut x0, mut x1, mut y0, mut y1) = all.iter().fold(
+        (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
+        |(a, b, c, d), &(x, y)| (a.min(x), b.max(x), c.min(y), d.max(y)),
+    );
+    if fig.square {
+        let r = x0.abs().max(x1.abs()).max(y0.abs()).max(y1.abs());
+        (x0, x1, y0, y1) = (-r, r, -r, r);
+    }
+    let pad = |a: f64, b: f64| {
+        let d = if b > a {
+            0.05 * (b - a)
+        } else {
+            0.5 * a.abs().max(1e-12)
+        };
+        (a - d, b + d)
+    };
+    let ((x0, x1), (y0, y1)) = (pad(x0, x1), pad(y0, y1));
+    let mut chart = ChartBuilder::on(&root)
+        .caption(fig.title, ("sans-serif", 28))
+        .margin(20)
+        .x_label_area_size(60)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let fmt = |log: bool, v: f64| {
+        if log {
+            format!("{:.1e}", 10f64.powf(v))
+        } else if v != 0.0 && v.abs() < 1e-2 {
+            // Stresses in units of k_n are 1e-3 and smaller.
+            format!("{v:.2e}")
+        } else {
+            format!("{v:.3}")
+        }
+    };
+    let fmt_x = |v: &f64| fmt(fig.log_x, *v);
+    let fmt_y = |v: &f64| fmt(fig.log_y, *v);
+    chart
+        .configure_mesh()
+        .x_desc(fig.x_label)
+        .y_desc(fig.y_label)
+        .axis_desc_style(("sans-serif", 22))
+        .label_style(("sans-serif", 16))
+        .x_label_formatter(&fmt_x)
+        .y_label_formatter(&fmt_y)
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    for (k, s) in series.iter().enumerate() {
+        let color = COLORS[k % COLORS.len()];
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter(|&&(x, y)| (!fig.log_x || x > 0.0) && (!fig.log_y || y > 0.0))
+            .map(|&(x, y)| (tx(x), ty(y)))
+            .collect();
+        if s.line {
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                .map_err(|e| anyhow::anyhow!("{e}"))?
+                .label(s.name.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+        }
+        for (&(x, y), &e) in s.points.iter().zip(&s.y_err) {
+            let (lo, hi) = (y - e, y + e);
+            if !(e > 0.0) || (fig.log_y && lo <= 0.0) || (fig.log_x && x <= 0.0) {
+                continue;
+            }
+            let (x, lo, hi) = (tx(x), ty(lo), ty(hi));
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(x, lo), (x, hi)],
+                    color.stroke_width(2),
+                )))
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        if s.marks {
+            let a = chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            if !s.line {
+                a.label(s.name.as_str())
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+            }
+        }
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 18))
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+/// Makes the bundled font the figures' "sans-serif" (no system fonts are
+/// assumed); registering again is harmless.
+pub(super) fn register_font() -> anyhow::Result<()> {
+    static FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
+    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+        .map_err(|_| anyhow::anyhow!("the bundled font is unreadable"))
+}
+
+/// Writes `name.png` and `name.svg`.
+pub(crate) fn figure(
+    out: &Path,
+    name: &str,
+    fig: &Figure,
+    series: &[Series],
+) -> anyhow::Result<()> {
+    register_font()?;
+    let size = if fig.square { (900, 900) } else { (1200, 850) };
+    let png = out.join(format!("{name}.png"));
+    draw(
+        BitMapBackend::new(&png, size).into_drawing_area(),
+        fig,
+        series,
+    )
+    .with_context(|| format!("drawing {}", png.display()))?;
+    let svg = out.join(format!("{name}.svg"));
+    draw(SVGBackend::new(&svg, size).into_drawing_area(), fig, series)
+        .with_context(|| format!("drawing {}", svg.display()))?;
+    Ok(())
+}
