@@ -305,3 +305,93 @@ samples_per_cycle = 40
         assert!(leftovers.is_empty(), "{leftovers:?}");
     }
 }
+
+const AMPLITUDE_SWEEP_PLAN: &str = r#"
+[grid]
+pressure = [1e-3]
+amplitude = [1e-2, 1e-4, 1e-3]
+friction = [1.0]
+frequency = [2e-3]
+grains = [120]
+seed = [1]
+
+[run]
+warmup_cycles = 1
+cycles = 2
+samples_per_cycle = 40
+protocol = "amplitude_sweep"
+"#;
+
+fn storage_bits(dir: &Path) -> u64 {
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    s["storage_modulus"].as_f64().unwrap().to_bits()
+}
+
+/// A plan's amplitude sweep runs the γ0 of one packing in ascending order,
+/// each from the state the one before left: its points are, bit for bit,
+/// the steps of `run --amplitudes` on the same packing, and a point lost
+/// after a crash is redone from the state its predecessor kept.
+#[test]
+fn a_plans_amplitude_sweep_is_the_step_sweep_of_run_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = dir.path().join("plan.toml");
+    std::fs::write(&plan, AMPLITUDE_SWEEP_PLAN).unwrap();
+    let out = dir.path().join("sweep");
+    let (p, o) = (plan.to_str().unwrap(), out.to_str().unwrap());
+    let (ok, _, err) = sweep(&["--plan", p, "--out", o]);
+    assert!(ok, "{err}");
+    assert_eq!(rows(&out).len(), 3);
+    let key = |g: &str| format!("P1e-3_mu1_N120_seed1_f2e-3_g{g}");
+    let points = out.join("points");
+    for g in ["1e-4", "1e-3", "1e-2"] {
+        assert!(points.join(key(g)).join("state.ckpt").exists(), "{g}");
+    }
+
+    let reference = dir.path().join("steps");
+    let packing = out.join("packings").join("P1e-3_N120_seed1.ckpt");
+    let run = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .args(["run", "--packing", packing.to_str().unwrap()])
+        .args([
+            "--pressure",
+            "1e-3",
+            "--friction",
+            "1",
+            "--frequency",
+            "2e-3",
+        ])
+        .args(["--amplitudes", "1e-2,1e-4,1e-3"])
+        .args([
+            "--warmup-cycles",
+            "1",
+            "--cycles",
+            "2",
+            "--samples-per-cycle",
+            "40",
+        ])
+        .args(["--out", reference.to_str().unwrap(), "--quiet"])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    for (k, g) in ["1e-4", "1e-3", "1e-2"].into_iter().enumerate() {
+        let step = reference.join("steps").join(format!("{k:02}_g{g}"));
+        assert_eq!(
+            storage_bits(&points.join(key(g))),
+            storage_bits(&step),
+            "γ0 = {g}"
+        );
+    }
+
+    // The last point lost: redone from the second's state, to the same bits.
+    let last = points.join(key("1e-2"));
+    let bits = storage_bits(&last);
+    std::fs::remove_dir_all(&last).unwrap();
+    let (ok, _, err) = sweep(&["--plan", p, "--out", o]);
+    assert!(ok, "{err}");
+    assert_eq!(storage_bits(&last), bits);
+    assert_eq!(rows(&out).len(), 3);
+}

@@ -19,11 +19,14 @@ use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 
-use crate::protocol::prepare::{Packing, PrepareError, PrepareParams, prepare_until};
+use crate::protocol::prepare::{
+    Packing, PrepareError, PrepareParams, PrepareReport, prepare_until,
+};
 use crate::protocol::rheometer::{MeasureError, measure};
 use crate::protocol::sweep::{Plan, Point, RunSettings};
 use crate::sim::params::SimParams;
 use crate::sim::walls::WallControl;
+use crate::sim::world::World;
 
 use super::output;
 
@@ -173,60 +176,62 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
             .map(|_| ())
     })??;
 
-    // Points in parallel across cores when there are enough, else inside.
-    // One pool for everything: a rayon worker that installs into a second
-    // pool spins while it waits, which halves the throughput. A point runs
-    // serially (its world's parallel threshold lifted) when there are enough
-    // points to fill the cores, else its steps use the whole pool.
-    let serial_points = todo.len() >= threads;
+    // Chains (one point each when fresh) in parallel across cores when
+    // there are enough, else inside. One pool for everything: a rayon
+    // worker that installs into a second pool spins while it waits, which
+    // halves the throughput. A chain runs serially (its world's parallel
+    // threshold lifted) when there are enough to fill the cores, else its
+    // steps use the whole pool.
+    let chains: Vec<Vec<usize>> = plan
+        .chains()
+        .into_iter()
+        .filter_map(|c| {
+            // Up to the last selected point that is not finished.
+            let last = c.iter().rposition(|k| todo.contains(k))?;
+            Some(c[..=last].to_vec())
+        })
+        .collect();
+    let serial_points = chains.len() >= threads;
     let inner = if serial_points { 1 } else { threads };
-    let done = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
     let results_lock = Mutex::new(());
     let failures = Mutex::new(Vec::new());
     let outer = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|k| format!("granrheo-sweep-{k}"))
         .build()?;
+    let done = |k: usize, summary: &serde_json::Value, secs: f64| {
+        let p = &points[k];
+        if let Ok(_guard) = results_lock.lock() {
+            append_result(&out, k, p, summary).ok();
+        }
+        let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
+        bar.set_position(n as u64);
+        super::say(
+            &bar,
+            a.quiet,
+            format!(
+                "point {k} {}: G' = {:.4e}  G'' = {:.4e}  ({secs:.1} s)",
+                p.key(),
+                summary["storage_modulus"].as_f64().unwrap_or(f64::NAN),
+                summary["loss_modulus"].as_f64().unwrap_or(f64::NAN),
+            ),
+        );
+    };
     outer.install(|| {
-        todo.par_iter().for_each(|&k| {
+        chains.par_iter().for_each(|chain| {
             if stop.load(Ordering::Relaxed) {
                 return;
             }
-            let p = points[k];
-            let t0 = Instant::now();
-            match run_point(&out, k, &p, &plan, inner, &stop) {
-                Ok(Some(summary)) => {
-                    if let Ok(_guard) = results_lock.lock() {
-                        append_result(&out, k, &p, &summary).ok();
-                    }
-                    let n = done.fetch_add(1, Ordering::Relaxed) + 1;
-                    bar.set_position(n as u64);
-                    super::say(
-                        &bar,
-                        a.quiet,
-                        format!(
-                            "point {k} {}: G' = {:.4e}  G'' = {:.4e}  ({:.1} s)",
-                            p.key(),
-                            summary["storage_modulus"].as_f64().unwrap_or(f64::NAN),
-                            summary["loss_modulus"].as_f64().unwrap_or(f64::NAN),
-                            t0.elapsed().as_secs_f64()
-                        ),
-                    );
-                }
-                Ok(None) => {}
-                Err(e) => {
-                    failures
-                        .lock()
-                        .map(|mut f| f.push(format!("point {k} {}: {e:#}", p.key())))
-                        .ok();
-                }
+            if let Err(e) = run_chain(&out, chain, (&points, &plan), inner, &stop, &done) {
+                failures.lock().map(|mut f| f.push(format!("{e:#}"))).ok();
             }
         });
     });
     bar.finish_and_clear();
     rewrite_results(&out, Some(&points))?;
     let failures = failures.into_inner().unwrap_or_default();
-    let finished = done.load(Ordering::Relaxed);
+    let finished = finished.load(Ordering::Relaxed);
     if !a.quiet {
         outln!(
             "{finished} point(s) finished now; results in {}",
@@ -368,30 +373,130 @@ impl Drop for PackingLock {
     }
 }
 
-/// Runs one point; `None` when interrupted (nothing is kept of it).
-fn run_point(
+/// Where a chain of points starts: the world, its preparation report and
+/// where it came from (the packing, or the state the last finished point
+/// of the chain left).
+struct ChainStart {
+    world: World,
+    report: PrepareReport,
+    source: String,
+}
+
+/// The start of `chain` (indices into `points`) at its `first` unfinished
+/// point: the packing, with the point's μ and pressure control, or the
+/// previous point's final state.
+fn chain_start(
     out: &Path,
-    index: usize,
-    p: &Point,
+    chain: &[usize],
+    first: usize,
+    points: &[Point],
     plan: &Plan,
-    threads: usize,
-    stop: &AtomicBool,
-) -> anyhow::Result<Option<serde_json::Value>> {
+) -> anyhow::Result<ChainStart> {
+    if first > 0 {
+        let from = point_dir(out, &points[chain[first - 1]]).join("state.ckpt");
+        let packing = Packing::load(&from)?;
+        let report = packing.report;
+        return Ok(ChainStart {
+            world: packing.world,
+            report,
+            source: format!(
+                "state after point {} ({})",
+                chain[first - 1],
+                from.display()
+            ),
+        });
+    }
+    let p = &points[chain[0]];
     let pack = packing_path(out, p, &plan.run);
     let packing = Packing::load(&pack)?;
-    let mut prep_report = packing.report;
+    let mut report = packing.report;
     // A frictionless packing serves every μ: report the one this point runs.
-    prep_report.friction_coeff = p.friction;
-    let prep_report = Some(prep_report);
+    report.friction_coeff = p.friction;
     let mut world = packing.world;
+    world.set_friction_coeff(p.friction)?;
+    world.set_wall_control(WallControl::Pressure(p.pressure))?;
+    Ok(ChainStart {
+        world,
+        report,
+        source: format!("packing {}", pack.display()),
+    })
+}
+
+/// Runs the unfinished points of `chain` in order, each continuing from the
+/// world the one before left; `done` gets each finished point's summary and
+/// time. Stops, keeping nothing of it, at a point that Ctrl-C interrupts.
+fn run_chain(
+    out: &Path,
+    chain: &[usize],
+    (points, plan): (&[Point], &Plan),
+    threads: usize,
+    stop: &AtomicBool,
+    done: &(dyn Fn(usize, &serde_json::Value, f64) + Sync),
+) -> anyhow::Result<()> {
+    let Some(first) = chain.iter().position(|&k| !is_finished(out, &points[k])) else {
+        return Ok(());
+    };
+    let ChainStart {
+        mut world,
+        report,
+        mut source,
+    } = chain_start(out, chain, first, points, plan)?;
     if threads == 1 {
         world.parallel_min_pairs = usize::MAX;
     }
-    world.set_friction_coeff(p.friction)?;
-    world.set_wall_control(WallControl::Pressure(p.pressure))?;
+    // A chain of more than one point keeps each point's final state, where
+    // the next continues after an interruption.
+    let keep_state = chain.len() > 1;
+    for &k in &chain[first..] {
+        if stop.load(Ordering::Relaxed) {
+            return Ok(());
+        }
+        let p = &points[k];
+        let t0 = Instant::now();
+        let run = PointRun {
+            index: k,
+            point: p,
+            source: &source,
+            report: &report,
+            threads,
+            keep_state,
+        };
+        let Some(summary) = run_point(out, &run, plan, &mut world, stop)
+            .with_context(|| format!("point {k} {}", p.key()))?
+        else {
+            return Ok(());
+        };
+        done(k, &summary, t0.elapsed().as_secs_f64());
+        source = format!("state after point {k}");
+    }
+    Ok(())
+}
+
+/// One point of a chain, as [`run_point`] runs it.
+struct PointRun<'a> {
+    index: usize,
+    point: &'a Point,
+    /// Where the world came from, for the summary.
+    source: &'a str,
+    report: &'a PrepareReport,
+    threads: usize,
+    /// Save the final state as `state.ckpt` in the point's folder.
+    keep_state: bool,
+}
+
+/// Measures one point on `world` and writes its folder whole; `None` when
+/// interrupted (nothing is kept of it).
+fn run_point(
+    out: &Path,
+    run: &PointRun,
+    plan: &Plan,
+    world: &mut World,
+    stop: &AtomicBool,
+) -> anyhow::Result<Option<serde_json::Value>> {
+    let p = run.point;
     let params = p.rheometer(&plan.run);
     let t0 = Instant::now();
-    let report = match measure(&mut world, &params, stop, &mut |_| {}) {
+    let report = match measure(world, &params, stop, &mut |_| {}) {
         Ok(r) => r,
         Err(MeasureError::Param(e)) => return Err(e.into()),
         Err(MeasureError::Sim { error, .. }) => return Err(error.into()),
@@ -400,9 +505,9 @@ fn run_point(
         return Ok(None);
     }
     let info = output::RunInfo {
-        scene: format!("sweep point {index}"),
-        source: format!("packing {}", pack.display()),
-        threads,
+        scene: format!("sweep point {}", run.index),
+        source: run.source.to_owned(),
+        threads: run.threads,
         wall_seconds: t0.elapsed().as_secs_f64(),
         grains: world.n_grains(),
         failure: None,
@@ -414,13 +519,16 @@ fn run_point(
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp)?;
     }
-    output::write_all(&tmp, &world, &report, prep_report.as_ref(), &info)?;
+    output::write_all(&tmp, world, &report, Some(run.report), &info)?;
     std::fs::write(
         tmp.join("point.json"),
         serde_json::to_string_pretty(
-            &serde_json::json!({ "index": index, "key": p.key(), "point": p }),
+            &serde_json::json!({ "index": run.index, "key": p.key(), "point": p }),
         )?,
     )?;
+    if run.keep_state {
+        Packing::save(&tmp.join("state.ckpt"), world, run.report)?;
+    }
     if final_dir.exists() {
         std::fs::remove_dir_all(&final_dir)?;
     }

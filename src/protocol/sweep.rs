@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::prepare::Preparation;
 use super::rheometer::RheometerParams;
+use super::step_sweep::SweepOrder;
 use crate::sim::error::ParamError;
 use crate::sim::world::Fnv;
 
@@ -55,6 +56,19 @@ fn twelve_digits(v: f64) -> f64 {
     format!("{v:.11e}").parse().unwrap_or(v)
 }
 
+/// How a plan's points are measured.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PointProtocol {
+    /// Every point from its own fresh packing (the paper's protocol).
+    #[default]
+    Fresh,
+    /// The points that share (P̂, μ, N, seed, f) as one amplitude sweep on
+    /// one packing, as a rheometer measures a curve on one sample: each γ0
+    /// continues from the state the one before left, in `sweep_order`.
+    AmplitudeSweep,
+}
+
 /// Settings shared by every point.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -69,6 +83,10 @@ pub struct RunSettings {
     pub dt: f64,
     /// Friction while the packings are made (frictionless by default).
     pub preparation: Preparation,
+    /// Fresh packings or amplitude sweeps.
+    pub protocol: PointProtocol,
+    /// The order of an amplitude sweep's steps.
+    pub sweep_order: SweepOrder,
 }
 
 impl Default for RunSettings {
@@ -80,6 +98,8 @@ impl Default for RunSettings {
             samples_per_cycle: r.samples_per_cycle,
             dt: 0.05,
             preparation: Preparation::default(),
+            protocol: PointProtocol::default(),
+            sweep_order: SweepOrder::default(),
         }
     }
 }
@@ -186,6 +206,35 @@ impl Plan {
         out
     }
 
+    /// The points measured on one packing one after the other: with
+    /// [`PointProtocol::AmplitudeSweep`] those sharing (P̂, μ, N, seed, f),
+    /// in the sweep's order of γ0 (indices into [`Plan::points`], groups in
+    /// the order of their first point); fresh, each point alone.
+    pub fn chains(&self) -> Vec<Vec<usize>> {
+        let points = self.points();
+        if self.run.protocol == PointProtocol::Fresh {
+            return (0..points.len()).map(|k| vec![k]).collect();
+        }
+        let same = |a: &Point, b: &Point| {
+            (a.pressure, a.friction, a.grains, a.seed, a.frequency)
+                == (b.pressure, b.friction, b.grains, b.seed, b.frequency)
+        };
+        let mut chains: Vec<Vec<usize>> = Vec::new();
+        for (k, p) in points.iter().enumerate() {
+            match chains.iter_mut().find(|c| same(&points[c[0]], p)) {
+                Some(c) => c.push(k),
+                None => chains.push(vec![k]),
+            }
+        }
+        for c in &mut chains {
+            c.sort_by(|&a, &b| points[a].amplitude.total_cmp(&points[b].amplitude));
+            if self.run.sweep_order == SweepOrder::Descending {
+                c.reverse();
+            }
+        }
+        chains
+    }
+
     /// Checks ranges; an empty plan is an error.
     pub fn validate(&self) -> Result<(), ParamError> {
         if let Some(g) = &self.grid {
@@ -246,6 +295,11 @@ impl Plan {
         h.bytes(&r.samples_per_cycle.to_le_bytes());
         h.bytes(&r.dt.to_bits().to_le_bytes());
         h.bytes(r.preparation.name().as_bytes());
+        // Fresh points hash as before these settings existed, so that their
+        // folders stay valid.
+        if r.protocol != PointProtocol::Fresh {
+            h.bytes(format!("{:?} {:?}", r.protocol, r.sweep_order).as_bytes());
+        }
         format!("{:016x}", h.0)
     }
 }
@@ -276,6 +330,41 @@ warmup_cycles = 1
 cycles = 2
 samples_per_cycle = 40
 "#;
+
+    /// An amplitude sweep groups the points of one (P̂, μ, N, seed, f) in
+    /// the order of γ0, ascending or descending; fresh points stand alone.
+    #[test]
+    fn amplitude_sweeps_chain_the_points_of_one_packing_in_the_order_of_gamma0() {
+        let text = r#"
+[grid]
+pressure = [1e-3, 1e-4]
+amplitude = [1e-2, 1e-4, 1e-3]
+friction = [1.0]
+frequency = [1e-3]
+grains = [400]
+seed = [1]
+
+[run]
+protocol = "amplitude_sweep"
+"#;
+        let plan = Plan::parse(text).unwrap();
+        let points = plan.points();
+        let gamma = |c: &[usize]| -> Vec<f64> { c.iter().map(|&k| points[k].amplitude).collect() };
+        let chains = plan.chains();
+        assert_eq!(chains.len(), 2);
+        assert_eq!(gamma(&chains[0]), [1e-4, 1e-3, 1e-2]);
+        assert!(chains[1].iter().all(|&k| points[k].pressure == 1e-4));
+        let descending = Plan::parse(&text.replace(
+            "protocol = \"amplitude_sweep\"",
+            "protocol = \"amplitude_sweep\"\nsweep_order = \"descending\"",
+        ))
+        .unwrap();
+        assert_eq!(gamma(&descending.chains()[0]), [1e-2, 1e-3, 1e-4]);
+        assert_ne!(descending.fingerprint(), plan.fingerprint());
+        let fresh = Plan::parse(&text.replace("protocol = \"amplitude_sweep\"", "")).unwrap();
+        assert_eq!(fresh.chains().len(), 6);
+        assert!(fresh.chains().iter().all(|c| c.len() == 1));
+    }
 
     #[test]
     fn grid_and_list_enumerate_in_a_fixed_order() {
