@@ -37,7 +37,7 @@ mkdir -p "$dir"
 ckpt="$dir/p$grains.ckpt"
 data="$dir/p$grains.data"
 [ -f "$ckpt" ] || "$bin" prepare --grains "$grains" --pressure 1e-3 --seed 1 --threads 1 \
-    --quiet --out "$ckpt" > /dev/null
+    --quiet --packing "$ckpt" > /dev/null
 if [ ! -f "$data" ]; then
     "$bin" run --packing "$ckpt" --amplitude 1e-2 --frequency 1e-2 --warmup-cycles 0 \
         --cycles 1 --samples-per-cycle 40 --threads 1 --quiet --out "$dir/lammps-source" \

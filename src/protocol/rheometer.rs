@@ -381,6 +381,77 @@ pub enum MeasureError {
     },
 }
 
+/// Cycle `c`'s report from its `samples_per_cycle` samples `slice` (`lx`:
+/// the box's width).
+fn cycle_report(slice: &[Sample], c: u32, params: &RheometerParams, lx: f64) -> CycleReport {
+    let m = slice.len();
+    let gamma0 = params.strain_amplitude;
+    let stress: Vec<f64> = slice.iter().map(|s| s.stress_xy).collect();
+    let mean = |f: &dyn Fn(&Sample) -> f64| slice.iter().map(f).sum::<f64>() / m as f64;
+    CycleReport {
+        cycle: c,
+        measured: c >= params.warmup_cycles,
+        moduli: cycle_moduli(&stress, gamma0),
+        packing_fraction: mean(&|s| s.packing_fraction),
+        coordination: mean(&|s| s.coordination),
+        sliding_fraction: mean(&|s| s.sliding_fraction),
+        coupled_stress_max_normalised: slice
+            .iter()
+            .map(|s| {
+                let p = -0.5 * (s.stress_xx + s.stress_yy);
+                if p > 0.0 {
+                    s.coupled_stress.abs() / p
+                } else {
+                    0.0
+                }
+            })
+            .fold(0.0, f64::max),
+        wall_shear_work: {
+            // x_top = +A sin φ, x_bottom = −A sin φ, so
+            // dx = ±A cos φ dφ; the rectangle rule is exact on the grid.
+            let amplitude = 0.5 * gamma0 * lx;
+            let dphi = std::f64::consts::TAU / m as f64;
+            -amplitude
+                * dphi
+                * slice
+                    .iter()
+                    .map(|s| (s.wall_shear_top - s.wall_shear_bottom) * s.phase.cos())
+                    .sum::<f64>()
+        },
+        stress_work: {
+            let dphi = std::f64::consts::TAU / m as f64;
+            lx * gamma0
+                * lx
+                * dphi
+                * slice
+                    .iter()
+                    .map(|s| s.stress_xy * s.phase.cos())
+                    .sum::<f64>()
+        },
+    }
+}
+/// Closes the energy books of a measurement that kept them: the final
+/// energy, each channel, and the relative imbalance.
+fn close_energy_books(report: &mut RheometerReport, world: &mut World) {
+    if let Some(e) = &mut report.energy {
+        let b = world.budget;
+        e.energy_end = observe::kinetic_energy(world) + observe::elastic_energy(world);
+        e.wall_work = b.wall_work;
+        e.normal_damping = b.normal_damping;
+        e.tangential_damping = b.tangential_damping;
+        e.sliding = b.sliding;
+        e.tangential_total = b.tangential_damping + b.sliding;
+        e.opened_contacts = b.opened_contacts;
+        let scale = b.wall_work.abs().max(b.dissipated());
+        e.relative_imbalance = if scale > 0.0 {
+            ((e.energy_end - e.energy_start) - (b.wall_work - b.dissipated())) / scale
+        } else {
+            0.0
+        };
+        world.budget.enabled = false;
+    }
+}
+
 /// Drives and measures `world` (a prepared packing between walls). Returns
 /// the report, complete, or interrupted by `stop` (then `complete` is
 /// false).
@@ -512,50 +583,7 @@ pub fn measure(
             let c = (g / m - 1) as u32;
             let start = (c as usize) * m as usize;
             let slice = &report.samples[start..start + m as usize];
-            let stress: Vec<f64> = slice.iter().map(|s| s.stress_xy).collect();
-            let mean = |f: &dyn Fn(&Sample) -> f64| slice.iter().map(f).sum::<f64>() / m as f64;
-            let cycle = CycleReport {
-                cycle: c,
-                measured: c >= params.warmup_cycles,
-                moduli: cycle_moduli(&stress, gamma0),
-                packing_fraction: mean(&|s| s.packing_fraction),
-                coordination: mean(&|s| s.coordination),
-                sliding_fraction: mean(&|s| s.sliding_fraction),
-                coupled_stress_max_normalised: slice
-                    .iter()
-                    .map(|s| {
-                        let p = -0.5 * (s.stress_xx + s.stress_yy);
-                        if p > 0.0 {
-                            s.coupled_stress.abs() / p
-                        } else {
-                            0.0
-                        }
-                    })
-                    .fold(0.0, f64::max),
-                wall_shear_work: {
-                    // x_top = +A sin φ, x_bottom = −A sin φ, so
-                    // dx = ±A cos φ dφ; the rectangle rule is exact on the grid.
-                    let amplitude = 0.5 * gamma0 * world.lx;
-                    let dphi = std::f64::consts::TAU / m as f64;
-                    -amplitude
-                        * dphi
-                        * slice
-                            .iter()
-                            .map(|s| (s.wall_shear_top - s.wall_shear_bottom) * s.phase.cos())
-                            .sum::<f64>()
-                },
-                stress_work: {
-                    let dphi = std::f64::consts::TAU / m as f64;
-                    world.lx
-                        * gamma0
-                        * world.lx
-                        * dphi
-                        * slice
-                            .iter()
-                            .map(|s| s.stress_xy * s.phase.cos())
-                            .sum::<f64>()
-                },
-            };
+            let cycle = cycle_report(slice, c, params, world.lx);
             report.cycles.push(cycle);
             events(RheometerEvent::Cycle(&cycle));
         }
@@ -572,22 +600,6 @@ pub fn measure(
         .filter(|(_, h)| h.snapshots > 0)
         .map(|(&(p, _), h)| (p, h.fabric()))
         .collect();
-    if let Some(e) = &mut report.energy {
-        let b = world.budget;
-        e.energy_end = observe::kinetic_energy(world) + observe::elastic_energy(world);
-        e.wall_work = b.wall_work;
-        e.normal_damping = b.normal_damping;
-        e.tangential_damping = b.tangential_damping;
-        e.sliding = b.sliding;
-        e.tangential_total = b.tangential_damping + b.sliding;
-        e.opened_contacts = b.opened_contacts;
-        let scale = b.wall_work.abs().max(b.dissipated());
-        e.relative_imbalance = if scale > 0.0 {
-            ((e.energy_end - e.energy_start) - (b.wall_work - b.dissipated())) / scale
-        } else {
-            0.0
-        };
-        world.budget.enabled = false;
-    }
+    close_energy_books(&mut report, world);
     Ok(report)
 }

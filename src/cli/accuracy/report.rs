@@ -59,6 +59,85 @@ fn overall(tables: &[PointTable]) -> Vec<Overall> {
         .collect()
 }
 
+/// One row of a point's table, as the CSV and the Markdown both write it.
+struct ReportRow<'a> {
+    /// P̂ of the study.
+    pressure: f64,
+    table: &'a PointTable,
+    row: &'a Row,
+    /// On the point's Pareto front.
+    on_front: bool,
+}
+
+impl ReportRow<'_> {
+    /// The row's CSV line (see the header in [`write_outputs`]).
+    fn csv(&self) -> String {
+        let (t, r, s) = (self.table, self.row, &self.row.setting);
+        format!(
+            "{},{},\"{}\",{},{},{},{},{},{},{},{:.4e},{:.2},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
+            t.ratio,
+            t.ratio * self.pressure,
+            s.name,
+            s.numerics.grains,
+            s.numerics.frequency,
+            s.numerics.dt,
+            s.numerics.skin,
+            s.warmup,
+            s.cycles,
+            s.seeds.len(),
+            r.grain_steps,
+            r.seconds,
+            r.moduli[0],
+            r.moduli[1],
+            r.moduli[2],
+            r.moduli[3],
+            r.errors[0],
+            r.errors[1],
+            r.errors[2],
+            r.errors[3],
+            t.floor[0],
+            t.floor[1],
+            t.floor[2],
+            t.floor[3],
+            self.on_front,
+            r.outcome.replace('"', "'")
+        )
+    }
+
+    /// The row's Markdown line: the moduli and errors of a run that
+    /// finished, dashes and the outcome otherwise.
+    fn markdown(&self) -> String {
+        let (r, s) = (self.row, &self.row.setting);
+        let setting = format!(
+            "| {} | {} | {:e} | {:.4} | {} | {}+{} | {} | {:.2e} |",
+            s.name,
+            s.numerics.grains,
+            s.numerics.frequency,
+            s.numerics.dt,
+            s.numerics.skin,
+            s.warmup,
+            s.cycles,
+            s.seeds.len(),
+            r.grain_steps,
+        );
+        if r.outcome == "ok" {
+            format!(
+                "{setting} {} | {:.4e} | {:.4e} | {:.1e} | {:.1e} | {:.1e} | {:.1e} | {} |",
+                seconds(r.seconds),
+                r.moduli[0],
+                r.moduli[1],
+                r.errors[0],
+                r.errors[1],
+                r.errors[2],
+                r.errors[3],
+                if self.on_front { "●" } else { "" }
+            )
+        } else {
+            format!("{setting} – | – | – | – | – | – | – | {} |", r.outcome)
+        }
+    }
+}
+
 pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::Result<()> {
     let mut csv = String::from(
         "gamma0_over_P,strain_amplitude,setting,grains,frequency,dt,skin,warmup_cycles,cycles,seeds,grain_steps,seconds,G_storage,G_loss,G_storage_fourier,G_loss_fourier,err_storage,err_loss,err_storage_fourier,err_loss_fourier,floor_storage,floor_loss,floor_storage_fourier,floor_loss_fourier,pareto,outcome\n",
@@ -81,105 +160,67 @@ pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::
     );
     let mut series = Vec::new();
     for t in tables {
-        let points: Vec<(f64, f64)> = t.rows.iter().map(|r| (r.seconds, r.error())).collect();
-        let front = pareto(&points);
-        let _ = write!(
-            md,
-            "\n## γ0/P̂ = {} (γ0 = {:e})\n\nReference G′ = {:.5e}, G″ = {:.5e}, G′₁ = {:.5e}, G″₁ = {:.5e}; \
-             noise floor G′ {:.1e}, G″ {:.1e}, G′₁ {:.1e}, G″₁ {:.1e}.\n\n\
-             | setting | N | f | Δt | skin | cycles | seeds | grain-steps | s | G′ | G″ | ΔG′/G′ | ΔG″/G″ | ΔG′₁/G′₁ | ΔG″₁/G″₁ | front |\n\
-             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
-            t.ratio,
-            t.ratio * a.pressure,
-            t.reference[0],
-            t.reference[1],
-            t.reference[2],
-            t.reference[3],
-            t.floor[0],
-            t.floor[1],
-            t.floor[2],
-            t.floor[3]
-        );
-        for (i, r) in t.rows.iter().enumerate() {
-            let s = &r.setting;
-            let on_front = front.contains(&i);
-            let _ = writeln!(
-                csv,
-                "{},{},\"{}\",{},{},{},{},{},{},{},{:.4e},{:.2},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
-                t.ratio,
-                t.ratio * a.pressure,
-                s.name,
-                s.numerics.grains,
-                s.numerics.frequency,
-                s.numerics.dt,
-                s.numerics.skin,
-                s.warmup,
-                s.cycles,
-                s.seeds.len(),
-                r.grain_steps,
-                r.seconds,
-                r.moduli[0],
-                r.moduli[1],
-                r.moduli[2],
-                r.moduli[3],
-                r.errors[0],
-                r.errors[1],
-                r.errors[2],
-                r.errors[3],
-                t.floor[0],
-                t.floor[1],
-                t.floor[2],
-                t.floor[3],
-                on_front,
-                r.outcome.replace('"', "'")
-            );
-            if r.outcome == "ok" {
-                let _ = writeln!(
-                    md,
-                    "| {} | {} | {:e} | {:.4} | {} | {}+{} | {} | {:.2e} | {} | {:.4e} | {:.4e} | {:.1e} | {:.1e} | {:.1e} | {:.1e} | {} |",
-                    s.name,
-                    s.numerics.grains,
-                    s.numerics.frequency,
-                    s.numerics.dt,
-                    s.numerics.skin,
-                    s.warmup,
-                    s.cycles,
-                    s.seeds.len(),
-                    r.grain_steps,
-                    seconds(r.seconds),
-                    r.moduli[0],
-                    r.moduli[1],
-                    r.errors[0],
-                    r.errors[1],
-                    r.errors[2],
-                    r.errors[3],
-                    if on_front { "●" } else { "" }
-                );
-            } else {
-                let _ = writeln!(
-                    md,
-                    "| {} | {} | {:e} | {:.4} | {} | {}+{} | {} | {:.2e} | – | – | – | – | – | – | – | {} |",
-                    s.name,
-                    s.numerics.grains,
-                    s.numerics.frequency,
-                    s.numerics.dt,
-                    s.numerics.skin,
-                    s.warmup,
-                    s.cycles,
-                    s.seeds.len(),
-                    r.grain_steps,
-                    r.outcome
-                );
-            }
-        }
-        series.push(Series {
-            name: format!("γ0/P = {}", t.ratio),
-            points,
-            line: false,
-            marks: true,
-            y_err: Vec::new(),
-        });
+        series.push(point_section(a, t, (&mut md, &mut csv)));
     }
+    let fronts = overall_section(tables, &mut md);
+    std::fs::create_dir_all(&a.out)?;
+    std::fs::write(a.out.join("accuracy.csv"), csv)?;
+    std::fs::write(a.out.join("accuracy.md"), &md)?;
+    pareto_figure(a, tables, series, fronts)?;
+    out!("{md}");
+    Ok(())
+}
+
+/// Point `t`'s Markdown section and CSV rows; its series of the plot.
+fn point_section(
+    a: &AccuracyArgs,
+    t: &PointTable,
+    (md, csv): (&mut String, &mut String),
+) -> Series {
+    let points: Vec<(f64, f64)> = t.rows.iter().map(|r| (r.seconds, r.error())).collect();
+    let front = pareto(&points);
+    let _ = write!(
+        md,
+        "\n## γ0/P̂ = {} (γ0 = {:e})\n\nReference G′ = {:.5e}, G″ = {:.5e}, G′₁ = {:.5e}, G″₁ = {:.5e}; \
+         noise floor G′ {:.1e}, G″ {:.1e}, G′₁ {:.1e}, G″₁ {:.1e}.\n\n\
+         | setting | N | f | Δt | skin | cycles | seeds | grain-steps | s | G′ | G″ | ΔG′/G′ | ΔG″/G″ | ΔG′₁/G′₁ | ΔG″₁/G″₁ | front |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        t.ratio,
+        t.ratio * a.pressure,
+        t.reference[0],
+        t.reference[1],
+        t.reference[2],
+        t.reference[3],
+        t.floor[0],
+        t.floor[1],
+        t.floor[2],
+        t.floor[3]
+    );
+    for (i, r) in t.rows.iter().enumerate() {
+        let row = ReportRow {
+            pressure: a.pressure,
+            table: t,
+            row: r,
+            on_front: front.contains(&i),
+        };
+        let _ = writeln!(csv, "{}", row.csv());
+        let _ = writeln!(md, "{}", row.markdown());
+    }
+    Series {
+        name: format!("γ0/P = {}", t.ratio),
+        points,
+        line: false,
+        marks: true,
+        y_err: Vec::new(),
+    }
+}
+
+/// The two Pareto fronts over all points, as (points, front indices): on
+/// the worse of G′ and G″, and on G′ alone.
+type Fronts = ((Vec<(f64, f64)>, Vec<usize>), (Vec<(f64, f64)>, Vec<usize>));
+
+/// The section of all points (mean seconds, worst error) and its fronts.
+fn overall_section(tables: &[PointTable], md: &mut String) -> Fronts {
     let all = overall(tables);
     let points: Vec<(f64, f64)> = all.iter().map(|o| (o.seconds, o.error)).collect();
     let front = pareto(&points);
@@ -210,9 +251,17 @@ pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::
             }
         );
     }
-    std::fs::create_dir_all(&a.out)?;
-    std::fs::write(a.out.join("accuracy.csv"), csv)?;
-    std::fs::write(a.out.join("accuracy.md"), &md)?;
+    ((points, front), (storage_points, storage_front))
+}
+
+/// `pareto.png`/`.svg`: every point's settings, both fronts and the largest
+/// noise floor.
+fn pareto_figure(
+    a: &AccuracyArgs,
+    tables: &[PointTable],
+    mut series: Vec<Series>,
+    ((points, front), (storage_points, storage_front)): Fronts,
+) -> anyhow::Result<()> {
     series.push(Series {
         name: "front: max(ΔG′/G′, ΔG″/G″), worst point".into(),
         points: front.iter().map(|&i| points[i]).collect(),
@@ -269,6 +318,5 @@ pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::
             &series,
         )?;
     }
-    out!("{md}");
     Ok(())
 }
