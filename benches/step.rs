@@ -11,10 +11,6 @@ use granrheo::protocol::shear::start_shear;
 use granrheo::sim::{SimParams, World};
 use std::path::PathBuf;
 
-/// As the binary: the pass's threads share no line of the per-disk arrays.
-#[global_allocator]
-static ALLOCATOR: granrheo::memory::LineAligned = granrheo::memory::LineAligned;
-
 fn packing(grains: usize) -> World {
     let path =
         PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("bench-packing-{grains}.ckpt"));

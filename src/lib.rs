@@ -55,7 +55,6 @@ macro_rules! errln {
 pub mod cli;
 #[cfg(feature = "gui")]
 pub mod gui;
-pub mod memory;
 pub mod protocol;
 #[cfg(feature = "record")]
 pub mod record;

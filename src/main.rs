@@ -6,11 +6,6 @@ use clap::error::ErrorKind;
 
 use granrheo::errln;
 
-/// Big blocks line-aligned, so that the pass's threads share no line of the
-/// per-disk arrays (`granrheo::memory`).
-#[global_allocator]
-static ALLOCATOR: granrheo::memory::LineAligned = granrheo::memory::LineAligned;
-
 fn main() -> ExitCode {
     let cli = match granrheo::cli::Cli::try_parse_args() {
         Ok(cli) => cli,

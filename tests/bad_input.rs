@@ -597,7 +597,7 @@ fn a_closed_stdout_pipe_neither_panics_nor_stops_the_job() {
 /// (the step's blow-up check); a fault among the helper thread's grains is
 /// found there and named exactly as a one-thread run names it.
 #[test]
-fn a_fault_in_the_helper_threads_chunk_is_named_as_on_one_thread() {
+fn a_fault_in_the_second_chunk_is_named_as_on_one_thread() {
     let mut w = common::small_packing().world.clone();
     w.parallel_min_pairs = 0;
     let n = w.grains.n_grains;
@@ -622,9 +622,7 @@ fn a_fault_in_the_helper_threads_chunk_is_named_as_on_one_thread() {
     w.params.numerics.max_overlap_fraction = 0.03;
     let fault = |threads: usize| {
         let mut w = w.clone();
-        let e = common::on_threads(threads, || w.step().unwrap_err());
-        w.release_threads();
-        e
+        common::on_threads(threads, || w.step().unwrap_err())
     };
     let one = fault(1);
     assert!(

@@ -19,7 +19,6 @@ fn run_on(threads: usize, mut w: World, steps: u64) -> World {
     common::on_threads(threads, || w.run(steps).unwrap());
     // The process keeps one helper thread per spare core: let the next run
     // (in this test or another running beside it) have it.
-    w.release_threads();
     w
 }
 

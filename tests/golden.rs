@@ -31,7 +31,6 @@ fn sheared_on(threads: usize, w: &World) -> u64 {
     start_shear(&mut s, 0.05, 1e-3).unwrap();
     s.parallel_min_pairs = 0;
     common::on_threads(threads, || s.run(2000).unwrap());
-    s.release_threads();
     s.state_hash()
 }
 
@@ -111,7 +110,6 @@ fn a_periodic_frictional_gas_keeps_its_bits() {
     for threads in [1, 2, 3] {
         let mut c = w.clone();
         common::on_threads(threads, || c.run(2000).unwrap());
-        c.release_threads();
         assert_eq!(c.state_hash(), 0xb8ad_182a_cdb4_e5fa, "{threads} threads");
     }
 }

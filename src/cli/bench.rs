@@ -199,8 +199,7 @@ pub fn bench_packing(grains: usize, path: Option<&std::path::Path>) -> anyhow::R
 }
 
 /// Untimed steps before each block when `--compare-threads` alternates the
-/// thread count (idle helpers park after about half a millisecond; 100
-/// steps at N = 4000 take 4–8 ms).
+/// thread count (100 steps at N = 4000 take 4–8 ms).
 const SWITCH_WARMUP_STEPS: u64 = 100;
 
 fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
@@ -244,7 +243,7 @@ fn throughput(a: ThroughputArgs) -> anyhow::Result<()> {
         rebuilds += world.neighbors.rebuilds - r0;
         Ok(secs)
     };
-    // After a switch of thread count the helper threads wake from sleep and
+    // After a switch of thread count the pool's threads wake from sleep and
     // the data sits in the other core's cache: steps that a run on one
     // thread count never has, so they are not timed.
     let switch_warmup = if compare_pool.is_some() {

@@ -710,7 +710,5 @@ pub fn prepare_until(
         height: world.height(),
         total_steps,
     };
-    // Whoever steps next is likely a copy of this world.
-    world.release_threads();
     Ok(Prepared { world, rng, report })
 }

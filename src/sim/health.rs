@@ -1,11 +1,10 @@
 //! The world's health checks: finite state, speeds, grains between the
-//! walls, overlaps (`World::check_health`), and the per-chunk form the step
-//! loop runs every `health_interval` steps.
+//! walls, overlaps (`World::check_health`, which the step loop runs every
+//! `health_interval` steps and at a too-deep contact).
 
 use std::ops::Range;
 
 use super::error::SimError;
-use super::parallel;
 use super::walls::Walls;
 use super::world::World;
 
@@ -33,20 +32,6 @@ impl World {
         match self.fault_in(0..self.grains.n_grains, 0..self.neighbors.pairs.len()) {
             Some(fault) => Err(fault),
             None => Ok(()),
-        }
-    }
-
-    /// The periodic check of the step loop: in a parallel run each chunk's
-    /// thread checks its own grains and pairs (a serial check would read the
-    /// other cores' lines, all of them, every `health_interval` steps: ~280
-    /// µs with distant cores); the serial check then only names a fault.
-    pub(super) fn check_health_in_pass(&self) -> Result<(), SimError> {
-        let (ng, n) = (self.grains.n_grains, self.grains.len());
-        let healthy =
-            |grains: Range<usize>, pairs: Range<usize>| self.fault_in(grains, pairs).is_none();
-        match parallel::on_pass_threads(&self.scratch, &self.neighbors, (ng, n), &healthy) {
-            Some(true) => Ok(()),
-            _ => self.check_health(),
         }
     }
 

@@ -17,7 +17,7 @@ pub mod world;
 
 pub use error::{ParamError, SimError};
 pub use grains::{GrainSpec, Grains};
-pub use parallel::team::cores;
+pub use parallel::cores;
 pub use params::{Material, Numerics, SimParams, WallParams};
 pub use walls::{ShearDrive, WallControl, Walls};
 pub use world::{BoxSpec, EnergyBudget, World};

@@ -616,13 +616,6 @@ impl World {
         &self.neighbors
     }
 
-    /// Lets go of the parallel pass's helper threads (they come back at the
-    /// next parallel step): the process keeps one helper per spare core, so a
-    /// world that is done stepping should not hold them from the next.
-    pub fn release_threads(&mut self) {
-        self.scratch.team = None;
-    }
-
     /// Rebuilds the Verlet list now.
     pub fn rebuild_neighbors(&mut self) -> Result<(), SimError> {
         let geo = self.geometry();
@@ -659,7 +652,7 @@ impl World {
     /// this is a speed choice.
     fn chunks(&self) -> usize {
         if self.neighbors.pairs.len() >= self.parallel_min_pairs {
-            rayon::current_num_threads()
+            parallel::threads()
         } else {
             1
         }
@@ -679,80 +672,20 @@ impl World {
                 .step
                 .is_multiple_of(self.params.numerics.health_interval)
         {
-            self.check_health_in_pass()?;
+            self.check_health()?;
         }
         Ok(())
     }
 
     /// Advances `n` steps, stopping at the first error.
     pub fn run(&mut self, n: u64) -> Result<(), SimError> {
-        let mut left = n;
-        while left > 0 {
-            left -= match self.run_on_team(left)? {
-                Some(steps) => steps,
-                None => {
-                    self.step()?;
-                    1
-                }
-            };
+        for _ in 0..n {
+            self.step()?;
         }
         Ok(())
     }
 
-    /// Up to `left` steps in one job on the pass's team
-    /// ([`parallel::run_steps`]: one exchange between the cores per step),
-    /// then what [`World::step`] does after a step (rebuild, health check);
-    /// `None` when that run is not set up (one step at a time then).
-    fn run_on_team(&mut self, left: u64) -> Result<Option<u64>, SimError> {
-        let chunks = self.chunks();
-        if self.budget.enabled || chunks < 2 {
-            return Ok(None);
-        }
-        let health = self.params.numerics.health_interval;
-        // Stop at the next periodic check (0: at none, as in `advance`).
-        let steps = self
-            .step
-            .checked_rem(health)
-            .map_or(left, |r| left.min(health - r));
-        let law = self.law();
-        let numerics = &self.params.numerics;
-        let half_skin = 0.5 * numerics.skin;
-        let (dt, max_overlap) = (numerics.dt, numerics.max_overlap_fraction);
-        let Some(walls) = self.walls.as_mut() else {
-            return Ok(None);
-        };
-        let run = if self.params.material.is_frictionless() {
-            parallel::run_steps::<false>
-        } else {
-            parallel::run_steps::<true>
-        };
-        let Some(r) = run(
-            &law,
-            walls,
-            self.lx,
-            self.step,
-            &mut self.grains,
-            &mut self.neighbors,
-            &mut self.scratch,
-            chunks,
-            &StepConstants {
-                dt,
-                half_skin2: half_skin * half_skin,
-                max_overlap_fraction: max_overlap,
-            },
-            steps,
-        ) else {
-            return Ok(None);
-        };
-        self.step += r.steps;
-        // The wall disks' arrays, where the last step's drive puts them.
-        self.apply_drive();
-        self.after_step(r.flags, r.walls_moved)?;
-        Ok(Some(r.steps))
-    }
-
-    /// One step, in the phases of every step (the team's runs of steps,
-    /// [`parallel::run_steps`], go through the same, without the books):
+    /// One step, in its phases:
     /// 1. contact forces and the grains' update: the kernel on this thread,
     ///    or the parallel pass on `chunks` chunks (the same bits);
     /// 2. the energy books (budget runs);

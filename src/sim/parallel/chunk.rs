@@ -2,18 +2,13 @@
 //! loop over its own pairs (with the wall disks and halo grains as its far
 //! ends), the integration of its grains and the sums of its wall disks.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::AtomicU64;
 use std::time::Instant;
 
 use glam::DVec2;
 
-use super::exchange::{
-    Exports, SharedKinematics, end_lines, export_ends, export_halo, fetch_together, shadow_lines,
-    wait_for_exports,
-};
-use super::on_team::StealExport;
+use super::exchange::{Exports, Kinematics};
 use super::partition::Partition;
-use super::team::{Report, prefetch};
 use crate::sim::contact::{ContactLaw, PairState, evaluate};
 use crate::sim::kernel::{
     BUDGET_BLOCK, FarEnds, PairForce, PairSums, Run, StepConstants, StepFlags, at, at_mut, at_ref,
@@ -34,14 +29,9 @@ pub(super) struct PassInputs<'a> {
     pub(super) part: &'a Partition,
     /// `exports.shadow` sliced to the grain count, where the pair loop
     /// reads it unchecked.
-    pub(super) shadow: &'a [SharedKinematics],
+    pub(super) shadow: &'a [Kinematics],
+    /// The boundary, copied before the pass.
     pub(super) exports: &'a Exports,
-    /// This pass (`Scratch::passes`).
-    pub(super) pass: u64,
-    /// Each chunk exports its boundary inside its task (all tasks run at
-    /// once, on a team: [`export_ends`], [`export_halo`]); otherwise it was
-    /// exported before the pass.
-    pub(super) export_in_task: bool,
     /// Grains (the wall disks follow).
     pub(super) n_grains: usize,
     /// Where the wall disks are: the pass computes them from their rows.
@@ -53,18 +43,6 @@ pub(super) struct PassInputs<'a> {
     /// Start of the pass and where each chunk books its end time.
     pub(super) started: Instant,
     pub(super) chunk_end_nanos: &'a [AtomicU64],
-}
-
-impl PassInputs<'_> {
-    /// A chunk's stamp once its cross ends and histories are in.
-    pub(super) fn ends_in(&self) -> u64 {
-        2 * self.pass - 1
-    }
-
-    /// A chunk's stamp once its whole boundary is in.
-    pub(super) fn all_in(&self) -> u64 {
-        2 * self.pass
-    }
 }
 
 /// The per-chunk mutable slices of the pass.
@@ -104,34 +82,6 @@ pub(super) struct RowOut<'a> {
 }
 
 impl PassChunk<'_> {
-    /// The same slices, for one step of a multi-step run.
-    pub(super) fn reborrow(&mut self) -> PassChunk<'_> {
-        PassChunk {
-            chunk: self.chunk,
-            first: self.first,
-            pos: &mut *self.pos,
-            vel: &mut *self.vel,
-            angle: &mut *self.angle,
-            omega: &mut *self.omega,
-            force: &mut *self.force,
-            torque: &mut *self.torque,
-            dissipation: &mut *self.dissipation,
-            pairs: &mut *self.pairs,
-            out: &mut *self.out,
-            homed: self.homed,
-            homed_out: &mut *self.homed_out,
-            rows: self.rows.each_mut().map(|r| {
-                r.as_mut().map(|r| RowOut {
-                    first: r.first,
-                    force: &mut *r.force,
-                    torque: &mut *r.torque,
-                })
-            }),
-            wall_pos: &mut *self.wall_pos,
-            wall_vel: &mut *self.wall_vel,
-        }
-    }
-
     /// Splits off the grains from `at` (absolute index) and their pairs.
     pub(super) fn split(self, at_chunk: usize, inp: &PassInputs) -> (Self, Self) {
         let at = inp.part.bounds[at_chunk];
@@ -221,34 +171,6 @@ pub(super) struct ChunkOutcome {
     pub(super) end_nanos: u64,
 }
 
-impl ChunkOutcome {
-    /// As a helper's report to the stepping thread.
-    pub(super) fn to_report(self) -> Report {
-        let [a, b] = self.row_force;
-        let bits = u64::from(self.flags.moved)
-            | u64::from(self.flags.too_deep) << 1
-            | u64::from(a.is_some()) << 2
-            | u64::from(b.is_some()) << 3;
-        let (a, b) = (a.unwrap_or_default(), b.unwrap_or_default());
-        let f = |v: f64| v.to_bits();
-        [bits, f(a.x), f(a.y), f(b.x), f(b.y), self.end_nanos]
-    }
-
-    /// From [`ChunkOutcome::to_report`].
-    pub(super) fn from_report(r: Report) -> Self {
-        let v = |x: u64, y: u64| DVec2::new(f64::from_bits(x), f64::from_bits(y));
-        let bit = |k: u32| r[0] >> k & 1 != 0;
-        Self {
-            flags: StepFlags {
-                moved: bit(0),
-                too_deep: bit(1),
-            },
-            row_force: [bit(2).then(|| v(r[1], r[2])), bit(3).then(|| v(r[3], r[4]))],
-            end_nanos: r[5],
-        }
-    }
-}
-
 impl std::ops::BitOr for ChunkOutcome {
     type Output = Self;
     fn bitor(self, o: Self) -> Self {
@@ -261,10 +183,6 @@ impl std::ops::BitOr for ChunkOutcome {
     }
 }
 
-/// A chunk writes its halo export after `1 / HALO_EXPORT_AFTER` of its own
-/// pairs (see [`export_halo`]).
-pub(super) const HALO_EXPORT_AFTER: usize = 8;
-
 /// The j-side terms of the cross pairs into chunk `c`, from the earlier
 /// chunks' exports: they precede the chunk's own pairs in pair order, so
 /// they come first. The force is the one i's chunk computes for the same
@@ -276,20 +194,17 @@ pub(super) fn cross_terms<const FRICTION: bool>(
     first: usize,
     (pos, vel, omega): (&[DVec2], &[DVec2], &[f64]),
     (force, torque): (&mut [DVec2], &mut [f64]),
-    steal: Option<&StealExport>,
 ) {
     let Some(range) = inp.part.cross_bounds.get(c..=c + 1) else {
         return;
     };
-    wait_for_exports(inp, 0..c, inp.ends_in(), steal);
-    fetch_together(end_lines(inp.part, inp.exports, 0..c));
     for x in &inp.part.cross[range[0]..range[1]] {
         let k = x.k as usize;
         // k lies in the chunk (`Partition::build`).
         let lk = k - first;
-        let (pos_i, vel_i, omega_i) = inp.exports.end_state[x.end as usize].load();
-        let history = inp.exports.cross_history[x.history as usize].load(Ordering::Relaxed);
-        let history = f64::from_bits(history);
+        let end = inp.exports.end_state[x.end as usize];
+        let (pos_i, vel_i, omega_i) = (end.pos, end.vel, end.omega);
+        let history = inp.exports.cross_history[x.history as usize];
         let s = PairState {
             rij: pos_i - at(pos, lk) + x.image,
             di: inp.diameter[x.i as usize],
@@ -317,7 +232,7 @@ struct ChunkFar<'a, const HALO: bool> {
     wall_pos: &'a [DVec2],
     wall_vel: &'a [DVec2],
     /// By grain, the halo grains' exports (sliced to the grain count).
-    shadow: &'a [SharedKinematics],
+    shadow: &'a [Kinematics],
     /// The walk's pairs' forces, by its pair index.
     out: &'a mut [PairForce],
 }
@@ -354,7 +269,8 @@ impl<const HALO: bool> FarEnds for ChunkFar<'_, HALO> {
         } else if HALO {
             // A grain beyond the chunk is a halo grain (`Partition::build`);
             // j < n_grains = shadow.len().
-            at_ref(self.shadow, j).load()
+            let k = at_ref(self.shadow, j);
+            (k.pos, k.vel, k.omega)
         } else {
             // The walk stops before the first pair with a halo j.
             unreachable!("a pair reaches grain {j} beyond its chunk before the halo pairs")
@@ -374,7 +290,6 @@ impl<const HALO: bool> FarEnds for ChunkFar<'_, HALO> {
 pub(super) fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     inp: &PassInputs,
     c: PassChunk,
-    steal: Option<&StealExport>,
 ) -> ChunkOutcome {
     let PassChunk {
         chunk,
@@ -396,12 +311,6 @@ pub(super) fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     } = c;
 
     let pair0 = inp.pair_start[first] as usize;
-    // (A chunk taken from a late helper was exported when taken.)
-    let exported = inp.exports.stamps[chunk].load(Ordering::Acquire);
-    if inp.export_in_task && exported < inp.ends_in() {
-        export_ends(inp, chunk, (first, pair0), (pos, vel, omega), pairs);
-    }
-    let halo_due = inp.export_in_task && exported < inp.all_in();
     force.fill(DVec2::ZERO);
     torque.fill(0.0);
     if BUDGET {
@@ -410,9 +319,7 @@ pub(super) fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     let nw = inp.walls.base_x.len();
     let (wall_pos, wall_vel) = (&mut wall_pos[..nw], &mut wall_vel[..nw]);
     // The wall disks this chunk may meet, where their rows put them, in a
-    // copy of its own: the stepping thread rewrites the disk arrays every
-    // step (the drive), so reading them would move ~30 lines between the
-    // cores.
+    // copy of its own (the disk arrays are not the chunk's to read).
     for side in [0, 1] {
         if inp.part.row_home[side].is_none_or(|home| home == chunk) {
             let disks = side * inp.walls.n_disks..(side + 1) * inp.walls.n_disks;
@@ -423,19 +330,11 @@ pub(super) fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     }
     let (wall_pos, wall_vel) = (&*wall_pos, &*wall_vel);
     if chunk > 0 {
-        cross_terms::<FRICTION>(inp, chunk, first, (pos, vel, omega), (force, torque), steal);
+        cross_terms::<FRICTION>(inp, chunk, first, (pos, vel, omega), (force, torque));
     }
-    if halo_due {
-        // The lines of the halo export, an eighth into the walk: here by
-        // then. Asked for only here, so that the reads of the cross terms
-        // just before do not queue behind them.
-        for w in shadow_lines(inp.part, inp.exports, chunk..chunk + 1) {
-            prefetch::<true>((w as *const AtomicU64).cast());
-        }
-    }
-    // From the first pair whose j another chunk exports (a halo grain) on,
-    // the loop reads exports; between walls those pairs are the chunk's
-    // last (its top rows), met when the export is long done.
+    // From the first pair whose j is a later chunk's (a halo grain) on, the
+    // loop reads the exports; between walls those pairs are the chunk's
+    // last (its top rows).
     let part = inp.part;
     let exports = &part.cross_by_pair[part.history_bounds[chunk]..part.history_bounds[chunk + 1]];
     let split = exports.first().map_or(pairs.len(), |&e| e as usize - pair0);
@@ -470,25 +369,8 @@ pub(super) fn pass_one<const FRICTION: bool, const BUDGET: bool>(
             pair_loop::<FRICTION, BUDGET, _>(law, limit, diameter, run, &mut far, pairs, &mut sums)
         }
     };
-    // The halo export, an eighth into the walk: long before the earlier
-    // chunks need it, late enough for its lines to be here.
-    let has_halo = inp.part.halo_bounds[chunk] < inp.part.halo_bounds[chunk + 1];
-    let early = if halo_due && has_halo {
-        pairs_here.len() / HALO_EXPORT_AFTER
-    } else {
-        0
-    };
-    let (pairs_early, pairs_here) = pairs_here.split_at_mut(early);
-    let (out_early, out_here) = out_here.split_at_mut(early);
-    let mut too_deep = walk(pairs_early, out_early, false);
-    if halo_due {
-        export_halo(inp, chunk, first, (pos, vel, omega));
-    }
-    too_deep |= walk(pairs_here, out_here, false);
+    let mut too_deep = walk(pairs_here, out_here, false);
     if !pairs_halo.is_empty() {
-        let later = chunk + 1..inp.exports.stamps.len();
-        wait_for_exports(inp, later.clone(), inp.all_in(), steal);
-        fetch_together(shadow_lines(part, inp.exports, later));
         too_deep |= walk(pairs_halo, out_halo, true);
     }
     sums.finish::<BUDGET>(first, (&mut *force, &mut *torque), &mut *dissipation);

@@ -1,84 +1,41 @@
 //! The parallel pass: the kernel's step (`sim::kernel`) on C chunks of the
-//! grains at once, one per thread, with the bits of the serial step.
+//! grains at once, C = the rayon pool's threads, with the bits of the
+//! serial step.
 //!
 //! Every disk k receives (Σ over pairs (·, k)) + (Σ over pairs (k, ·)), each
 //! sum formed in pair order starting from zero, the second added only if k
-//! owns pairs. The grains are split into C contiguous chunks (C = threads);
+//! owns pairs. The grains are split into C contiguous chunks (`partition`);
 //! pairs are sorted by i, so a chunk owns one contiguous run of pairs. A
 //! *cross pair* (i, k) has i and k in different chunks (i's chunk is the
 //! earlier one); wall disks own no pairs and belong to no chunk.
 //!
-//! - Boundary exports: what one chunk needs of another is the pre-step
-//!   state of the other ends of its cross pairs: the k ends (the *halo*
-//!   grains) for i's chunk, the i ends and the pairs' histories for k's
-//!   chunk. Each chunk copies its own share, from its own grains and pairs,
-//!   and stamps it in two parts: the i ends and histories at the start of
-//!   its task, the halo grains an eighth into its walk; a chunk waits for
-//!   the stamps it needs just before it reads (k's chunk at once, i's chunk
-//!   at its first pair with a halo j: between walls, near the end of its
-//!   run). No thread copies another core's grains serially before the
-//!   pass: such a copy costs ~1.3 µs of a 40 µs two-thread step at
-//!   N = 4000. When the tasks may not run at once (rayon's join, used
-//!   whenever no team of one thread per chunk is at hand), the stepping
-//!   thread exports every share before the pass.
-//! - Pass (one parallel task per chunk, on the stepping thread and the
-//!   helpers of a [`Team`], or rayon's join): the chunk first
-//!   evaluates the cross pairs into its grains from the exports (their
-//!   j-side terms come first in pair order), then walks its own pairs once:
-//!   i's share summed in registers over its run of pairs, j's share
-//!   scattered straight into j when j is in the chunk, stored per pair
-//!   otherwise (read back only for wall disks: a grain's chunk forms its
-//!   own). Every grain of the
-//!   chunk is then complete and the same task integrates them. A cross pair
-//!   is evaluated twice, from the same inputs to the same bits; only i's
-//!   chunk keeps its new history. No task writes what another reads except
-//!   the stamped exports, and no grain waits for a serial phase after the
-//!   pass (on two cores such a phase costs more in cache lines fetched from
-//!   the other core than in arithmetic).
+//! - Before the pass the stepping thread copies the boundary (`exchange`):
+//!   the pre-step state of the halo grains (the k ends, for i's chunk), of
+//!   the cross ends (the i ends, for k's chunk) and the cross pairs'
+//!   histories. During the pass every chunk reads it and none writes it.
+//! - The pass (rayon's join, recursive halving, `chunk`): each chunk first
+//!   evaluates the cross pairs into its grains from the copy (their j-side
+//!   terms come first in pair order), then walks its own pairs once with
+//!   the kernel's pair loop: i's share summed in registers, j's share
+//!   scattered into j when j is in the chunk, stored per pair otherwise
+//!   (read back only for wall disks: a grain's chunk forms its own). Every
+//!   grain of the chunk is then complete and the same task integrates
+//!   them. A cross pair is evaluated twice, from the same inputs to the
+//!   same bits; only i's chunk keeps its new history.
 //! - Wall disks own no pairs: their sums are the j side only. A wall row
-//!   whose pairs all lie in one chunk (the usual case: each row touches
-//!   only the grains next to it) is that chunk's: it forms the disks' sums
-//!   and the row's total in its task and writes them in place. Otherwise a
+//!   whose pairs all lie in one chunk (the usual case) is that chunk's: it
+//!   forms the disks' sums and the row's total in its task. Otherwise a
 //!   disk is summed in the chunk holding all its pairs, or after the pass
-//!   when they span chunks. The pair loop reads the wall disks from the
-//!   chunk's own copy, written at the start of its task from the rows'
-//!   motion ([`WallMotion`]), not from the disk arrays: the stepping thread
-//!   rewrites those every step (the drive), so reading them would move
-//!   ~30 of their lines between the cores with two threads.
-//! - Runs of steps ([`run_steps`], what `World::run` uses when the walls'
-//!   rows each have a home chunk): one team job steps up to a rebalance, a
-//!   health check or a flagged step. After its chunk each thread hands its
-//!   outcome (flags, row forces, end time) to the others and steps its own
-//!   copy of the walls from all of them, so every thread takes the same
-//!   decision and starts the next step at once. A step then costs one
-//!   exchange between the cores instead of the join, the stepping thread's
-//!   serial walls and prologue, and the next post, each of which moves
-//!   lines between far-apart cores for 0.5–1 µs.
+//!   when they span chunks. Each chunk reads the wall disks from its own
+//!   copy, written at the start of its task from the rows' motion.
 //!
-//! The per-pair reads of the pass skip the bounds checks: every index is a
-//! pair end that `check_pair_tables` checks whenever the list changes, or an
-//! offset into a chunk, or a halo grain's entry in `Exports::shadow`, which
-//! is sliced to the grain count (this and `team`, which also holds the
-//! prefetch hint, are the engine's only `unsafe`).
-//! The exports are atomics (plain moves on x86), so that a task may write
-//! its share of a buffer that another task holds, without `unsafe`. Their
-//! lines were last read (or written) by another core, so a chunk asks for
-//! all of them before it writes its share (a prefetch for writing) and
-//! reads one word of each line before the loop that uses them: fetched one
-//! by one from inside the latency-bound loops, each costs ~0.25 µs when the
-//! host puts the two vCPUs far apart.
-//!
-//! The sums and their order do not depend on C, so neither do the bits; with
-//! C = 1 there are no cross pairs and no thread is involved.
-//! Everything is monomorphised on `FRICTION`, so μ = 0 runs carry no history,
-//! tangential force or torque code at all.
+//! No task writes what another reads. The sums and their order do not
+//! depend on C, so neither do the bits; one chunk is the kernel's own
+//! serial walk.
 
 mod chunk;
 mod exchange;
-mod on_team;
 mod partition;
-mod steps;
-pub mod team;
 #[cfg(test)]
 mod tests;
 
@@ -93,15 +50,20 @@ use super::kernel::{BUDGET_BLOCK, PairForce, StepConstants, StepFlags, j_side_su
 use super::neighbors::NeighborList;
 use super::walls::{WallMotion, row_force};
 use chunk::{ChunkOutcome, PassChunk, PassInputs, RowOut, pass_one};
-use exchange::{Exports, Stamp, export_boundary};
-use on_team::{MAX_TEAM_CHUNKS, StealExport, pass_on_team};
-use team::{Team, cores};
+use exchange::Exports;
 
-pub(crate) use on_team::on_pass_threads;
 pub(crate) use partition::{Partition, check_pair_tables, fit_len, headroom};
-pub use steps::run_steps;
-#[cfg(test)]
-use steps::run_steps_hooked;
+
+/// The threads a parallel pass may use: those of the rayon pool it runs in.
+pub(crate) fn threads() -> usize {
+    rayon::current_num_threads()
+}
+
+/// The machine's cores (asked once: the query reads files on Linux).
+pub fn cores() -> usize {
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
 
 /// Buffers of the kernels, kept between steps so that the step loop does not
 /// allocate.
@@ -110,11 +72,8 @@ pub struct Scratch {
     /// Per pair whose j lies beyond its chunk: the force, read back for the
     /// wall disks' sums (the other entries are written and not read).
     pub pair_force: Vec<PairForce>,
-    /// What the chunks export to each other in a pass.
+    /// The boundary between the chunks, copied before each pass.
     pub exports: Exports,
-    /// Passes so far (the current one's number p: its chunks stamp `2p − 1`
-    /// and `2p`, see [`Exports::stamps`]).
-    pub passes: u64,
     /// Per block of [`BUDGET_BLOCK`] grains, the energy their pairs (k, ·)
     /// dissipated this step: [normal dashpot, tangential (sticking), Coulomb
     /// sliding, spring energy forgotten when a contact opens] (budget runs
@@ -144,8 +103,6 @@ pub struct Scratch {
     pub end_samples: Vec<u32>,
     /// Steps since the last rebalance.
     pub steps_since_balance: u32,
-    /// Helper threads for the chunks (made on first parallel use).
-    pub team: Option<Team>,
     /// The list and disk counts (rebuilds, grains, disks) whose pair tables
     /// the serial kernel has checked.
     pub serial_tables_checked: Option<(u64, usize, usize)>,
@@ -157,7 +114,6 @@ impl Clone for Scratch {
         Self {
             pair_force: self.pair_force.clone(),
             exports: Exports::default(),
-            passes: 0,
             dissipation: self.dissipation.clone(),
             homed_force: self.homed_force.clone(),
             row_force: self.row_force,
@@ -172,7 +128,6 @@ impl Clone for Scratch {
             chunk_end_nanos: Vec::new(),
             end_samples: Vec::new(),
             steps_since_balance: 0,
-            team: None,
             serial_tables_checked: None,
         }
     }
@@ -189,7 +144,7 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
     chunk: PassChunk,
 ) -> ChunkOutcome {
     if c1 - c0 == 1 {
-        let outcome = run_chunk::<FRICTION, BUDGET, NoHook>(inp, c0, chunk, None);
+        let outcome = run_chunk::<FRICTION, BUDGET>(inp, c0, chunk);
         if let Some(t) = inp.chunk_end_nanos.get(c0) {
             t.store(outcome.end_nanos, Ordering::Relaxed);
         }
@@ -204,90 +159,42 @@ fn pass_chunks<const FRICTION: bool, const BUDGET: bool>(
     x | y
 }
 
-/// What a chunk's task does before its pass: nothing in the engine
-/// ([`NoHook`]); a test makes a chunk fail through it.
-pub(crate) trait ChunkHook {
-    /// Called with the pass and the chunk, before the chunk's pass.
-    fn before_chunk(pass: u64, chunk: usize);
-}
-
-/// The engine's [`ChunkHook`]: none.
-pub(crate) struct NoHook;
-
-impl ChunkHook for NoHook {
-    #[inline(always)]
-    fn before_chunk(_: u64, _: usize) {}
-}
-
 /// Chunk c's pass, with its finishing time for the load balance.
-fn run_chunk<const FRICTION: bool, const BUDGET: bool, H: ChunkHook>(
+fn run_chunk<const FRICTION: bool, const BUDGET: bool>(
     inp: &PassInputs,
     c: usize,
     chunk: PassChunk,
-    steal: Option<&StealExport>,
 ) -> ChunkOutcome {
-    // A chunk that fails before its export must not leave the others
-    // waiting for it: the pass is lost anyway, and its failure is reported.
-    let own = if inp.export_in_task {
-        std::slice::from_ref(&inp.exports.stamps[c])
-    } else {
-        &[]
-    };
-    let _release = ReleaseOnUnwind(own, inp.all_in());
-    H::before_chunk(inp.pass, c);
-    let outcome = pass_one::<FRICTION, BUDGET>(inp, chunk, steal);
+    debug_assert_eq!(chunk.chunk, c);
+    let outcome = pass_one::<FRICTION, BUDGET>(inp, chunk);
     ChunkOutcome {
         end_nanos: inp.started.elapsed().as_nanos() as u64,
         ..outcome
     }
 }
 
-/// Sets these export stamps to this pass's if the thread unwinds, so that no
-/// chunk waits for an export that will not come.
-struct ReleaseOnUnwind<'a>(&'a [Stamp], u64);
-
-impl Drop for ReleaseOnUnwind<'_> {
-    fn drop(&mut self) {
-        if std::thread::panicking() {
-            for s in self.0 {
-                s.store(self.1, Ordering::Release);
-            }
-        }
-    }
-}
-
-/// The pass's inputs and its one chunk of every grain (to be split), with
-/// the fields of the scratch the pass does not borrow.
-struct PassSetup<'a> {
-    inp: PassInputs<'a>,
-    chunk: PassChunk<'a>,
-    team: Option<&'a Team>,
-    end_samples: &'a mut [u32],
-}
-
-/// Borrows the pass's inputs (pass `scratch.passes`) and chunk from the
-/// grains, the list and the scratch. The grains must not be empty.
+/// Copies the boundary between the chunks, then borrows the pass's inputs
+/// and its one chunk of every grain (to be split) from the grains, the list
+/// and the scratch. The grains must not be empty.
 fn pass_setup<'a, const BUDGET: bool>(
     law: &'a ContactLaw,
     walls: WallMotion<'a>,
     (g, nl, scratch): (&'a mut Grains, &'a mut NeighborList, &'a mut Scratch),
-    (export_in_task, chunk_times): (bool, bool),
     constants: &StepConstants,
-) -> PassSetup<'a> {
+) -> (PassInputs<'a>, PassChunk<'a>) {
     let (ng, n) = (g.n_grains, g.len());
     let n_disks = (n - ng) / 2;
+    let state = (&g.pos[..ng], &g.vel[..ng], &g.omega[..ng]);
+    scratch.exports.copy(&scratch.partition, state, &nl.pairs);
     let Scratch {
         pair_force,
         exports,
-        passes,
         dissipation,
         homed_force,
         wall_copy_pos,
         wall_copy_vel,
         partition,
         chunk_end_nanos,
-        end_samples,
-        team,
         ..
     } = scratch;
     // Every per-disk array is sliced to n, so that the unchecked reads
@@ -305,15 +212,13 @@ fn pass_setup<'a, const BUDGET: bool>(
         // n_grains) stay inside it whatever resized it.
         shadow: &exports.shadow[..ng],
         exports,
-        pass: *passes,
-        export_in_task,
         n_grains: ng,
         walls,
         pair_start: &nl.pair_start,
         j_start: &nl.j_start,
         j_pairs: &nl.j_pairs,
         started: Instant::now(),
-        chunk_end_nanos: if chunk_times { chunk_end_nanos } else { &[] },
+        chunk_end_nanos,
         constants: *constants,
     };
     let (bottom_force, top_force) = wall_force.split_at_mut(n_disks);
@@ -346,12 +251,7 @@ fn pass_setup<'a, const BUDGET: bool>(
         wall_pos: wall_copy_pos,
         wall_vel: wall_copy_vel,
     };
-    PassSetup {
-        inp,
-        chunk,
-        team: team.as_ref(),
-        end_samples,
-    }
+    (inp, chunk)
 }
 
 /// Contact forces and grain integration for one step with `chunks` chunks,
@@ -385,15 +285,6 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         scratch.exports.fit(part, ng, nl.pairs.len());
         fit_len(&mut scratch.homed_force, part.homed_walls.len(), n - ng);
     }
-    if chunks > 1
-        && chunks <= MAX_TEAM_CHUNKS.min(cores())
-        && scratch.team.as_ref().map(Team::helpers) != Some(chunks - 1)
-    {
-        // Without cores to spare (other worlds hold them), the pass falls
-        // back on rayon's join; asking again costs one atomic operation.
-        scratch.team = None;
-        scratch.team = Team::new(chunks - 1);
-    }
     let copies = chunks * (n - ng);
     if scratch.wall_copy_pos.len() != copies {
         // Only when the chunk or disk count changes.
@@ -414,8 +305,6 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
             .dissipation
             .resize(ng.div_ceil(BUDGET_BLOCK), [0.0; 4]);
     }
-    scratch.passes += 1;
-    let on_team = matches!(&scratch.team, Some(t) if t.helpers() + 1 == chunks);
 
     let mut outcome = ChunkOutcome::default();
     let n_disks = (n - ng) / 2;
@@ -424,28 +313,8 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
         "the walls do not match the wall disks"
     );
     if ng > 0 {
-        let chunk_times = chunks > 1;
-        let PassSetup {
-            inp, chunk, team, ..
-        } = pass_setup::<BUDGET>(
-            law,
-            walls,
-            (g, nl, scratch),
-            (on_team, chunk_times),
-            constants,
-        );
-        if !on_team && chunks > 1 {
-            // rayon's join may run the tasks one after the other: export
-            // every chunk's boundary before any of them starts.
-            let (pos, vel, omega) = (&*chunk.pos, &*chunk.vel, &*chunk.omega);
-            for c in 0..chunks {
-                export_boundary(&inp, c, (0, 0), (pos, vel, omega), &*chunk.pairs);
-            }
-        }
-        outcome = match team {
-            Some(team) if on_team => pass_on_team::<FRICTION, BUDGET>(team, &inp, chunks, chunk),
-            _ => pass_chunks::<FRICTION, BUDGET>(&inp, 0, chunks, chunk),
-        };
+        let (inp, chunk) = pass_setup::<BUDGET>(law, walls, (g, nl, scratch), constants);
+        outcome = pass_chunks::<FRICTION, BUDGET>(&inp, 0, chunks, chunk);
     }
 
     // This step's chunk times, for the next rebalance.

@@ -1,36 +1,10 @@
 //! The parallel pass against the serial kernel, chunk by chunk.
 
 use std::ops::Range;
-use std::sync::atomic::AtomicBool;
 
 use super::*;
 use crate::sim::grains::GrainSpec;
 use crate::sim::neighbors::Geometry;
-
-/// A helper's outcome survives its report bit for bit, rows or none.
-#[test]
-fn a_chunk_outcome_goes_through_a_report_unchanged() {
-    let rows = [
-        [None, None],
-        [Some(DVec2::new(-0.0, 1e-300)), None],
-        [None, Some(DVec2::new(f64::MAX, -3.25))],
-        [Some(DVec2::new(1.5, -2.0)), Some(DVec2::new(-7.0, 0.125))],
-    ];
-    for (k, row_force) in rows.into_iter().enumerate() {
-        for (moved, too_deep) in [(false, false), (true, false), (false, true), (true, true)] {
-            let o = ChunkOutcome {
-                flags: StepFlags { moved, too_deep },
-                row_force,
-                end_nanos: 123_456_789 + k as u64,
-            };
-            let back = ChunkOutcome::from_report(o.to_report());
-            assert_eq!(back.flags, o.flags);
-            assert_eq!(back.end_nanos, o.end_nanos);
-            let bits = |r: [Option<DVec2>; 2]| r.map(|v| v.map(|v| (v.x.to_bits(), v.y.to_bits())));
-            assert_eq!(bits(back.row_force), bits(o.row_force));
-        }
-    }
-}
 
 /// A dense periodic packing of 120 grains (jittered lattice), so that
 /// pairs cross every chunk boundary and the periodic seam.
@@ -125,53 +99,6 @@ fn a_rebalance_keeps_the_lists_where_no_bound_moves_and_makes_them_anew_where_on
     assert_eq!(scratch.partition, fresh(scratch.partition.weights.clone()));
 }
 
-#[test]
-fn each_chunk_is_checked_once_on_the_pass_threads_and_a_stale_partition_is_not() {
-    use std::sync::Mutex;
-    let (g, nl) = packed_list();
-    let (ng, n) = (g.n_grains, g.len());
-    let mut scratch = Scratch::default();
-    scratch.partition.weights = vec![0.5, 0.5];
-    scratch.partition.build(&nl, ng, n, 2);
-    // No team: the caller checks serially.
-    assert_eq!(on_pass_threads(&scratch, &nl, (ng, n), &|_, _| true), None);
-    scratch.team = Team::within(1, usize::MAX);
-    assert!(scratch.team.is_some(), "a helper thread");
-    let seen = Mutex::new(Vec::new());
-    let record = |grains: Range<usize>, pairs: Range<usize>| {
-        seen.lock().unwrap().push((grains.clone(), pairs));
-        !grains.contains(&(ng - 1))
-    };
-    // The last grain (the helper's chunk) fails: so does the check.
-    assert_eq!(
-        on_pass_threads(&scratch, &nl, (ng, n), &record),
-        Some(false)
-    );
-    let mut seen = seen.into_inner().unwrap();
-    seen.sort_by_key(|s| s.0.start);
-    let bounds = &scratch.partition.bounds;
-    let np = nl.pairs.len();
-    assert_eq!(seen.len(), 2);
-    assert_eq!(
-        (seen[0].0.clone(), seen[1].0.clone()),
-        (0..bounds[1], bounds[1]..ng)
-    );
-    assert_eq!(seen[0].1.start, 0);
-    assert_eq!(seen[0].1.end, seen[1].1.start);
-    assert_eq!(seen[1].1.end, np);
-    assert_eq!(
-        on_pass_threads(&scratch, &nl, (ng, n), &|_, _| true),
-        Some(true)
-    );
-    // A list rebuilt since the partition: not this partition's chunks.
-    let mut rebuilt = nl.clone();
-    rebuilt.rebuilds += 1;
-    assert_eq!(
-        on_pass_threads(&scratch, &rebuilt, (ng, n), &|_, _| true),
-        None
-    );
-}
-
 /// A wall row goes to the chunk that holds every pair of its disks;
 /// where none does, each disk goes to the chunk that holds every pair
 /// it has (or to chunk 0 with none), or is shared: as a brute-force
@@ -264,7 +191,7 @@ fn wall_rows_and_disks_are_homed_in_the_chunk_of_all_their_pairs_or_shared() {
     );
 }
 
-/// Every chunking (a team, rayon's join, rows with and without a home)
+/// Every chunking (rows with and without a home, uneven shares)
 /// gives the serial kernel's bits for every disk, wall disks included, and
 /// for the rows' totals, with the wall disks' entries of the arrays set
 /// to NaN before every step: the pass neither reads them nor leaves one
@@ -331,26 +258,15 @@ fn walled_box() -> (crate::sim::walls::Walls, Grains, NeighborList) {
 #[test]
 fn every_chunking_gives_the_serial_kernels_bits_without_reading_the_wall_disk_arrays() {
     use crate::sim::params::Material;
-    use std::sync::Arc;
     let dt = 0.05;
     let law = ContactLaw::new(&Material::default(), dt);
-    // `late`: a team whose helpers start only after ten steps, so that
-    // the stepping thread takes their chunks until then.
-    let run = |chunks: usize, weights: Vec<f64>, late: bool| {
+    let run = |chunks: usize, weights: Vec<f64>| {
         let (mut walls, mut g, mut nl) = walled_box();
         let (ng, n) = (g.n_grains, g.len());
         let mut scratch = Scratch::default();
         scratch.partition.weights = weights;
-        let gate = Arc::new(AtomicBool::new(false));
-        if late {
-            scratch.team = Team::gated(chunks - 1, usize::MAX, Some(gate.clone()));
-            assert!(scratch.team.is_some(), "helper threads");
-        }
         let mut seen = Vec::new();
         for step in 0..20 {
-            if step == 10 {
-                gate.store(true, Ordering::Release);
-            }
             walls.drive_to(walls.drive.phase_at(step, dt));
             if chunks == 0 {
                 // The kernel on the whole world, which reads the wall disks
@@ -397,8 +313,8 @@ fn every_chunking_gives_the_serial_kernels_bits_without_reading_the_wall_disk_ar
         );
         (seen, scratch.partition.row_home)
     };
-    let (serial, _) = run(0, Vec::new(), false);
-    let (one_chunk, _) = run(1, Vec::new(), false);
+    let (serial, _) = run(0, Vec::new());
+    let (one_chunk, _) = run(1, Vec::new());
     assert!(one_chunk == serial, "one chunk");
     let mut homeless = 0;
     for (chunks, weights) in [
@@ -408,206 +324,11 @@ fn every_chunking_gives_the_serial_kernels_bits_without_reading_the_wall_disk_ar
         (4, vec![0.04, 0.32, 0.32, 0.32]),
         (7, vec![0.02, 0.02, 0.02, 0.3, 0.3, 0.3, 0.04]),
     ] {
-        let (got, homes) = run(chunks, weights.clone(), false);
+        let (got, homes) = run(chunks, weights);
         homeless += homes.iter().filter(|h| h.is_none()).count();
         assert!(got == serial, "{chunks} chunks, rows at home in {homes:?}");
-        let (late, _) = run(chunks, weights, true);
-        assert!(late == serial, "{chunks} chunks, helpers late");
     }
     assert!(homeless > 0, "a row summed disk by disk was met");
-}
-
-/// `(pass, chunk)` whose task panics before its pass (tests of failing
-/// parts; passes from `FAILING_PASSES` up are no other test's).
-static FAIL_AT: std::sync::Mutex<Option<(u64, usize)>> = std::sync::Mutex::new(None);
-const FAILING_PASSES: u64 = 1 << 40;
-
-/// Makes the chunk that [`FAIL_AT`] names fail.
-struct FailAsked;
-
-impl ChunkHook for FailAsked {
-    fn before_chunk(pass: u64, chunk: usize) {
-        fail_if_asked(pass, chunk);
-    }
-}
-
-fn fail_if_asked(pass: u64, chunk: usize) {
-    if pass >= FAILING_PASSES
-        && *FAIL_AT.lock().unwrap_or_else(|e| e.into_inner()) == Some((pass, chunk))
-    {
-        panic!("chunk {chunk} fails at pass {pass} (asked by a test)");
-    }
-}
-
-/// A chunk failing in the middle of a run of steps, on a helper or on
-/// the stepping thread, with 2 to 4 chunks: the failure reaches the
-/// caller and no part waits for ever (the test would hang). Whether a
-/// part sees the abort before its export (the stamps it then sets) is
-/// left to timing here.
-#[test]
-fn a_chunk_failing_inside_a_run_of_steps_reaches_the_caller() {
-    use crate::sim::params::Material;
-    let dt = 0.05;
-    let law = ContactLaw::new(&Material::default(), dt);
-    for (chunks, weights) in [
-        (2, vec![0.5, 0.5]),
-        (3, vec![0.3, 0.3, 0.4]),
-        (4, vec![0.04, 0.32, 0.32, 0.32]),
-    ] {
-        for failing in 0..chunks {
-            let (mut walls, mut g, mut nl) = walled_box();
-            let mut scratch = Scratch::default();
-            scratch.partition.weights = weights.clone();
-            scratch.team = Team::within(chunks - 1, usize::MAX);
-            assert!(scratch.team.is_some(), "helper threads");
-            // One step makes the partition; the run starts at pass p0.
-            scratch.passes = FAILING_PASSES + 100 * (chunks * 8 + failing) as u64;
-            let state = (&mut g, &mut nl, &mut scratch);
-            box_step(&law, &walls, state, chunks, dt, 1.0);
-            if scratch.partition.row_home.iter().any(Option::is_none) {
-                continue;
-            }
-            let p0 = scratch.passes + 1;
-            *FAIL_AT.lock().unwrap_or_else(|e| e.into_inner()) = Some((p0 + 3, failing));
-            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                run_steps_hooked::<true, FailAsked>(
-                    &law,
-                    &mut walls,
-                    10.0,
-                    1,
-                    &mut g,
-                    &mut nl,
-                    &mut scratch,
-                    chunks,
-                    &StepConstants {
-                        dt,
-                        half_skin2: 1.0,
-                        max_overlap_fraction: 0.5,
-                    },
-                    20,
-                )
-            }));
-            assert!(r.is_err(), "{chunks} chunks, chunk {failing} failed");
-        }
-    }
-}
-
-/// Steps run on the team in jobs of many ([`run_steps`]) give the bits
-/// of single steps followed by the walls' step, with the helpers on
-/// time or late (the stepping thread then runs their chunks for the
-/// whole job, and the helpers join the next job).
-#[test]
-fn runs_of_steps_on_the_team_give_the_bits_of_single_steps() {
-    use crate::sim::params::Material;
-    use std::sync::Arc;
-    let dt = 0.05;
-    let (lx, steps) = (10.0, 60u64);
-    let law = ContactLaw::new(&Material::default(), dt);
-    // `jobs`: None steps one at a time; Some(late) in runs of steps on
-    // a team whose helpers start after the first job when `late`.
-    // A grain beyond half the skin from where the list was made flags
-    // its step (the list is not rebuilt here): the runs stop there, the
-    // first after some steps, then at every step.
-    let half_skin2 = 0.02 * 0.02;
-    let run = |chunks: usize, weights: Vec<f64>, jobs: Option<bool>| {
-        let (mut walls, mut g, mut nl) = walled_box();
-        walls.control = crate::sim::walls::WallControl::Pressure(2e-3);
-        let (ng, n) = (g.n_grains, g.len());
-        let mut scratch = Scratch::default();
-        scratch.partition.weights = weights;
-        let gate = Arc::new(AtomicBool::new(false));
-        if jobs.is_some() {
-            let late = jobs == Some(true);
-            let gate = late.then(|| gate.clone());
-            scratch.team = Team::gated(chunks - 1, usize::MAX, gate);
-            assert!(scratch.team.is_some(), "helper threads");
-        }
-        let (mut step, mut in_jobs, mut longest, mut flagged) = (0u64, 0u64, 0u64, 0u64);
-        while step < steps {
-            let ran = jobs.and_then(|_| {
-                run_steps::<true>(
-                    &law,
-                    &mut walls,
-                    lx,
-                    step,
-                    &mut g,
-                    &mut nl,
-                    &mut scratch,
-                    chunks,
-                    &StepConstants {
-                        dt,
-                        half_skin2,
-                        max_overlap_fraction: 0.5,
-                    },
-                    (steps - step).min(25),
-                )
-            });
-            match ran {
-                Some(r) => {
-                    flagged += u64::from(r.flags.moved);
-                    step += r.steps;
-                    in_jobs += r.steps;
-                    longest = longest.max(r.steps);
-                    gate.store(true, Ordering::Release);
-                }
-                None => {
-                    let state = (&mut g, &mut nl, &mut scratch);
-                    box_step(&law, &walls, state, chunks, dt, half_skin2);
-                    walls.integrate(scratch.row_force, lx, dt);
-                    step += 1;
-                    walls.drive_to(walls.drive.phase_at(step, dt));
-                }
-            }
-        }
-        let bits = |v: DVec2| (v.x.to_bits(), v.y.to_bits());
-        let mut seen: Vec<(u64, u64)> = Vec::new();
-        seen.extend(g.pos[..ng].iter().map(|&v| bits(v)));
-        seen.extend(g.vel[..ng].iter().map(|&v| bits(v)));
-        seen.extend(g.omega[..ng].iter().map(|&w| (w.to_bits(), 0)));
-        seen.extend(g.angle[..ng].iter().map(|&a| (a.to_bits(), 0)));
-        seen.push((scratch.passes, u64::from(scratch.steps_since_balance)));
-        seen.extend(g.force[..n].iter().map(|&v| bits(v)));
-        seen.extend(g.torque[..n].iter().map(|&t| (t.to_bits(), 0)));
-        seen.extend(walls.force.iter().map(|&v| bits(v)));
-        for s in 0..2 {
-            seen.push((walls.y[s].to_bits(), walls.vy[s].to_bits()));
-            seen.push((walls.x_offset[s].to_bits(), walls.vx[s].to_bits()));
-        }
-        (
-            seen,
-            scratch.partition.row_home,
-            in_jobs,
-            (longest, flagged),
-        )
-    };
-    let (single, ..) = run(1, Vec::new(), None);
-    let mut on_team = 0;
-    for (chunks, weights) in [
-        (2, vec![0.5, 0.5]),
-        (2, vec![0.2, 0.8]),
-        (3, vec![0.3, 0.3, 0.4]),
-        (4, vec![0.04, 0.32, 0.32, 0.32]),
-    ] {
-        for late in [false, true] {
-            let (got, homes, in_jobs, (longest, flagged)) =
-                run(chunks, weights.clone(), Some(late));
-            assert!(
-                got == single,
-                "{chunks} chunks, late {late}, homes {homes:?}"
-            );
-            if homes.iter().all(Option::is_some) {
-                // All but the first step (which makes the partition).
-                assert_eq!(in_jobs, steps - 1, "{chunks} chunks, late {late}");
-                assert!(longest > 1, "{chunks} chunks, late {late}");
-                assert!(flagged > 1, "runs stopped at a flagged step");
-                on_team += 1;
-            }
-        }
-    }
-    assert!(on_team >= 4, "runs of steps were met: {on_team}");
-    // The bottom wall moved under pressure control.
-    let (bottom_y, _) = single[single.len() - 4];
-    assert_ne!(bottom_y, (-0.9f64).to_bits());
 }
 
 #[test]
