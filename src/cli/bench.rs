@@ -393,10 +393,8 @@ struct ScanRow {
 }
 
 fn stability(a: StabilityArgs) -> anyhow::Result<()> {
-    use crate::protocol::rheometer::{MeasureError, RheometerParams, measure};
+    use crate::protocol::rheometer::RheometerParams;
     use crate::sim::params::stable_dt_bound;
-    use std::fmt::Write as _;
-    use std::sync::atomic::AtomicBool;
     anyhow::ensure!(!a.ratios.is_empty(), "invalid --ratios: give at least one");
     for &r in &a.ratios {
         anyhow::ensure!(
@@ -432,99 +430,122 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut rows = Vec::new();
     for &ratio in &a.ratios {
-        let dt = ratio * bound;
-        let mut world = base.clone();
-        let mut numerics = world.params.numerics;
-        numerics.dt = dt;
-        let mut row = ScanRow {
-            ratio,
-            dt,
-            outcome: String::new(),
-            guard: String::new(),
-            steps: 0,
-            seconds: 0.0,
-            storage: f64::NAN,
-            loss: f64::NAN,
-            storage_fourier: f64::NAN,
-            loss_fourier: f64::NAN,
-            imbalance: f64::NAN,
-            max_overlap: f64::NAN,
-            mean_overlap: f64::NAN,
-        };
-        let refused = numerics
-            .validate()
-            .err()
-            .map(|e| e.to_string())
-            .or_else(|| {
-                (dt > bound * (1.0 + 1e-12))
-                    .then(|| format!("dt: must be <= the stability bound {bound:.6} (got {dt:.6})"))
-            });
-        if let Some(msg) = refused {
-            row.outcome = format!("refused: {msg}");
-            errln!("Δt = {dt:.5} ({ratio} of the bound): {}", row.outcome);
-            rows.push(row);
-            continue;
-        }
-        world.params.numerics = numerics;
-        // The network guard's verdict, then the run without it, to show
-        // what it prevents.
-        row.guard = match crate::protocol::shear::check_network_dt(&world) {
-            Ok(()) => "passes".into(),
-            Err(_) => "refuses".into(),
-        };
-        let t0 = Instant::now();
-        let result = super::with_threads(a.threads, || {
-            measure(&mut world, &params, &AtomicBool::new(false), &mut |_| {})
-        })?;
-        row.seconds = t0.elapsed().as_secs_f64();
-        let report = match result {
-            Ok(r) => {
-                row.outcome = "ok".into();
-                r
-            }
-            Err(MeasureError::Param(e)) => {
-                row.outcome = format!("refused: {e}");
-                errln!("Δt = {dt:.5} ({ratio} of the bound): {}", row.outcome);
-                rows.push(row);
-                continue;
-            }
-            Err(MeasureError::Sim { report, error }) => {
-                // Detected before any NaN reached the results.
-                let finite = report
-                    .samples
-                    .iter()
-                    .all(|s| s.stress_xy.is_finite() && s.packing_fraction.is_finite());
-                anyhow::ensure!(
-                    finite,
-                    "a non-finite sample reached the results at Δt = {dt}"
-                );
-                row.outcome = format!("blow-up detected: {error}");
-                *report
-            }
-        };
-        row.steps = report.steps;
-        if report.complete {
-            row.storage = report.stat(|c| c.moduli.storage).0;
-            row.loss = report.stat(|c| c.moduli.loss).0;
-            row.storage_fourier = report.stat(|c| c.moduli.storage_fourier).0;
-            row.loss_fourier = report.stat(|c| c.moduli.loss_fourier).0;
-            row.imbalance = report.energy.map_or(f64::NAN, |e| e.relative_imbalance);
-            let overlaps: Vec<f64> = observe::contacts(&world).map(|c| c.force.overlap).collect();
-            if !overlaps.is_empty() {
-                row.max_overlap = overlaps.iter().copied().fold(0.0, f64::max);
-                row.mean_overlap = overlaps.iter().sum::<f64>() / overlaps.len() as f64;
-            }
-        }
-        errln!(
-            "Δt = {dt:.5} ({ratio} of the bound): {}, G' = {:.5e}, G'' = {:.5e}, imbalance {:.2e}, {:.1} s",
-            row.outcome,
-            row.storage,
-            row.loss,
-            row.imbalance,
-            row.seconds
-        );
-        rows.push(row);
+        rows.push(scan_row(&base, ratio, bound, &params, a.threads)?);
     }
+    write_scan(&a, &rows, (base.n_grains(), bound, network))
+}
+
+/// The Δt scan at `ratio` of the stability bound: refused, or run without
+/// the network guard (whose verdict the row states).
+fn scan_row(
+    base: &World,
+    ratio: f64,
+    bound: f64,
+    params: &crate::protocol::rheometer::RheometerParams,
+    threads: usize,
+) -> anyhow::Result<ScanRow> {
+    use crate::protocol::rheometer::{MeasureError, measure};
+    use std::sync::atomic::AtomicBool;
+    let dt = ratio * bound;
+    let mut world = base.clone();
+    let mut numerics = world.params.numerics;
+    numerics.dt = dt;
+    let mut row = ScanRow {
+        ratio,
+        dt,
+        outcome: String::new(),
+        guard: String::new(),
+        steps: 0,
+        seconds: 0.0,
+        storage: f64::NAN,
+        loss: f64::NAN,
+        storage_fourier: f64::NAN,
+        loss_fourier: f64::NAN,
+        imbalance: f64::NAN,
+        max_overlap: f64::NAN,
+        mean_overlap: f64::NAN,
+    };
+    let refused = numerics
+        .validate()
+        .err()
+        .map(|e| e.to_string())
+        .or_else(|| {
+            (dt > bound * (1.0 + 1e-12))
+                .then(|| format!("dt: must be <= the stability bound {bound:.6} (got {dt:.6})"))
+        });
+    if let Some(msg) = refused {
+        row.outcome = format!("refused: {msg}");
+        errln!("Δt = {dt:.5} ({ratio} of the bound): {}", row.outcome);
+        return Ok(row);
+    }
+    world.params.numerics = numerics;
+    // The network guard's verdict, then the run without it, to show
+    // what it prevents.
+    row.guard = match crate::protocol::shear::check_network_dt(&world) {
+        Ok(()) => "passes".into(),
+        Err(_) => "refuses".into(),
+    };
+    let t0 = Instant::now();
+    let result = super::with_threads(threads, || {
+        measure(&mut world, params, &AtomicBool::new(false), &mut |_| {})
+    })?;
+    row.seconds = t0.elapsed().as_secs_f64();
+    let report = match result {
+        Ok(r) => {
+            row.outcome = "ok".into();
+            r
+        }
+        Err(MeasureError::Param(e)) => {
+            row.outcome = format!("refused: {e}");
+            errln!("Δt = {dt:.5} ({ratio} of the bound): {}", row.outcome);
+            return Ok(row);
+        }
+        Err(MeasureError::Sim { report, error }) => {
+            // Detected before any NaN reached the results.
+            let finite = report
+                .samples
+                .iter()
+                .all(|s| s.stress_xy.is_finite() && s.packing_fraction.is_finite());
+            anyhow::ensure!(
+                finite,
+                "a non-finite sample reached the results at Δt = {dt}"
+            );
+            row.outcome = format!("blow-up detected: {error}");
+            *report
+        }
+    };
+    row.steps = report.steps;
+    if report.complete {
+        row.storage = report.stat(|c| c.moduli.storage).0;
+        row.loss = report.stat(|c| c.moduli.loss).0;
+        row.storage_fourier = report.stat(|c| c.moduli.storage_fourier).0;
+        row.loss_fourier = report.stat(|c| c.moduli.loss_fourier).0;
+        row.imbalance = report.energy.map_or(f64::NAN, |e| e.relative_imbalance);
+        let overlaps: Vec<f64> = observe::contacts(&world).map(|c| c.force.overlap).collect();
+        if !overlaps.is_empty() {
+            row.max_overlap = overlaps.iter().copied().fold(0.0, f64::max);
+            row.mean_overlap = overlaps.iter().sum::<f64>() / overlaps.len() as f64;
+        }
+    }
+    errln!(
+        "Δt = {dt:.5} ({ratio} of the bound): {}, G' = {:.5e}, G'' = {:.5e}, imbalance {:.2e}, {:.1} s",
+        row.outcome,
+        row.storage,
+        row.loss,
+        row.imbalance,
+        row.seconds
+    );
+    Ok(row)
+}
+
+/// `stability.csv` and `stability.md` of the scan, deviations against the
+/// smallest Δt that completed.
+fn write_scan(
+    a: &StabilityArgs,
+    rows: &[ScanRow],
+    (grains, bound, network): (usize, f64, f64),
+) -> anyhow::Result<()> {
+    use std::fmt::Write as _;
     // Deviations from the smallest Δt that completed.
     let reference = rows
         .iter()
@@ -536,13 +557,9 @@ fn stability(a: StabilityArgs) -> anyhow::Result<()> {
     );
     let mut md = format!(
         "Δt scan: N = {}, P = 1e-3, μ = 1, γ0 = {}, f = {}, {} + {} cycles; stability bound Δt_max = {bound:.6}, network bound {network:.4} (runs below it pass the guard; the runs here are made without it)\n\n| Δt/Δt_max | Δt | network guard | outcome (unguarded) | steps | s | G′ | G″ | ΔG′/G′ | ΔG″/G″ | energy imbalance | max δ | mean δ |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
-        base.n_grains(),
-        a.amplitude,
-        a.frequency,
-        a.warmup_cycles,
-        a.cycles
+        grains, a.amplitude, a.frequency, a.warmup_cycles, a.cycles
     );
-    for r in &rows {
+    for r in rows {
         let (d1, d2) = reference.map_or((f64::NAN, f64::NAN), |(g1, g2)| {
             ((r.storage - g1) / g1, (r.loss - g2) / g2)
         });
