@@ -10,10 +10,8 @@ use super::{BALANCE_INTERVAL, Scratch};
 use crate::sim::kernel::BUDGET_BLOCK;
 use crate::sim::neighbors::NeighborList;
 
-/// The chunking of one pair list for one chunk count. On lines of its own,
-/// as [`Exports`].
+/// The chunking of one pair list for one chunk count.
 #[derive(Clone, Debug, Default, PartialEq)]
-#[repr(align(128))]
 pub struct Partition {
     /// Chunk c holds grains `bounds[c]..bounds[c + 1]`.
     pub bounds: Vec<usize>,
