@@ -283,9 +283,9 @@ impl<const HALO: bool> FarEnds for ChunkFar<'_, HALO> {
     }
 }
 
-/// One chunk: its boundary export, the cross pairs into it, one walk over
-/// its own pairs (paused before those with a halo j until their export is
-/// in), then the integration of its grains and the sums of its wall disks.
+/// One chunk: the cross pairs into it, one walk over its own pairs (those
+/// with a halo j last, the only ones that read the exports), then the
+/// integration of its grains and the sums of its wall disks.
 #[inline(never)]
 pub(super) fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     inp: &PassInputs,
