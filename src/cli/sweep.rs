@@ -159,22 +159,14 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         return Ok(());
     }
 
-    // One packing per key, prepared once, in parallel.
-    let preparation = plan.run.preparation;
-    let mut packings: Vec<Point> = Vec::new();
-    for &k in &todo {
-        let key = points[k].packing_key(preparation);
-        if !packings.iter().any(|p| p.packing_key(preparation) == key) {
-            packings.push(points[k]);
-        }
-    }
-    bar.set_message(format!("preparing {} packing(s)", packings.len()));
-    super::with_threads(threads, || {
-        packings
-            .par_iter()
-            .try_for_each(|p| ensure_packing(&out, p, &plan.run, &stop))
-            .map(|_| ())
-    })??;
+    bar.set_message("preparing the packings");
+    prepare_packings(
+        &out,
+        &plan,
+        todo.iter().map(|&k| &points[k]),
+        threads,
+        &stop,
+    )?;
 
     // Chains (one point each when fresh) in parallel across cores when
     // there are enough, else inside. One pool for everything: a rayon
@@ -249,6 +241,30 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         "interrupted: finished points are kept; rerun the same command to resume"
     );
     Ok(())
+}
+
+/// One packing per key of `points`, each prepared once, in parallel (those
+/// the folder has are kept).
+fn prepare_packings<'a>(
+    out: &Path,
+    plan: &Plan,
+    points: impl Iterator<Item = &'a Point>,
+    threads: usize,
+    stop: &AtomicBool,
+) -> anyhow::Result<()> {
+    let preparation = plan.run.preparation;
+    let mut packings: Vec<&Point> = Vec::new();
+    for p in points {
+        let key = p.packing_key(preparation);
+        if !packings.iter().any(|q| q.packing_key(preparation) == key) {
+            packings.push(p);
+        }
+    }
+    super::with_threads(threads, || {
+        packings
+            .par_iter()
+            .try_for_each(|p| ensure_packing(out, p, &plan.run, stop))
+    })?
 }
 
 /// Creates the folder or checks that it belongs to a compatible plan.

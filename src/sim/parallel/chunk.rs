@@ -387,7 +387,22 @@ pub(super) fn pass_one<const FRICTION: bool, const BUDGET: bool>(
         ),
         &inp.ref_pos[range],
     );
-    // The wall disks whose pairs are all here.
+    ChunkOutcome {
+        flags: StepFlags { moved, too_deep },
+        row_force: wall_sums::<FRICTION>(inp, (out, pair0), (homed, homed_out), rows),
+        end_nanos: 0,
+    }
+}
+
+/// The sums of the wall disks whose pairs are all in this chunk, from its
+/// pairs' forces `out` (from pair `pair0`): the `homed` disks one by one,
+/// then the rows homed here, disk by disk and as rows (their totals).
+fn wall_sums<const FRICTION: bool>(
+    inp: &PassInputs,
+    (out, pair0): (&[PairForce], usize),
+    (homed, homed_out): (&[u32], &mut [(DVec2, f64)]),
+    rows: [Option<RowOut>; 2],
+) -> [Option<DVec2>; 2] {
     let wall_sum = |k: usize| {
         let run = &inp.j_pairs[inp.j_start[k] as usize..inp.j_start[k + 1] as usize];
         j_side_sum::<FRICTION>(run, |e| out[e - pair0], inp.diameter[k])
@@ -395,7 +410,6 @@ pub(super) fn pass_one<const FRICTION: bool, const BUDGET: bool>(
     for (&k, sum) in homed.iter().zip(homed_out.iter_mut()) {
         *sum = wall_sum(k as usize);
     }
-    // The rows whose pairs are all here, disk by disk, then as rows.
     let mut row_total = [None; 2];
     for (side, row) in rows.into_iter().enumerate() {
         let Some(RowOut {
@@ -411,9 +425,5 @@ pub(super) fn pass_one<const FRICTION: bool, const BUDGET: bool>(
         }
         row_total[side] = Some(row_force(force));
     }
-    ChunkOutcome {
-        flags: StepFlags { moved, too_deep },
-        row_force: row_total,
-        end_nanos: 0,
-    }
+    row_total
 }
