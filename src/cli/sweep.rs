@@ -174,12 +174,14 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     // halves the throughput. A chain runs serially (its world's parallel
     // threshold lifted) when there are enough to fill the cores, else its
     // steps use the whole pool.
+    let mut to_run = vec![false; points.len()];
+    todo.iter().for_each(|&k| to_run[k] = true);
     let chains: Vec<Vec<usize>> = plan
         .chains()
         .into_iter()
         .filter_map(|c| {
             // Up to the last selected point that is not finished.
-            let last = c.iter().rposition(|k| todo.contains(k))?;
+            let last = c.iter().rposition(|&k| to_run[k])?;
             Some(c[..=last].to_vec())
         })
         .collect();

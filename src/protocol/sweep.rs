@@ -215,16 +215,22 @@ impl Plan {
         if self.run.protocol == PointProtocol::Fresh {
             return (0..points.len()).map(|k| vec![k]).collect();
         }
-        let same = |a: &Point, b: &Point| {
-            (a.pressure, a.friction, a.grains, a.seed, a.frequency)
-                == (b.pressure, b.friction, b.grains, b.seed, b.frequency)
-        };
+        // The chain of each (P̂, μ, N, seed, f), by its first point's order.
+        let mut of_packing = std::collections::HashMap::new();
         let mut chains: Vec<Vec<usize>> = Vec::new();
         for (k, p) in points.iter().enumerate() {
-            match chains.iter_mut().find(|c| same(&points[c[0]], p)) {
-                Some(c) => c.push(k),
-                None => chains.push(vec![k]),
-            }
+            let key = (
+                p.pressure.to_bits(),
+                p.friction.to_bits(),
+                p.grains,
+                p.seed,
+                p.frequency.to_bits(),
+            );
+            let c = *of_packing.entry(key).or_insert_with(|| {
+                chains.push(Vec::new());
+                chains.len() - 1
+            });
+            chains[c].push(k);
         }
         for c in &mut chains {
             c.sort_by(|&a, &b| points[a].amplitude.total_cmp(&points[b].amplitude));

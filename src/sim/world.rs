@@ -212,9 +212,8 @@ fn serial_forces<const FRICTION: bool, const BUDGET: bool>(
         parallel::check_pair_tables(nl, ng, n);
         s.serial_tables_checked = Some(key);
     }
-    if BUDGET && s.dissipation.len() != ng.div_ceil(kernel::BUDGET_BLOCK) {
-        s.dissipation
-            .resize(ng.div_ceil(kernel::BUDGET_BLOCK), [0.0; 4]);
+    if BUDGET {
+        s.fit_dissipation(ng);
     }
     let flags =
         kernel::forces_and_integrate::<FRICTION, BUDGET>(law, g, nl, &mut s.dissipation, constants);

@@ -108,6 +108,17 @@ pub struct Scratch {
     pub serial_tables_checked: Option<(u64, usize, usize)>,
 }
 
+impl Scratch {
+    /// One block of the energy books per [`BUDGET_BLOCK`] of `n_grains`
+    /// (resized only when the grain count changes).
+    pub fn fit_dissipation(&mut self, n_grains: usize) {
+        let blocks = n_grains.div_ceil(BUDGET_BLOCK);
+        if self.dissipation.len() != blocks {
+            self.dissipation.resize(blocks, [0.0; 4]);
+        }
+    }
+}
+
 impl Clone for Scratch {
     /// A clone starts its own timing afresh.
     fn clone(&self) -> Self {
@@ -299,11 +310,9 @@ pub fn forces_and_integrate<const FRICTION: bool, const BUDGET: bool>(
     scratch.steps_since_balance += 1;
     let np = nl.pairs.len();
     scratch.pair_force.resize(np, PairForce::default());
-    if BUDGET && scratch.dissipation.len() != ng.div_ceil(BUDGET_BLOCK) {
+    if BUDGET {
         // Zeroed by each chunk in its task.
-        scratch
-            .dissipation
-            .resize(ng.div_ceil(BUDGET_BLOCK), [0.0; 4]);
+        scratch.fit_dissipation(ng);
     }
 
     let mut outcome = ChunkOutcome::default();
