@@ -88,56 +88,23 @@ impl PartialEq for NeighborList {
     }
 }
 
-impl NeighborList {
-    /// Rebuilds the list around the current positions. Grains and wall disks
-    /// are first wrapped into the primary box (x ∈ [0, L_x), and y for a
-    /// periodic box), which is the only place positions are wrapped.
-    pub fn rebuild(
-        &mut self,
-        grains: &mut Grains,
-        walls: Option<&mut Walls>,
-        geo: Geometry,
-        skin: f64,
-    ) -> Result<(), RebuildError> {
-        let n = grains.len();
-        let ng = grains.n_grains;
-        for i in 0..n {
-            let p = grains.pos[i];
-            if !(p.x.is_finite() && p.y.is_finite()) {
-                return Err(RebuildError::NonFinite(i));
-            }
-        }
-        for p in &mut grains.pos[..ng] {
-            p.x -= geo.lx * (p.x / geo.lx).floor();
-            if let Some(ly) = geo.ly_period {
-                p.y -= ly * (p.y / ly + 0.5).floor();
-            }
-        }
-        let (y_lo, y_hi) = match (&walls, geo.ly_period) {
-            (Some(w), _) => (w.y[0], w.y[1]),
-            (None, Some(ly)) => (-0.5 * ly, 0.5 * ly),
-            (None, None) => (f64::NEG_INFINITY, f64::INFINITY),
-        };
-        if let Some(w) = walls {
-            for k in 0..w.base_x.len() {
-                let side = k / w.n_disks;
-                let x = w.base_x[k] + w.x_offset[side];
-                w.base_x[k] -= geo.lx * (x / geo.lx).floor();
-            }
-            w.write_disks(&mut grains.pos[ng..], &mut grains.vel[ng..]);
-            self.ref_walls = [
-                DVec2::new(w.x_offset[0], w.y[0]),
-                DVec2::new(w.x_offset[1], w.y[1]),
-            ];
-            for i in 0..ng {
-                let y = grains.pos[i].y;
-                if grains.is_mobile(i) && !(y > y_lo && y < y_hi) {
-                    return Err(RebuildError::Escaped(i, y));
-                }
-            }
-        }
+/// The cell grid of one rebuild: `ncx × ncy` cells of `cell_w × cell_h`,
+/// rows counted up from `y0`, x from 0.
+#[derive(Clone, Copy, Debug)]
+struct CellGrid {
+    ncx: usize,
+    ncy: usize,
+    y0: f64,
+    cell_w: f64,
+    cell_h: f64,
+    /// Rows wrap around in a periodic box; with walls the grid ends.
+    periodic_y: bool,
+}
 
-        // Grid: cells at least as large as the largest cutoff.
+impl CellGrid {
+    /// Cells at least as large as the largest cutoff (largest diameter plus
+    /// skin), across the x period and the y period or the disks' y extent.
+    fn fit(grains: &Grains, geo: Geometry, skin: f64) -> Self {
         let cutoff_max = grains.max_diameter() + skin;
         let ncx = ((geo.lx / cutoff_max).floor() as usize).max(1);
         let (y0, ny_span) = match geo.ly_period {
@@ -164,16 +131,148 @@ impl NeighborList {
         } else {
             (ncx, ncy)
         };
-        let cw = geo.lx / ncx as f64;
-        let ch = ny_span / ncy as f64;
-        let ncell = ncx * ncy;
+        Self {
+            ncx,
+            ncy,
+            y0,
+            cell_w: geo.lx / ncx as f64,
+            cell_h: ny_span / ncy as f64,
+            periodic_y: geo.ly_period.is_some(),
+        }
+    }
 
+    /// Number of cells.
+    fn len(&self) -> usize {
+        self.ncx * self.ncy
+    }
+
+    /// The cell holding position `p` (clamped to the grid at its edges).
+    fn cell_at(&self, p: DVec2) -> u32 {
+        let cx = ((p.x / self.cell_w) as usize).min(self.ncx - 1);
+        let cy = (((p.y - self.y0) / self.cell_h).max(0.0) as usize).min(self.ncy - 1);
+        (cy * self.ncx + cx) as u32
+    }
+
+    /// The distinct cells of the 3 × 3 block around `cell` (row by row from
+    /// below, each row from the left), wrapped where the box is periodic,
+    /// and how many of the array's entries they fill. A narrow grid wraps
+    /// onto itself, so a cell is listed once however often the block meets
+    /// it (its pairs would otherwise be listed twice).
+    fn block_around(&self, cell: usize) -> ([usize; 9], usize) {
+        let (cx, cy) = (cell % self.ncx, cell / self.ncx);
+        let mut seen = [usize::MAX; 9];
+        let mut n_seen = 0;
+        for dy in -1i64..=1 {
+            let ny = cy as i64 + dy;
+            let ny = if self.periodic_y {
+                ny.rem_euclid(self.ncy as i64)
+            } else if ny < 0 || ny >= self.ncy as i64 {
+                continue;
+            } else {
+                ny
+            };
+            for dx in -1i64..=1 {
+                let nx = (cx as i64 + dx).rem_euclid(self.ncx as i64);
+                let c = ny as usize * self.ncx + nx as usize;
+                if seen[..n_seen].contains(&c) {
+                    continue;
+                }
+                seen[n_seen] = c;
+                n_seen += 1;
+            }
+        }
+        (seen, n_seen)
+    }
+}
+
+/// Refuses a disk with a non-finite position (it could not be binned).
+fn check_finite(grains: &Grains) -> Result<(), RebuildError> {
+    match grains
+        .pos
+        .iter()
+        .position(|p| !(p.x.is_finite() && p.y.is_finite()))
+    {
+        Some(i) => Err(RebuildError::NonFinite(i)),
+        None => Ok(()),
+    }
+}
+
+/// Wraps the grains into the primary box: x ∈ [0, L_x), and y ∈ [−L_y/2,
+/// L_y/2) in a periodic box.
+fn wrap_grains(grains: &mut Grains, geo: Geometry) {
+    let ng = grains.n_grains;
+    for p in &mut grains.pos[..ng] {
+        p.x -= geo.lx * (p.x / geo.lx).floor();
+        if let Some(ly) = geo.ly_period {
+            p.y -= ly * (p.y / ly + 0.5).floor();
+        }
+    }
+}
+
+impl NeighborList {
+    /// Rebuilds the list around the current positions. Grains and wall disks
+    /// are first wrapped into the primary box (x ∈ [0, L_x), and y for a
+    /// periodic box), which is the only place positions are wrapped.
+    pub fn rebuild(
+        &mut self,
+        grains: &mut Grains,
+        walls: Option<&mut Walls>,
+        geo: Geometry,
+        skin: f64,
+    ) -> Result<(), RebuildError> {
+        check_finite(grains)?;
+        wrap_grains(grains, geo);
+        if let Some(w) = walls {
+            self.wrap_walls(grains, w, geo)?;
+        }
+        let grid = CellGrid::fit(grains, geo, skin);
+        self.bin_disks(&grains.pos, &grid);
+        self.list_pairs(grains, &grid, geo, skin);
+        self.build_gather(grains.len());
+        self.ref_pos.clear();
+        self.ref_pos.extend_from_slice(&grains.pos);
+        self.needs_rebuild = false;
+        self.rebuilds += 1;
+        Ok(())
+    }
+
+    /// Wraps the wall rows' disks into x ∈ [0, L_x), writes them into the
+    /// disk arrays, records the rows as the list's reference, and refuses a
+    /// mobile grain that has left the space between the walls.
+    fn wrap_walls(
+        &mut self,
+        grains: &mut Grains,
+        w: &mut Walls,
+        geo: Geometry,
+    ) -> Result<(), RebuildError> {
+        let ng = grains.n_grains;
+        let (y_lo, y_hi) = (w.y[0], w.y[1]);
+        for k in 0..w.base_x.len() {
+            let side = k / w.n_disks;
+            let x = w.base_x[k] + w.x_offset[side];
+            w.base_x[k] -= geo.lx * (x / geo.lx).floor();
+        }
+        w.write_disks(&mut grains.pos[ng..], &mut grains.vel[ng..]);
+        self.ref_walls = [
+            DVec2::new(w.x_offset[0], w.y[0]),
+            DVec2::new(w.x_offset[1], w.y[1]),
+        ];
+        for i in 0..ng {
+            let y = grains.pos[i].y;
+            if grains.is_mobile(i) && !(y > y_lo && y < y_hi) {
+                return Err(RebuildError::Escaped(i, y));
+            }
+        }
+        Ok(())
+    }
+
+    /// Bins every disk into its cell: `cell_of` per disk, and the disks of
+    /// cell c as `cell_items[cell_start[c]..cell_start[c + 1]]`, ascending
+    /// (a counting sort into the buffers kept from the last rebuild).
+    fn bin_disks(&mut self, pos: &[DVec2], grid: &CellGrid) {
+        let ncell = grid.len();
         self.cell_of.clear();
-        self.cell_of.extend(grains.pos.iter().map(|p| {
-            let cx = ((p.x / cw) as usize).min(ncx - 1);
-            let cy = (((p.y - y0) / ch).max(0.0) as usize).min(ncy - 1);
-            (cy * ncx + cx) as u32
-        }));
+        self.cell_of.extend(pos.iter().map(|&p| grid.cell_at(p)));
         self.cell_start.clear();
         self.cell_start.resize(ncell + 1, 0);
         for &c in &self.cell_of {
@@ -185,89 +284,88 @@ impl NeighborList {
         self.cursor.clear();
         self.cursor.extend_from_slice(&self.cell_start[..ncell]);
         self.cell_items.clear();
-        self.cell_items.resize(n, 0);
+        self.cell_items.resize(pos.len(), 0);
         for (i, &c) in self.cell_of.iter().enumerate() {
             let slot = &mut self.cursor[c as usize];
             self.cell_items[*slot as usize] = i as u32;
             *slot += 1;
         }
+    }
 
+    /// Lists the pairs (i, j), i < j, within cutoff plus skin, in (i, j)
+    /// order, carrying over the tangential history of each pair the old
+    /// list held.
+    fn list_pairs(&mut self, grains: &Grains, grid: &CellGrid, geo: Geometry, skin: f64) {
         std::mem::swap(&mut self.pairs, &mut self.old_pairs);
         self.pairs.clear();
         let mut old = 0usize;
-        let periodic_y = geo.ly_period.is_some();
-        for i in 0..n {
-            let c = self.cell_of[i] as usize;
-            let (cx, cy) = (c % ncx, c / ncx);
-            let pi = grains.pos[i];
-            let di = grains.diameter[i];
-            let mobile_i = grains.is_mobile(i);
-            self.candidates.clear();
-            let mut seen = [usize::MAX; 9];
-            let mut n_seen = 0;
-            for dy in -1i64..=1 {
-                let ny = cy as i64 + dy;
-                let ny = if periodic_y {
-                    ny.rem_euclid(ncy as i64)
-                } else if ny < 0 || ny >= ncy as i64 {
+        for i in 0..grains.len() {
+            self.find_candidates(i, grains, grid, geo, skin);
+            self.append_candidates(i, &mut old);
+        }
+    }
+
+    /// Fills `candidates` with the disks j > i of the cells around i's that
+    /// lie within cutoff plus skin of i, each with its periodic image;
+    /// pairs of two immobile disks are left out, as a force between them
+    /// would move neither.
+    fn find_candidates(
+        &mut self,
+        i: usize,
+        grains: &Grains,
+        grid: &CellGrid,
+        geo: Geometry,
+        skin: f64,
+    ) {
+        let pi = grains.pos[i];
+        let di = grains.diameter[i];
+        let mobile_i = grains.is_mobile(i);
+        self.candidates.clear();
+        let (cells, n_cells) = grid.block_around(self.cell_of[i] as usize);
+        for &cell in &cells[..n_cells] {
+            let items = &self.cell_items
+                [self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize];
+            for &j in items {
+                let j = j as usize;
+                if j <= i || !(mobile_i || grains.is_mobile(j)) {
                     continue;
-                } else {
-                    ny
-                };
-                for dx in -1i64..=1 {
-                    let nx = (cx as i64 + dx).rem_euclid(ncx as i64);
-                    let cell = ny as usize * ncx + nx as usize;
-                    if seen[..n_seen].contains(&cell) {
-                        continue;
-                    }
-                    seen[n_seen] = cell;
-                    n_seen += 1;
-                    let items = &self.cell_items
-                        [self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize];
-                    for &j in items {
-                        let j = j as usize;
-                        if j <= i || !(mobile_i || grains.is_mobile(j)) {
-                            continue;
-                        }
-                        let d = pi - grains.pos[j];
-                        let mut image = DVec2::new(image_along(d.x, geo.lx), 0.0);
-                        if let Some(ly) = geo.ly_period {
-                            image.y = image_along(d.y, ly);
-                        }
-                        let rc = 0.5 * (di + grains.diameter[j]) + skin;
-                        if (d + image).length_squared() < rc * rc {
-                            self.candidates.push((j as u32, image));
-                        }
-                    }
                 }
-            }
-            self.candidates.sort_unstable_by_key(|c| c.0);
-            for &(j, image) in &self.candidates {
-                let key = (i as u32, j);
-                while old < self.old_pairs.len()
-                    && (self.old_pairs[old].i, self.old_pairs[old].j) < key
-                {
-                    old += 1;
+                let d = pi - grains.pos[j];
+                let mut image = DVec2::new(image_along(d.x, geo.lx), 0.0);
+                if let Some(ly) = geo.ly_period {
+                    image.y = image_along(d.y, ly);
                 }
-                let history = match self.old_pairs.get(old) {
-                    Some(p) if (p.i, p.j) == key => p.history,
-                    _ => 0.0,
-                };
-                self.pairs.push(Pair {
-                    i: i as u32,
-                    j,
-                    image,
-                    history,
-                });
+                let rc = 0.5 * (di + grains.diameter[j]) + skin;
+                if (d + image).length_squared() < rc * rc {
+                    self.candidates.push((j as u32, image));
+                }
             }
         }
+    }
 
-        self.build_gather(n);
-        self.ref_pos.clear();
-        self.ref_pos.extend_from_slice(&grains.pos);
-        self.needs_rebuild = false;
-        self.rebuilds += 1;
-        Ok(())
+    /// Appends i's candidates to `pairs` in j order, each with the history
+    /// its pair had in `old_pairs` (0 for a new pair). `old` walks
+    /// `old_pairs` forward across all i, as both lists are sorted by (i, j).
+    fn append_candidates(&mut self, i: usize, old: &mut usize) {
+        self.candidates.sort_unstable_by_key(|c| c.0);
+        for &(j, image) in &self.candidates {
+            let key = (i as u32, j);
+            while *old < self.old_pairs.len()
+                && (self.old_pairs[*old].i, self.old_pairs[*old].j) < key
+            {
+                *old += 1;
+            }
+            let history = match self.old_pairs.get(*old) {
+                Some(p) if (p.i, p.j) == key => p.history,
+                _ => 0.0,
+            };
+            self.pairs.push(Pair {
+                i: i as u32,
+                j,
+                image,
+                history,
+            });
+        }
     }
 
     /// Fills `pair_start`, `j_start` and `j_pairs` from `pairs`.
