@@ -18,7 +18,7 @@ use super::health::{escaped, speed_limit};
 use super::kernel::{self, StepConstants, StepFlags};
 use super::neighbors::{Geometry, NeighborList, RebuildError};
 use super::parallel::{self, Scratch, headroom};
-use super::params::{SimParams, stable_dt_bound, tangential_dt_bound};
+use super::params::{SimParams, WallParams, stable_dt_bound, tangential_dt_bound};
 use super::walls::{ShearDrive, WallControl, WallMotion, Walls, row_force};
 
 /// Pair-list length from which the parallel kernels are used.
@@ -197,6 +197,133 @@ pub fn check_stick_dt(params: &SimParams, min_reduced_mass: f64) -> Result<(), P
     tangential_dt_check(params, min_reduced_mass, "of full-size grains")
 }
 
+/// Refuses grain `k`'s spec unless its state is finite, its diameter in
+/// (0, 10], its speed at most half its diameter per step and its spin at
+/// most a radian per step (Δt = `dt`).
+fn check_grain_spec(k: usize, s: &GrainSpec, dt: f64) -> Result<(), ParamError> {
+    let ok = s.pos.is_finite() && s.vel.is_finite() && s.omega.is_finite();
+    if !ok {
+        return Err(ParamError::new(
+            format!("grain[{k}]"),
+            "position, velocity and omega must be finite",
+        ));
+    }
+    if !(s.diameter.is_finite() && s.diameter > 0.0 && s.diameter <= 10.0) {
+        return Err(ParamError::new(
+            format!("grain[{k}].diameter"),
+            format!("must be in (0, 10] (got {})", s.diameter),
+        ));
+    }
+    // Spun faster than a radian a step, its surface could pass
+    // through another.
+    let limit = speed_limit(s.diameter, dt);
+    if s.vel.length() > limit {
+        return Err(ParamError::new(
+            format!("grain[{k}].vx, vy"),
+            format!(
+                "the speed must be at most half the diameter per step, d/(2 Δt) = {} (got {})",
+                super::error::fmt_value(limit),
+                super::error::fmt_value(s.vel.length())
+            ),
+        ));
+    }
+    if s.omega.abs() > 1.0 / dt {
+        return Err(ParamError::new(
+            format!("grain[{k}].omega"),
+            format!(
+                "must be at most one radian per step, 1/Δt = {} (got {})",
+                super::error::fmt_value(1.0 / dt),
+                super::error::fmt_value(s.omega)
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses a box with a side longer than [`MAX_BOX_LENGTH`]; checked before
+/// anything is sized by the box (the wall rows, the cell grid).
+fn check_box_length(box_spec: BoxSpec) -> Result<(), ParamError> {
+    let sides = match box_spec {
+        BoxSpec::Periodic { lx, ly } => (lx, Some(ly), None),
+        BoxSpec::Walls {
+            lx,
+            y_bottom,
+            y_top,
+        } => (lx, None, Some(y_top - y_bottom)),
+    };
+    match overlong_side(sides) {
+        Some((field, v)) => Err(ParamError::new(
+            field,
+            format!("must be at most {MAX_BOX_LENGTH} (got {v})"),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The box's x period, its y period (periodic box) and its walls (walled
+/// box, made from `wall_params`), refusing walls that are not finite lines
+/// with the top above the bottom.
+fn box_geometry(
+    box_spec: BoxSpec,
+    wall_params: &WallParams,
+) -> Result<(f64, Option<f64>, Option<Walls>), ParamError> {
+    match box_spec {
+        BoxSpec::Periodic { lx, ly } => Ok((lx, Some(ly), None)),
+        BoxSpec::Walls {
+            lx,
+            y_bottom,
+            y_top,
+        } => {
+            if !(y_bottom.is_finite() && y_top.is_finite() && y_top > y_bottom) {
+                return Err(ParamError::new(
+                    "box.walls",
+                    format!("need finite y_bottom < y_top (got {y_bottom}, {y_top})"),
+                ));
+            }
+            Ok((lx, None, Some(Walls::new(lx, y_bottom, y_top, wall_params))))
+        }
+    }
+}
+
+/// Refuses periods shorter than 2 × (largest diameter + skin) (`reach`):
+/// the minimum image must be unique, so no disk may see two images of
+/// another.
+fn check_periods(lx: f64, ly_period: Option<f64>, reach: f64) -> Result<(), ParamError> {
+    if !(lx.is_finite() && lx >= reach) {
+        return Err(ParamError::new(
+            "box.lx",
+            format!(
+                "must be in [{reach:.3}, {MAX_BOX_LENGTH}] (at least 2 × (largest diameter + skin)); got {lx}"
+            ),
+        ));
+    }
+    if let Some(ly) = ly_period
+        && !(ly.is_finite() && ly >= reach)
+    {
+        return Err(ParamError::new(
+            "box.ly",
+            format!("must be >= {reach:.3} (2 × (largest diameter + skin)); got {ly}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses a mobile grain that does not lie strictly between the walls.
+fn check_between_walls(walls: &Walls, specs: &[GrainSpec]) -> Result<(), ParamError> {
+    for (k, s) in specs.iter().enumerate() {
+        if !(s.fixed || s.pos.y > walls.y[0] && s.pos.y < walls.y[1]) {
+            return Err(ParamError::new(
+                format!("grain[{k}].y"),
+                format!(
+                    "must lie between the walls ({}, {}); got {}",
+                    walls.y[0], walls.y[1], s.pos.y
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The kernel's step on this thread, and the rows' forces from their disks'
 /// (the wall disks are where the last drive put them).
 fn serial_forces<const FRICTION: bool, const BUDGET: bool>(
@@ -235,113 +362,17 @@ impl World {
     ) -> Result<Self, ParamError> {
         params.validate()?;
         for (k, s) in specs.iter().enumerate() {
-            let ok = s.pos.is_finite() && s.vel.is_finite() && s.omega.is_finite();
-            if !ok {
-                return Err(ParamError::new(
-                    format!("grain[{k}]"),
-                    "position, velocity and omega must be finite",
-                ));
-            }
-            if !(s.diameter.is_finite() && s.diameter > 0.0 && s.diameter <= 10.0) {
-                return Err(ParamError::new(
-                    format!("grain[{k}].diameter"),
-                    format!("must be in (0, 10] (got {})", s.diameter),
-                ));
-            }
-            // Spun faster than a radian a step, its surface could pass
-            // through another.
-            let dt = params.numerics.dt;
-            let limit = speed_limit(s.diameter, dt);
-            if s.vel.length() > limit {
-                return Err(ParamError::new(
-                    format!("grain[{k}].vx, vy"),
-                    format!(
-                        "the speed must be at most half the diameter per step, d/(2 Δt) = {} (got {})",
-                        super::error::fmt_value(limit),
-                        super::error::fmt_value(s.vel.length())
-                    ),
-                ));
-            }
-            if s.omega.abs() > 1.0 / dt {
-                return Err(ParamError::new(
-                    format!("grain[{k}].omega"),
-                    format!(
-                        "must be at most one radian per step, 1/Δt = {} (got {})",
-                        super::error::fmt_value(1.0 / dt),
-                        super::error::fmt_value(s.omega)
-                    ),
-                ));
-            }
+            check_grain_spec(k, s, params.numerics.dt)?;
         }
-        // Before anything is sized by the box (the wall rows, the cell grid).
-        let sides = match box_spec {
-            BoxSpec::Periodic { lx, ly } => (lx, Some(ly), None),
-            BoxSpec::Walls {
-                lx,
-                y_bottom,
-                y_top,
-                ..
-            } => (lx, None, Some(y_top - y_bottom)),
-        };
-        if let Some((field, v)) = overlong_side(sides) {
-            return Err(ParamError::new(
-                field,
-                format!("must be at most {MAX_BOX_LENGTH} (got {v})"),
-            ));
-        }
-        let (lx, ly_period, walls) = match box_spec {
-            BoxSpec::Periodic { lx, ly } => (lx, Some(ly), None),
-            BoxSpec::Walls {
-                lx,
-                y_bottom,
-                y_top,
-            } => {
-                if !(y_bottom.is_finite() && y_top.is_finite() && y_top > y_bottom) {
-                    return Err(ParamError::new(
-                        "box.walls",
-                        format!("need finite y_bottom < y_top (got {y_bottom}, {y_top})"),
-                    ));
-                }
-                (
-                    lx,
-                    None,
-                    Some(Walls::new(lx, y_bottom, y_top, &params.walls)),
-                )
-            }
-        };
+        check_box_length(box_spec)?;
+        let (lx, ly_period, walls) = box_geometry(box_spec, &params.walls)?;
         let n_wall = walls.as_ref().map_or(0, |w| 2 * w.n_disks);
         let grains = Grains::new(specs, n_wall, params.walls.disk_diameter);
-        // Minimum image must be unique: no disk may see two images of another.
         let reach =
             2.0 * (grains.max_diameter().max(params.walls.disk_diameter) + params.numerics.skin);
-        if !(lx.is_finite() && lx >= reach) {
-            return Err(ParamError::new(
-                "box.lx",
-                format!(
-                    "must be in [{reach:.3}, {MAX_BOX_LENGTH}] (at least 2 × (largest diameter + skin)); got {lx}"
-                ),
-            ));
-        }
-        if let Some(ly) = ly_period
-            && !(ly.is_finite() && ly >= reach)
-        {
-            return Err(ParamError::new(
-                "box.ly",
-                format!("must be >= {reach:.3} (2 × (largest diameter + skin)); got {ly}"),
-            ));
-        }
+        check_periods(lx, ly_period, reach)?;
         if let Some(w) = &walls {
-            for (k, s) in specs.iter().enumerate() {
-                if !(s.fixed || s.pos.y > w.y[0] && s.pos.y < w.y[1]) {
-                    return Err(ParamError::new(
-                        format!("grain[{k}].y"),
-                        format!(
-                            "must lie between the walls ({}, {}); got {}",
-                            w.y[0], w.y[1], s.pos.y
-                        ),
-                    ));
-                }
-            }
+            check_between_walls(w, specs)?;
         }
         check_dt(&params, grains.min_reduced_mass())?;
         check_tangential_dt(&params, grains.min_reduced_mass())?;
