@@ -65,12 +65,22 @@ pub struct Partition {
 impl Partition {
     /// Splits the grains into `chunks` runs of about equal pair counts.
     pub fn build(&mut self, nl: &NeighborList, n_grains: usize, n: usize, chunks: usize) {
-        let np = nl.pairs.len();
         // How many cross pairs (and homed or shared wall disks) there are
         // depends on the shares, that is on the measured times: room for as
         // many as there could be, so that no rebalance allocates inside the
         // step loop (reserved, never touched).
-        reserve_lists(self, (n_grains, n), np);
+        reserve_lists(self, (n_grains, n), nl.pairs.len());
+        self.set_bounds(nl, n_grains, chunks);
+        self.list_cross_pairs(nl, chunks);
+        self.index_cross_pairs(nl);
+        self.set_export_bounds(nl, chunks);
+        self.home_wall_disks(nl, n_grains, n, chunks);
+        self.key = (nl.rebuilds, chunks, n_grains, n);
+    }
+
+    /// The chunk bounds from the shares (even shares when the chunk count
+    /// changed).
+    fn set_bounds(&mut self, nl: &NeighborList, n_grains: usize, chunks: usize) {
         // One chunk needs no shares; keeping those of the last parallel
         // chunking spares re-tuning them when the thread count comes back.
         if chunks > 1 && self.weights.len() != chunks {
@@ -82,40 +92,37 @@ impl Partition {
         self.bounds
             .extend(inner_bounds(&self.weights[..chunks - 1], nl, n_grains));
         self.bounds.push(n_grains);
-        // Pair e's i is below grain b exactly when e < pair_start[b] (pairs
-        // in i order): the pairs themselves are not read but for the cross
-        // pairs (the earlier chunk's, mostly on this core), since in a
-        // parallel run their lines sit, freshly written, in the other
-        // cores' caches (reading them all costs a rebalance ~280 µs with
-        // distant cores).
-        let first_pair = |b: usize| nl.pair_start[b];
-        // The chunk of pair e (of its i end).
-        let chunk_of_pair = |e: u32, bounds: &[usize]| {
-            bounds[1..chunks]
-                .iter()
-                .take_while(|&&b| first_pair(b) <= e)
-                .count()
-        };
+    }
+
+    /// The cross pairs (i, k) with i in an earlier chunk than k, chunk by
+    /// chunk of k (`cross_pairs`, `cross_bounds`), and their k ends
+    /// (`halo_grains`).
+    fn list_cross_pairs(&mut self, nl: &NeighborList, chunks: usize) {
         self.halo_grains.clear();
         self.cross_pairs.clear();
         self.cross_bounds.clear();
         self.cross_bounds.push(0);
         for c in 0..chunks {
+            // Pair e's i lies in an earlier chunk exactly when e is below the
+            // chunk's first pair (see `chunk_of_pair`).
+            let first_pair = nl.pair_start[self.bounds[c]];
             for k in self.bounds[c]..self.bounds[c + 1] {
                 let before = self.cross_pairs.len();
                 let run = &nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize];
                 // In pair order, so the earlier chunks' pairs come first.
-                self.cross_pairs.extend(
-                    run.iter()
-                        .copied()
-                        .take_while(|&e| e < first_pair(self.bounds[c])),
-                );
+                self.cross_pairs
+                    .extend(run.iter().copied().take_while(|&e| e < first_pair));
                 if self.cross_pairs.len() > before {
                     self.halo_grains.push(k as u32);
                 }
             }
             self.cross_bounds.push(self.cross_pairs.len());
         }
+    }
+
+    /// The cross pairs in pair order (`cross_by_pair`), their i ends
+    /// (`cross_ends`), and each as k's chunk evaluates it (`cross`).
+    fn index_cross_pairs(&mut self, nl: &NeighborList) {
         self.cross_by_pair.clear();
         self.cross_by_pair.extend_from_slice(&self.cross_pairs);
         self.cross_by_pair.sort_unstable();
@@ -141,6 +148,11 @@ impl Partition {
                 image: p.image,
             }
         }));
+    }
+
+    /// Each chunk's run of the lists it exports: `halo_bounds`,
+    /// `end_bounds` (by grain) and `history_bounds` (by pair).
+    fn set_export_bounds(&mut self, nl: &NeighborList, chunks: usize) {
         // Each chunk's run of a list sorted by grain (or by pair).
         let runs = |out: &mut Vec<usize>, v: &[u32], start_of: &dyn Fn(usize) -> u32| {
             out.clear();
@@ -151,25 +163,23 @@ impl Partition {
         runs(&mut self.end_bounds, &self.cross_ends, &grain_start);
         let pair_start = |c: usize| nl.pair_start[self.bounds[c]];
         runs(&mut self.history_bounds, &self.cross_by_pair, &pair_start);
-        // A wall disk owns no pairs (i < j, walls last): its sum is the
-        // j side only, and a chunk holding all of it can form it in its task.
-        // The one chunk holding every pair (·, k) of the disks `disks`: None
-        // when they span chunks, `empty` when they have none.
-        let home_of = |disks: Range<usize>, empty: usize| {
-            let mut of = disks
-                .flat_map(|k| &nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize])
-                .map(|&e| chunk_of_pair(e, &self.bounds));
-            let first = of.next().unwrap_or(empty);
-            of.all(|c| c == first).then_some(first)
-        };
-        let home = |k: usize| home_of(k..k + 1, 0);
+    }
+
+    /// Which chunk sums the wall disks: a whole row's home (`row_home`),
+    /// else each disk's own (`homed_walls`, `homed_bounds`), else none
+    /// (`shared_walls`, summed after the pass).
+    fn home_wall_disks(&mut self, nl: &NeighborList, n_grains: usize, n: usize, chunks: usize) {
+        let inner = &self.bounds[1..chunks];
+        let home = |k: usize| sole_chunk(nl, inner, k..k + 1, 0);
         // The rows: bottom disks, then top (as many each). A row without
         // pairs sums to zero anywhere: in its own side's chunk.
         let n_disks = (n - n_grains) / 2;
         let row_of = |k: usize| usize::from(k - n_grains >= n_disks);
         self.row_home = [(0, 0), (1, chunks - 1)].map(|(side, empty)| {
             let disks = n_grains + side * n_disks..n_grains + (side + 1) * n_disks;
-            (n_disks > 0).then(|| home_of(disks, empty)).flatten()
+            (n_disks > 0)
+                .then(|| sole_chunk(nl, inner, disks, empty))
+                .flatten()
         });
         let by_disk = |k: &usize| self.row_home[row_of(*k)].is_none();
         self.homed_walls.clear();
@@ -191,7 +201,6 @@ impl Partition {
                 .filter(|&k| home(k).is_none())
                 .map(|k| k as u32),
         );
-        self.key = (nl.rebuilds, chunks, n_grains, n);
     }
 
     /// Whether the shares give the bounds this partition has (then `build`
@@ -202,6 +211,31 @@ impl Partition {
             && inner_bounds(&self.weights[..inner], nl, n_grains)
                 .eq(self.bounds[1..=inner].iter().copied())
     }
+}
+
+/// The chunk of pair e's i end, given the bounds between chunks (`inner`).
+/// Pair e's i is below grain b exactly when e < pair_start[b] (pairs in i
+/// order), so the pair itself is not read: in a parallel run its line sits,
+/// freshly written, in another core's cache.
+fn chunk_of_pair(nl: &NeighborList, inner: &[usize], e: u32) -> usize {
+    inner.iter().take_while(|&&b| nl.pair_start[b] <= e).count()
+}
+
+/// The one chunk holding every pair (·, k) of the wall disks `disks`: None
+/// when they span chunks, `empty` when they have none. A wall disk owns no
+/// pairs (i < j, walls last): its sum is the j side only, and a chunk
+/// holding all of it can form it in its task.
+fn sole_chunk(
+    nl: &NeighborList,
+    inner: &[usize],
+    disks: Range<usize>,
+    empty: usize,
+) -> Option<usize> {
+    let mut of = disks
+        .flat_map(|k| &nl.j_pairs[nl.j_start[k] as usize..nl.j_start[k + 1] as usize])
+        .map(|&e| chunk_of_pair(nl, inner, e));
+    let first = of.next().unwrap_or(empty);
+    of.all(|c| c == first).then_some(first)
 }
 
 /// The bounds between chunks whose shares of the pairs are `shares` (all
