@@ -541,145 +541,26 @@ pub fn prepare_until(
     stop: &AtomicBool,
     progress: &mut dyn FnMut(&PrepareEvent),
 ) -> Result<Prepared, PrepareError> {
-    let stopped = || stop.load(Ordering::Relaxed);
-    let dt = sim.numerics.dt;
-    if dt < MIN_PREPARE_DT {
-        return Err(ParamError::new(
-            "numerics.dt",
-            format!(
-                "must be >= {MIN_PREPARE_DT:e} for a preparation (got {dt:e}): its jam test counts steps, \
-                 and below this the grains grow faster than they relax; prepare at a larger Δt and \
-                 measure with the small one"
-            ),
-        )
-        .into());
-    }
+    check_prepare_dt(sim.numerics.dt)?;
     let mut rng = Rng::seed_from_u64(prep.seed);
     let (mut world, finals) = random_placement(prep, sim, &mut rng)?;
     check_final_stick_dt(sim, &finals)?;
-    let n = prep.grains as f64;
     let mu = sim.material.friction_coeff;
-    let stages = prep.stages();
     let frictional_path = mu > 0.0 && prep.preparation == Preparation::Frictional;
-    let mut frictional = frictional_path;
-    world.set_friction_coeff(if frictional { mu } else { 0.0 })?;
-    let mut switched_at = None;
-    let mut reports = Vec::with_capacity(stages);
-    let mut total_steps = 0u64;
-
-    for stage in 1..=stages {
-        let grown = prep.initial_shrink - prep.growth_step * stage as f64;
-        for (i, &d_final) in finals.iter().enumerate() {
-            let d = if stage == stages {
-                d_final
-            } else {
-                d_final - grown
-            };
-            world.set_diameter(i, d);
-        }
-        world.rebuild_neighbors()?;
-        let phi = observe::packing_fraction(&world);
-        let mut steps = 0u64;
-        let mut window_start = (0u64, f64::INFINITY);
-        let mut jammed = false;
-        let (vn, converged) = loop {
-            let vn = observe::overlap_energy(&world) / n;
-            progress(&PrepareEvent::Relax {
-                stage,
-                stages,
-                packing_fraction: phi,
-                overlap_energy_per_grain: vn,
-                steps,
-            });
-            if vn < prep.relax_threshold {
-                break (vn, true);
-            }
-            if steps >= prep.relax_max_steps {
-                break (vn, false);
-            }
-            // Jammed: over a whole window V_n fell by less than 1 % while the
-            // grains hardly move (KE/N < 1e-3 V_n/N): relaxing cannot reach
-            // the threshold, so stop (or, frictional, drop μ).
-            if steps - window_start.0 >= JAM_WINDOW {
-                let ke = observe::kinetic_energy(&world) / n;
-                if vn > 0.99 * window_start.1 && ke < 1e-3 * vn {
-                    if frictional {
-                        frictional = false;
-                        world.set_friction_coeff(0.0)?;
-                        switched_at = Some(stage);
-                        progress(&PrepareEvent::FrictionOff { stage });
-                    } else {
-                        jammed = true;
-                        break (vn, false);
-                    }
-                }
-                window_start = (steps, vn);
-            }
-            let chunk = prep.relax_check_interval.min(prep.relax_max_steps - steps);
-            if stopped() {
-                return Err(PrepareError::Interrupted);
-            }
-            world.run(chunk)?;
-            steps += chunk;
-        };
-        total_steps += steps;
-        reports.push(StageReport {
-            stage,
-            packing_fraction: phi,
-            steps,
-            overlap_energy_per_grain: vn,
-            converged,
-            jammed,
-            frictional,
-        });
-    }
+    let mut friction = GrowthFriction {
+        on: frictional_path,
+        switched_at: None,
+    };
+    world.set_friction_coeff(if friction.on { mu } else { 0.0 })?;
+    let stages = grow(&mut world, &finals, prep, &mut friction, stop, progress)?;
 
     // Compression at the target pressure: frictionless, or with the run's μ
     // on the frictional path.
     if frictional_path {
         world.set_friction_coeff(mu)?;
     }
-    world.set_wall_control(WallControl::Pressure(prep.pressure))?;
-    let mut steps = 0u64;
-    let mut prev = observe::overlap_energy(&world);
-    let compression = loop {
-        if stopped() {
-            return Err(PrepareError::Interrupted);
-        }
-        world.run(prep.compress_window)?;
-        steps += prep.compress_window;
-        let vn = observe::overlap_energy(&world);
-        let relative_change = if vn > 0.0 {
-            (vn - prev).abs() / vn
-        } else {
-            f64::INFINITY
-        };
-        prev = vn;
-        let wall_pressure = observe::wall_pressures(&world);
-        progress(&PrepareEvent::Compress {
-            steps,
-            overlap_energy_per_grain: vn / n,
-            relative_change,
-            wall_pressure,
-            packing_fraction: observe::packing_fraction(&world),
-        });
-        let pressure_ok = wall_pressure
-            .iter()
-            .all(|p| (p - prep.pressure).abs() <= prep.compress_pressure_tol * prep.pressure);
-        let at_rest = observe::kinetic_energy(&world) < prep.compress_kinetic_ratio * vn;
-        let converged = relative_change < prep.compress_tol && pressure_ok && at_rest;
-        if converged || steps >= prep.compress_max_steps {
-            break CompressionReport {
-                steps,
-                converged,
-                relative_change,
-                overlap_energy_per_grain: vn / n,
-                wall_pressure,
-                kinetic_energy_per_grain: observe::kinetic_energy(&world) / n,
-            };
-        }
-    };
-    total_steps += steps;
+    let compression = compress(&mut world, prep, stop, progress)?;
+    let total_steps = stages.iter().map(|s| s.steps).sum::<u64>() + compression.steps;
     world.step = 0;
     if !frictional_path {
         // The run's μ, every spring from zero history (a frictionless world
@@ -688,21 +569,11 @@ pub fn prepare_until(
         world.clear_tangential_history();
     }
 
-    let growth_path = match (frictional_path, switched_at) {
-        (false, _) if mu == 0.0 => "frictionless (μ = 0)".to_owned(),
-        (false, _) => {
-            "frictionless growth and compression, the run's μ switched on for the shear".to_owned()
-        }
-        (true, Some(k)) => format!(
-            "frictional growth, jammed at stage {k}: frictionless from there, compression with μ = {mu}"
-        ),
-        (true, None) => format!("frictional growth and compression (μ = {mu})"),
-    };
     let report = PrepareReport {
         params: *prep,
         friction_coeff: mu,
-        growth_path,
-        stages: reports,
+        growth_path: describe_growth_path(frictional_path, friction.switched_at, mu),
+        stages,
         compression,
         box_length: prep.box_length(),
         packing_fraction: observe::packing_fraction(&world),
@@ -711,4 +582,222 @@ pub fn prepare_until(
         total_steps,
     };
     Ok(Prepared { world, rng, report })
+}
+
+/// Refuses a Δt below [`MIN_PREPARE_DT`], at which the jam test's step
+/// window is too short for any relaxation to show.
+fn check_prepare_dt(dt: f64) -> Result<(), ParamError> {
+    if dt < MIN_PREPARE_DT {
+        return Err(ParamError::new(
+            "numerics.dt",
+            format!(
+                "must be >= {MIN_PREPARE_DT:e} for a preparation (got {dt:e}): its jam test counts steps, \
+                 and below this the grains grow faster than they relax; prepare at a larger Δt and \
+                 measure with the small one"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Friction during the growth: on along the frictional path until a stage
+/// jams, off from there on.
+struct GrowthFriction {
+    /// The grains have the run's μ.
+    on: bool,
+    /// The stage at which the jammed packing lost its friction.
+    switched_at: Option<usize>,
+}
+
+impl GrowthFriction {
+    /// Switches friction off in `world` because the packing jammed in
+    /// `stage`, and says so to `progress`.
+    fn switch_off(
+        &mut self,
+        world: &mut World,
+        stage: usize,
+        progress: &mut dyn FnMut(&PrepareEvent),
+    ) -> Result<(), ParamError> {
+        self.on = false;
+        world.set_friction_coeff(0.0)?;
+        self.switched_at = Some(stage);
+        progress(&PrepareEvent::FrictionOff { stage });
+        Ok(())
+    }
+}
+
+/// Grows the grains from their shrunken placement to their final diameters
+/// in `prep.stages()` stages, relaxing the packing after each one.
+fn grow(
+    world: &mut World,
+    finals: &[f64],
+    prep: &PrepareParams,
+    friction: &mut GrowthFriction,
+    stop: &AtomicBool,
+    progress: &mut dyn FnMut(&PrepareEvent),
+) -> Result<Vec<StageReport>, PrepareError> {
+    let stages = prep.stages();
+    let mut reports = Vec::with_capacity(stages);
+    for stage in 1..=stages {
+        set_stage_diameters(world, finals, prep, stage, stages)?;
+        reports.push(relax_stage(
+            world, prep, stage, stages, friction, stop, progress,
+        )?);
+    }
+    Ok(reports)
+}
+
+/// Gives every grain its diameter at growth stage `stage` of `stages` (the
+/// final diameter exactly at the last stage) and rebuilds the neighbour
+/// list for the grown grains.
+fn set_stage_diameters(
+    world: &mut World,
+    finals: &[f64],
+    prep: &PrepareParams,
+    stage: usize,
+    stages: usize,
+) -> Result<(), SimError> {
+    let remaining_shrink = prep.initial_shrink - prep.growth_step * stage as f64;
+    for (i, &d_final) in finals.iter().enumerate() {
+        let d = if stage == stages {
+            d_final
+        } else {
+            d_final - remaining_shrink
+        };
+        world.set_diameter(i, d);
+    }
+    world.rebuild_neighbors()
+}
+
+/// Relaxes the packing of growth stage `stage` of `stages` until V_n/N falls
+/// below the threshold, the step cap is hit or the packing jams; a jam with
+/// friction on switches friction off and the relaxation goes on.
+fn relax_stage(
+    world: &mut World,
+    prep: &PrepareParams,
+    stage: usize,
+    stages: usize,
+    friction: &mut GrowthFriction,
+    stop: &AtomicBool,
+    progress: &mut dyn FnMut(&PrepareEvent),
+) -> Result<StageReport, PrepareError> {
+    let n = prep.grains as f64;
+    let phi = observe::packing_fraction(world);
+    let mut steps = 0u64;
+    let mut window_start = (0u64, f64::INFINITY);
+    let mut jammed = false;
+    let (vn, converged) = loop {
+        let vn = observe::overlap_energy(world) / n;
+        progress(&PrepareEvent::Relax {
+            stage,
+            stages,
+            packing_fraction: phi,
+            overlap_energy_per_grain: vn,
+            steps,
+        });
+        if vn < prep.relax_threshold {
+            break (vn, true);
+        }
+        if steps >= prep.relax_max_steps {
+            break (vn, false);
+        }
+        // Jammed: over a whole window V_n fell by less than 1 % while the
+        // grains hardly move (KE/N < 1e-3 V_n/N): relaxing cannot reach
+        // the threshold, so stop (or, frictional, drop μ).
+        if steps - window_start.0 >= JAM_WINDOW {
+            let ke = observe::kinetic_energy(world) / n;
+            if vn > 0.99 * window_start.1 && ke < 1e-3 * vn {
+                if friction.on {
+                    friction.switch_off(world, stage, progress)?;
+                } else {
+                    jammed = true;
+                    break (vn, false);
+                }
+            }
+            window_start = (steps, vn);
+        }
+        let chunk = prep.relax_check_interval.min(prep.relax_max_steps - steps);
+        if stop.load(Ordering::Relaxed) {
+            return Err(PrepareError::Interrupted);
+        }
+        world.run(chunk)?;
+        steps += chunk;
+    };
+    Ok(StageReport {
+        stage,
+        packing_fraction: phi,
+        steps,
+        overlap_energy_per_grain: vn,
+        converged,
+        jammed,
+        frictional: friction.on,
+    })
+}
+
+/// Compresses the packing with the walls under pressure control at
+/// `prep.pressure`, window by window, until V_n is stationary, both wall
+/// pressures are at the target and the grains are at rest, or the step cap
+/// is hit.
+fn compress(
+    world: &mut World,
+    prep: &PrepareParams,
+    stop: &AtomicBool,
+    progress: &mut dyn FnMut(&PrepareEvent),
+) -> Result<CompressionReport, PrepareError> {
+    let n = prep.grains as f64;
+    world.set_wall_control(WallControl::Pressure(prep.pressure))?;
+    let mut steps = 0u64;
+    let mut prev = observe::overlap_energy(world);
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            return Err(PrepareError::Interrupted);
+        }
+        world.run(prep.compress_window)?;
+        steps += prep.compress_window;
+        let vn = observe::overlap_energy(world);
+        let relative_change = if vn > 0.0 {
+            (vn - prev).abs() / vn
+        } else {
+            f64::INFINITY
+        };
+        prev = vn;
+        let wall_pressure = observe::wall_pressures(world);
+        progress(&PrepareEvent::Compress {
+            steps,
+            overlap_energy_per_grain: vn / n,
+            relative_change,
+            wall_pressure,
+            packing_fraction: observe::packing_fraction(world),
+        });
+        let pressure_ok = wall_pressure
+            .iter()
+            .all(|p| (p - prep.pressure).abs() <= prep.compress_pressure_tol * prep.pressure);
+        let at_rest = observe::kinetic_energy(world) < prep.compress_kinetic_ratio * vn;
+        let converged = relative_change < prep.compress_tol && pressure_ok && at_rest;
+        if converged || steps >= prep.compress_max_steps {
+            return Ok(CompressionReport {
+                steps,
+                converged,
+                relative_change,
+                overlap_energy_per_grain: vn / n,
+                wall_pressure,
+                kinetic_energy_per_grain: observe::kinetic_energy(world) / n,
+            });
+        }
+    }
+}
+
+/// What friction did during growth and compression, in words, for the
+/// report.
+fn describe_growth_path(frictional_path: bool, switched_at: Option<usize>, mu: f64) -> String {
+    match (frictional_path, switched_at) {
+        (false, _) if mu == 0.0 => "frictionless (μ = 0)".to_owned(),
+        (false, _) => {
+            "frictionless growth and compression, the run's μ switched on for the shear".to_owned()
+        }
+        (true, Some(k)) => format!(
+            "frictional growth, jammed at stage {k}: frictionless from there, compression with μ = {mu}"
+        ),
+        (true, None) => format!("frictional growth and compression (μ = {mu})"),
+    }
 }
