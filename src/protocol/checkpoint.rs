@@ -329,6 +329,41 @@ pub fn encode(world: &World, rng: Option<&Rng>, metadata: &str) -> Vec<u8> {
 
 /// Parses and validates a checkpoint.
 pub fn decode(bytes: &[u8]) -> Result<Checkpoint, CheckpointError> {
+    let payload = read_frame(bytes)?;
+    let mut r = Reader {
+        buf: payload,
+        at: 0,
+    };
+    let written_by = r.str()?;
+    let metadata = r.str()?;
+    let rng = read_rng(&mut r)?;
+    let params = read_params(&mut r)?;
+    let lx = r.f64()?;
+    let has_ly = r.bool()?;
+    let ly = r.f64()?;
+    let step = r.u64()?;
+    let grains = read_grains(&mut r)?;
+    let walls = read_walls(&mut r)?;
+    let neighbors = read_neighbors(&mut r)?;
+    let budget = read_budget(&mut r)?;
+    if r.at != payload.len() {
+        return Err(corrupt("trailing bytes after the last section"));
+    }
+    let ly_period = has_ly.then_some(ly);
+    let mut world = World::restore(params, grains, lx, ly_period, walls, neighbors, step)
+        .map_err(|e| corrupt(e.to_string()))?;
+    world.budget = budget;
+    Ok(Checkpoint {
+        world,
+        rng,
+        metadata,
+        written_by,
+    })
+}
+
+/// Checks the frame around the payload (magic bytes, kind, format version,
+/// payload length against the file size, checksum) and returns the payload.
+fn read_frame(bytes: &[u8]) -> Result<&[u8], CheckpointError> {
     if bytes.len() < 12 || &bytes[..8] != MAGIC || &bytes[8..12] != KIND {
         return Err(CheckpointError::Foreign);
     }
@@ -356,12 +391,12 @@ pub fn decode(bytes: &[u8]) -> Result<Checkpoint, CheckpointError> {
     if h.0 != stored {
         return Err(corrupt("checksum mismatch"));
     }
-    let mut r = Reader {
-        buf: payload,
-        at: 0,
-    };
-    let written_by = r.str()?;
-    let metadata = r.str()?;
+    Ok(payload)
+}
+
+/// The protocol's generator: a presence flag, then four state words that
+/// are written (as zeros) even when there is none.
+fn read_rng(r: &mut Reader) -> Result<Option<Rng>, CheckpointError> {
     let has_rng = r.bool()?;
     let state = [r.u64()?, r.u64()?, r.u64()?, r.u64()?];
     let rng = if has_rng {
@@ -369,12 +404,12 @@ pub fn decode(bytes: &[u8]) -> Result<Checkpoint, CheckpointError> {
     } else {
         None
     };
-    let params = read_params(&mut r)?;
-    let lx = r.f64()?;
-    let has_ly = r.bool()?;
-    let ly = r.f64()?;
-    let step = r.u64()?;
+    Ok(rng)
+}
 
+/// The grain section: the count of real grains, then one length-prefixed
+/// array per field, all of one length, which may exceed the count.
+fn read_grains(r: &mut Reader) -> Result<Grains, CheckpointError> {
     let n_grains = r.u64()? as usize;
     let mut grains = Grains {
         pos: r.vec2s()?,
@@ -403,54 +438,63 @@ pub fn decode(bytes: &[u8]) -> Result<Checkpoint, CheckpointError> {
         return Err(corrupt("grain arrays have inconsistent lengths"));
     }
     grains.n_grains = n_grains;
+    Ok(grains)
+}
 
-    let walls = if r.bool()? {
-        let n_disks = r.u64()? as usize;
-        let spacing = r.f64()?;
-        let mut y = [0.0; 2];
-        let mut vy = [0.0; 2];
-        let mut x_offset = [0.0; 2];
-        let mut vx = [0.0; 2];
-        let mut force = [DVec2::ZERO; 2];
-        for s in 0..2 {
-            y[s] = r.f64()?;
-            vy[s] = r.f64()?;
-            x_offset[s] = r.f64()?;
-            vx[s] = r.f64()?;
-            force[s] = r.vec2()?;
-        }
-        let base_x = r.f64s()?;
-        let mass = r.f64()?;
-        let damping = r.f64()?;
-        let control = match (r.u8()?, r.f64()?) {
-            (0, _) => WallControl::Fixed,
-            (1, p) => WallControl::Pressure(p),
-            (b, _) => return Err(corrupt(format!("bad wall control tag {b}"))),
-        };
-        let drive = ShearDrive {
-            amplitude: r.f64()?,
-            angular_freq: r.f64()?,
-            phase_origin: r.f64()?,
-            step_origin: r.u64()?,
-        };
-        Some(Walls {
-            n_disks,
-            spacing,
-            y,
-            vy,
-            x_offset,
-            vx,
-            base_x,
-            mass,
-            damping,
-            control,
-            drive,
-            force,
-        })
-    } else {
-        None
+/// The wall section: a presence flag, then the disk rows, the state of each
+/// wall (bottom, top), the control and the shear drive.
+fn read_walls(r: &mut Reader) -> Result<Option<Walls>, CheckpointError> {
+    if !r.bool()? {
+        return Ok(None);
+    }
+    let n_disks = r.u64()? as usize;
+    let spacing = r.f64()?;
+    let mut y = [0.0; 2];
+    let mut vy = [0.0; 2];
+    let mut x_offset = [0.0; 2];
+    let mut vx = [0.0; 2];
+    let mut force = [DVec2::ZERO; 2];
+    for s in 0..2 {
+        y[s] = r.f64()?;
+        vy[s] = r.f64()?;
+        x_offset[s] = r.f64()?;
+        vx[s] = r.f64()?;
+        force[s] = r.vec2()?;
+    }
+    let base_x = r.f64s()?;
+    let mass = r.f64()?;
+    let damping = r.f64()?;
+    let control = match (r.u8()?, r.f64()?) {
+        (0, _) => WallControl::Fixed,
+        (1, p) => WallControl::Pressure(p),
+        (b, _) => return Err(corrupt(format!("bad wall control tag {b}"))),
     };
+    let drive = ShearDrive {
+        amplitude: r.f64()?,
+        angular_freq: r.f64()?,
+        phase_origin: r.f64()?,
+        step_origin: r.u64()?,
+    };
+    Ok(Some(Walls {
+        n_disks,
+        spacing,
+        y,
+        vy,
+        x_offset,
+        vx,
+        base_x,
+        mass,
+        damping,
+        control,
+        drive,
+        force,
+    }))
+}
 
+/// The contact section: the pair list with each pair's tangential history,
+/// then the Verlet list's rebuild state (reference positions, pending
+/// flag, rebuild count).
+fn read_neighbors(r: &mut Reader) -> Result<NeighborList, CheckpointError> {
     let np = r.len(32)?;
     let mut pairs = Vec::with_capacity(np);
     for _ in 0..np {
@@ -461,36 +505,24 @@ pub fn decode(bytes: &[u8]) -> Result<Checkpoint, CheckpointError> {
             history: r.f64()?,
         });
     }
-    let ref_pos = r.vec2s()?;
-    let ref_walls = [r.vec2()?, r.vec2()?];
-    let needs_rebuild = r.bool()?;
-    let rebuilds = r.u64()?;
-    let budget = EnergyBudget {
+    let mut neighbors = NeighborList::default();
+    neighbors.pairs = pairs;
+    neighbors.ref_pos = r.vec2s()?;
+    neighbors.ref_walls = [r.vec2()?, r.vec2()?];
+    neighbors.needs_rebuild = r.bool()?;
+    neighbors.rebuilds = r.u64()?;
+    Ok(neighbors)
+}
+
+/// The energy books: whether they are kept, then each channel.
+fn read_budget(r: &mut Reader) -> Result<EnergyBudget, CheckpointError> {
+    Ok(EnergyBudget {
         enabled: r.bool()?,
         wall_work: r.f64()?,
         normal_damping: r.f64()?,
         tangential_damping: r.f64()?,
         sliding: r.f64()?,
         opened_contacts: r.f64()?,
-    };
-    if r.at != payload.len() {
-        return Err(corrupt("trailing bytes after the last section"));
-    }
-    let mut neighbors = NeighborList::default();
-    neighbors.pairs = pairs;
-    neighbors.ref_pos = ref_pos;
-    neighbors.ref_walls = ref_walls;
-    neighbors.needs_rebuild = needs_rebuild;
-    neighbors.rebuilds = rebuilds;
-    let ly_period = has_ly.then_some(ly);
-    let mut world = World::restore(params, grains, lx, ly_period, walls, neighbors, step)
-        .map_err(|e| corrupt(e.to_string()))?;
-    world.budget = budget;
-    Ok(Checkpoint {
-        world,
-        rng,
-        metadata,
-        written_by,
     })
 }
 
