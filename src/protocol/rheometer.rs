@@ -477,82 +477,196 @@ pub fn measure(
     } else {
         start_shear(world, params.strain_amplitude, params.frequency)?;
     }
-    let fail = |report: RheometerReport, error: SimError| MeasureError::Sim {
-        report: Box::new(report),
-        error,
-    };
-    let which = params.stress_contacts;
-    let m = params.samples_per_cycle as u64;
-    let total_samples = u64::from(params.total_cycles()) * m;
-    let steps_per_sample = 1.0 / (params.frequency * dt * m as f64);
-    let origin = world.step;
-    let total_steps = (total_samples as f64 * steps_per_sample).ceil() as u64;
-    let fabric_samples: Vec<(f64, u64)> = params
-        .fabric_phases
-        .iter()
-        .map(|&p| (p, (p * m as f64).round() as u64))
-        .collect();
-    let mut histograms: Vec<FabricHistogram> = fabric_samples
-        .iter()
-        .map(|_| FabricHistogram::new(params.fabric_bins))
-        .collect();
-    let warmup_samples = u64::from(params.warmup_cycles) * m;
-    let mut cached: Option<(u64, Sample)> = None;
-    let gamma0 = params.strain_amplitude;
-    let omega = std::f64::consts::TAU * params.frequency;
+    let mut sampling = Sampling::new(world, params);
+    for g in 0..=sampling.total_samples {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        if let Err(error) = sampling.take(world, g, &mut report, events) {
+            return Err(MeasureError::Sim {
+                report: Box::new(report),
+                error,
+            });
+        }
+    }
+    report.complete = report.cycles.len() == params.total_cycles() as usize;
+    report.fabric = sampling.fabric();
+    close_energy_books(&mut report, world);
+    Ok(report)
+}
 
-    // Observe the world at relative step `n` (advancing to it).
-    let observe_at = |world: &mut World,
-                      n: u64,
-                      cached: &mut Option<(u64, Sample)>,
-                      report: &mut RheometerReport| {
-        if let Some((k, s)) = cached
+/// Observes the world at steps counted from the start of the shear,
+/// remembering the last observation: the step after one sample is often the
+/// step of the next, which is then observed once.
+struct StepObserver {
+    /// Contacts of the stress.
+    which: StressContacts,
+    /// The world's step counter when the shear started.
+    origin: u64,
+    /// Δt.
+    dt: f64,
+    /// Ω.
+    angular_freq: f64,
+    /// γ0.
+    strain_amplitude: f64,
+    /// The last relative step observed and what was seen there.
+    cached: Option<(u64, Sample)>,
+}
+
+impl StepObserver {
+    /// The state at relative step `n`, stepping `world` forward to it;
+    /// `steps` is kept at the steps driven so far.
+    fn at(&mut self, world: &mut World, n: u64, steps: &mut u64) -> Result<Sample, SimError> {
+        if let Some((k, s)) = &self.cached
             && *k == n
         {
             return Ok(*s);
         }
-        world.run(n.saturating_sub(world.step - origin))?;
-        report.steps = world.step - origin;
-        let mut s = Sample::observe(world, which);
-        s.time = n as f64 * dt;
-        s.phase = omega * s.time;
-        s.strain = gamma0 * s.phase.sin();
-        *cached = Some((n, s));
+        world.run(n.saturating_sub(world.step - self.origin))?;
+        *steps = world.step - self.origin;
+        let mut s = Sample::observe(world, self.which);
+        s.time = n as f64 * self.dt;
+        s.phase = self.angular_freq * s.time;
+        s.strain = self.strain_amplitude * s.phase.sin();
+        self.cached = Some((n, s));
         Ok(s)
-    };
+    }
+}
 
-    for g in 0..=total_samples {
-        if stop.load(Ordering::Relaxed) {
-            break;
+/// The cycle loop of a measurement: where its samples fall, and what it
+/// accumulates between them (the fabric histograms, the last observation).
+struct Sampling<'a> {
+    /// The settings.
+    params: &'a RheometerParams,
+    /// M.
+    samples_per_cycle: u64,
+    /// Samples of the whole run, warm-up included.
+    total_samples: u64,
+    /// Samples of the warm-up cycles.
+    warmup_samples: u64,
+    /// Steps between two samples, 1/(f Δt M), not a whole number in general.
+    steps_per_sample: f64,
+    /// Steps of the whole run, for the progress events.
+    total_steps: u64,
+    /// Each requested fabric phase (fraction of a cycle) and its sample
+    /// index within a cycle.
+    fabric_samples: Vec<(f64, u64)>,
+    /// One histogram per fabric phase, over the measured cycles.
+    histograms: Vec<FabricHistogram>,
+    /// Observation of the world at given steps.
+    observer: StepObserver,
+}
+
+impl<'a> Sampling<'a> {
+    /// The plan of a measurement of `world` (shear started, nothing yet
+    /// driven) with `params`.
+    fn new(world: &World, params: &'a RheometerParams) -> Self {
+        let dt = world.params.numerics.dt;
+        let m = params.samples_per_cycle as u64;
+        let total_samples = u64::from(params.total_cycles()) * m;
+        let steps_per_sample = 1.0 / (params.frequency * dt * m as f64);
+        let fabric_samples: Vec<(f64, u64)> = params
+            .fabric_phases
+            .iter()
+            .map(|&p| (p, (p * m as f64).round() as u64))
+            .collect();
+        let histograms = fabric_samples
+            .iter()
+            .map(|_| FabricHistogram::new(params.fabric_bins))
+            .collect();
+        Self {
+            params,
+            samples_per_cycle: m,
+            total_samples,
+            warmup_samples: u64::from(params.warmup_cycles) * m,
+            steps_per_sample,
+            total_steps: (total_samples as f64 * steps_per_sample).ceil() as u64,
+            fabric_samples,
+            histograms,
+            observer: StepObserver {
+                which: params.stress_contacts,
+                origin: world.step,
+                dt,
+                angular_freq: std::f64::consts::TAU * params.frequency,
+                strain_amplitude: params.strain_amplitude,
+                cached: None,
+            },
         }
-        if g == warmup_samples && params.energy_budget {
-            // Books over the measured cycles only: start them at phase 0.
-            let start = (g as f64 * steps_per_sample).floor() as u64;
-            if let Err(e) = observe_at(world, start, &mut cached, &mut report) {
-                return Err(fail(report, e));
+    }
+
+    /// Takes sample `g` (g = cycle·M + k) into `report`: opens the energy
+    /// books at the first measured one, records the sample and the fabric
+    /// at its phase, closes the cycle that it completes, and reports each
+    /// to `events`. Sample `total_samples` only closes the last cycle.
+    fn take(
+        &mut self,
+        world: &mut World,
+        g: u64,
+        report: &mut RheometerReport,
+        events: &mut dyn FnMut(RheometerEvent),
+    ) -> Result<(), SimError> {
+        let m = self.samples_per_cycle;
+        if g == self.warmup_samples && self.params.energy_budget {
+            self.open_energy_books(world, g, report)?;
+        }
+        let sample = self.sample_at(world, g, &mut report.steps)?;
+        if g < self.total_samples {
+            if g >= self.warmup_samples {
+                self.add_fabric(world, g % m);
             }
-            world.budget = EnergyBudget {
-                enabled: true,
-                ..EnergyBudget::default()
-            };
-            report.energy = Some(EnergyReport {
-                energy_start: observe::kinetic_energy(world) + observe::elastic_energy(world),
-                ..EnergyReport::default()
-            });
-            // The books start at this step; samples of this step stay valid.
+            report.samples.push(sample);
+            events(RheometerEvent::Sample(&sample));
+            events(RheometerEvent::Observed { index: g, world });
         }
-        let target = g as f64 * steps_per_sample;
+        // A cycle completes with its last sample.
+        if g > 0 && g.is_multiple_of(m) {
+            self.complete_cycle(g, world.lx, report, events);
+        }
+        events(RheometerEvent::Progress {
+            steps: world.step - self.observer.origin,
+            total: self.total_steps,
+            cycle: (g / m) as u32,
+        });
+        Ok(())
+    }
+
+    /// Starts the energy books at sample `g`, the first of the measured
+    /// cycles (phase 0), so that they cover the measured cycles only.
+    fn open_energy_books(
+        &mut self,
+        world: &mut World,
+        g: u64,
+        report: &mut RheometerReport,
+    ) -> Result<(), SimError> {
+        let start = (g as f64 * self.steps_per_sample).floor() as u64;
+        self.observer.at(world, start, &mut report.steps)?;
+        world.budget = EnergyBudget {
+            enabled: true,
+            ..EnergyBudget::default()
+        };
+        report.energy = Some(EnergyReport {
+            energy_start: observe::kinetic_energy(world) + observe::elastic_energy(world),
+            ..EnergyReport::default()
+        });
+        // The books start at this step; samples of this step stay valid.
+        Ok(())
+    }
+
+    /// Sample `g` at its phase 2πg/M: the states of the steps on either side
+    /// interpolated linearly when the phase falls between them.
+    fn sample_at(
+        &mut self,
+        world: &mut World,
+        g: u64,
+        steps: &mut u64,
+    ) -> Result<Sample, SimError> {
+        let m = self.samples_per_cycle;
+        let target = g as f64 * self.steps_per_sample;
         let n = target.floor() as u64;
         let w = target - n as f64;
-        let a = match observe_at(world, n, &mut cached, &mut report) {
-            Ok(s) => s,
-            Err(e) => return Err(fail(report, e)),
-        };
+        let a = self.observer.at(world, n, steps)?;
         let mut sample = if w > 0.0 {
-            let b = match observe_at(world, n + 1, &mut cached, &mut report) {
-                Ok(s) => s,
-                Err(e) => return Err(fail(report, e)),
-            };
+            let b = self.observer.at(world, n + 1, steps)?;
             Sample::lerp(&a, &b, w)
         } else {
             a
@@ -560,46 +674,47 @@ pub fn measure(
         // Exact phase and strain of the sample, not the interpolated ones.
         let phase = std::f64::consts::TAU * g as f64 / m as f64;
         sample.phase = phase;
-        sample.time = phase / omega;
-        sample.strain = gamma0 * phase.sin();
+        sample.time = phase / self.observer.angular_freq;
+        sample.strain = self.observer.strain_amplitude * phase.sin();
         sample.cycle = (g / m) as u32;
-        if g < total_samples {
-            // Fabric at its phases of measured cycles (state at the nearest step).
-            let k = g % m;
-            if g >= warmup_samples {
-                for (h, &(_, ks)) in histograms.iter_mut().zip(&fabric_samples) {
-                    // The state within one step of the phase.
-                    if ks == k {
-                        h.add_world(world, which);
-                    }
-                }
-            }
-            report.samples.push(sample);
-            events(RheometerEvent::Sample(&sample));
-            events(RheometerEvent::Observed { index: g, world });
-        }
-        // A cycle completes with its last sample.
-        if g > 0 && g % m == 0 {
-            let c = (g / m - 1) as u32;
-            let start = (c as usize) * m as usize;
-            let slice = &report.samples[start..start + m as usize];
-            let cycle = cycle_report(slice, c, params, world.lx);
-            report.cycles.push(cycle);
-            events(RheometerEvent::Cycle(&cycle));
-        }
-        events(RheometerEvent::Progress {
-            steps: world.step - origin,
-            total: total_steps,
-            cycle: (g / m) as u32,
-        });
+        Ok(sample)
     }
-    report.complete = report.cycles.len() == params.total_cycles() as usize;
-    report.fabric = fabric_samples
-        .iter()
-        .zip(&histograms)
-        .filter(|(_, h)| h.snapshots > 0)
-        .map(|(&(p, _), h)| (p, h.fabric()))
-        .collect();
-    close_energy_books(&mut report, world);
-    Ok(report)
+
+    /// Adds `world` to the histogram of every fabric phase that falls on
+    /// sample `k` of a cycle (the state within one step of the phase).
+    fn add_fabric(&mut self, world: &World, k: u64) {
+        for (h, &(_, ks)) in self.histograms.iter_mut().zip(&self.fabric_samples) {
+            if ks == k {
+                h.add_world(world, self.observer.which);
+            }
+        }
+    }
+
+    /// Reports the cycle that sample `g` completes, from its M samples.
+    fn complete_cycle(
+        &self,
+        g: u64,
+        lx: f64,
+        report: &mut RheometerReport,
+        events: &mut dyn FnMut(RheometerEvent),
+    ) {
+        let m = self.samples_per_cycle;
+        let c = (g / m - 1) as u32;
+        let start = (c as usize) * m as usize;
+        let slice = &report.samples[start..start + m as usize];
+        let cycle = cycle_report(slice, c, self.params, lx);
+        report.cycles.push(cycle);
+        events(RheometerEvent::Cycle(&cycle));
+    }
+
+    /// The fabric of every requested phase that was reached, averaged over
+    /// the measured cycles.
+    fn fabric(&self) -> Vec<(f64, Fabric)> {
+        self.fabric_samples
+            .iter()
+            .zip(&self.histograms)
+            .filter(|(_, h)| h.snapshots > 0)
+            .map(|(&(p, _), h)| (p, h.fabric()))
+            .collect()
+    }
 }
