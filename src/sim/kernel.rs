@@ -277,7 +277,9 @@ pub(crate) struct Run<'a> {
     pub dissipation: &'a mut [[f64; 4]],
 }
 
-/// The hot loop over a run of pairs whose i ends lie in `run` (in pair
+/// Kept whole on purpose: it is the hot loop, and one body keeps the
+/// current i's running sums in registers without relying on how helpers
+/// would be inlined. The loop over a run of pairs whose i ends lie in `run` (in pair
 /// order): i's share summed in registers, j's scattered into j when j is in
 /// the run, handed to `far` otherwise. `diameter` is indexed by disk. Its
 /// own function, so that what its caller does around it does not change
