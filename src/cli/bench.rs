@@ -606,17 +606,37 @@ fn write_scan(
     Ok(())
 }
 
+/// Wall steps between the drift checks' observations.
+const DRIFT_CHUNK: u64 = 100_000;
+
+/// `bench drift`: the energy books and wall kinematics of a long sheared
+/// run, and momentum conservation in a periodic box, as one JSON line.
 fn drift(a: DriftArgs) -> anyhow::Result<()> {
-    use crate::sim::grains::GrainSpec;
-    use crate::sim::world::{BoxSpec, EnergyBudget};
-    use glam::DVec2;
     anyhow::ensure!(
         (1..=1_000_000_000).contains(&a.steps),
         "invalid --steps: must be in [1, 1e9] (got {})",
         a.steps
     );
+    let (params, sheared) = drift_sheared(&a)?;
+    let periodic = drift_periodic(&a, params)?;
+    result_line!(
+        "{}",
+        serde_json::json!({
+            "grains": a.grains,
+            "steps": a.steps,
+            "sheared": sheared,
+            "periodic": periodic,
+        })
+    )
+    .context("writing the report to stdout")?;
+    Ok(())
+}
+
+/// A sheared packing between walls, energy books over the whole run: the
+/// books' imbalance and how far the wall disks stray from their drive.
+fn drift_sheared(a: &DriftArgs) -> anyhow::Result<(SimParams, serde_json::Value)> {
+    use crate::sim::world::EnergyBudget;
     let t0 = Instant::now();
-    // 1. Sheared packing between walls, energy books over the whole run.
     let mut world = super::with_threads(0, || bench_packing(a.grains, a.packing.as_deref()))??;
     start_shear(&mut world, 2e-3, 1e-3)?;
     // A packing's count includes its preparation's rebuilds.
@@ -626,13 +646,12 @@ fn drift(a: DriftArgs) -> anyhow::Result<()> {
         enabled: true,
         ..EnergyBudget::default()
     };
-    let chunk = 100_000u64;
     let mut wall_error = 0.0f64;
     let mut offset_error = 0.0f64;
-    let outcome = super::with_threads(a.threads, || -> anyhow::Result<()> {
+    super::with_threads(a.threads, || -> anyhow::Result<()> {
         let mut done = 0;
         while done < a.steps {
-            let k = chunk.min(a.steps - done);
+            let k = DRIFT_CHUNK.min(a.steps - done);
             world.run(k)?;
             done += k;
             let w = world.walls.as_ref().expect("a packing has walls");
@@ -654,15 +673,32 @@ fn drift(a: DriftArgs) -> anyhow::Result<()> {
             }
         }
         Ok(())
-    })?;
-    outcome?;
+    })??;
     let b = world.budget;
     let e1 = observe::kinetic_energy(&world) + observe::elastic_energy(&world);
     let scale = b.wall_work.abs().max(b.dissipated());
     let imbalance = ((e1 - e0) - (b.wall_work - b.dissipated())) / scale;
-    let sheared_seconds = t0.elapsed().as_secs_f64();
+    let report = serde_json::json!({
+        "cycles": a.steps as f64 * world.params.numerics.dt * 1e-3,
+        "energy_start": e0,
+        "energy_end": e1,
+        "wall_work": b.wall_work,
+        "dissipated": b.dissipated(),
+        "relative_imbalance": imbalance,
+        "max_wall_disk_position_error": wall_error,
+        "max_wall_offset_error": offset_error,
+        "neighbor_rebuilds": world.neighbors.rebuilds - rebuilds_before,
+        "seconds": t0.elapsed().as_secs_f64(),
+    });
+    Ok((world.params, report))
+}
 
-    // 2. A periodic box (no walls): total momentum is conserved.
+/// A periodic bidisperse gas (no walls) with zero total momentum: how far
+/// the momentum drifts over the run.
+fn drift_periodic(a: &DriftArgs, params: SimParams) -> anyhow::Result<serde_json::Value> {
+    use crate::sim::grains::{GrainSpec, mass_of_diameter};
+    use crate::sim::world::BoxSpec;
+    use glam::DVec2;
     let side = (a.grains as f64).sqrt().ceil() as usize;
     let spacing = 1.25;
     let l = side as f64 * spacing;
@@ -681,57 +717,32 @@ fn drift(a: DriftArgs) -> anyhow::Result<()> {
         .collect();
     let total: DVec2 = specs
         .iter()
-        .map(|g| g.vel * crate::sim::grains::mass_of_diameter(g.diameter))
+        .map(|g| g.vel * mass_of_diameter(g.diameter))
         .fold(DVec2::ZERO, |x, y| x + y);
-    let mass: f64 = specs
-        .iter()
-        .map(|g| crate::sim::grains::mass_of_diameter(g.diameter))
-        .sum();
+    let mass: f64 = specs.iter().map(|g| mass_of_diameter(g.diameter)).sum();
     for g in &mut specs {
         g.vel -= total / mass;
     }
-    let mut gas = World::new(world.params, BoxSpec::Periodic { lx: l, ly: l }, &specs)?;
+    let mut gas = World::new(params, BoxSpec::Periodic { lx: l, ly: l }, &specs)?;
     let p0 = observe::momentum(&gas);
     let mut p_max = 0.0f64;
     let t1 = Instant::now();
     super::with_threads(a.threads, || -> anyhow::Result<()> {
         let mut done = 0;
         while done < a.steps {
-            let k = chunk.min(a.steps - done);
+            let k = DRIFT_CHUNK.min(a.steps - done);
             gas.run(k)?;
             done += k;
             p_max = p_max.max((observe::momentum(&gas) - p0).length());
         }
         Ok(())
     })??;
-    let kinetic = observe::kinetic_energy(&gas);
-    result_line!(
-        "{}",
-        serde_json::json!({
-            "grains": a.grains,
-            "steps": a.steps,
-            "sheared": {
-                "cycles": a.steps as f64 * world.params.numerics.dt * 1e-3,
-                "energy_start": e0,
-                "energy_end": e1,
-                "wall_work": b.wall_work,
-                "dissipated": b.dissipated(),
-                "relative_imbalance": imbalance,
-                "max_wall_disk_position_error": wall_error,
-                "max_wall_offset_error": offset_error,
-                "neighbor_rebuilds": world.neighbors.rebuilds - rebuilds_before,
-                "seconds": sheared_seconds,
-            },
-            "periodic": {
-                "box": l,
-                "momentum_start": [p0.x, p0.y],
-                "max_momentum_drift": p_max,
-                "momentum_scale": mass * 0.1,
-                "kinetic_energy_end": kinetic,
-                "seconds": t1.elapsed().as_secs_f64(),
-            },
-        })
-    )
-    .context("writing the report to stdout")?;
-    Ok(())
+    Ok(serde_json::json!({
+        "box": l,
+        "momentum_start": [p0.x, p0.y],
+        "max_momentum_drift": p_max,
+        "momentum_scale": mass * 0.1,
+        "kinetic_energy_end": observe::kinetic_energy(&gas),
+        "seconds": t1.elapsed().as_secs_f64(),
+    }))
 }

@@ -528,6 +528,9 @@ fn load_or_prepare(
     Ok((world, report, "generated packing".to_owned()))
 }
 
+/// Measures one state point (or, with --amplitudes/--frequencies, a step
+/// sweep) and writes its results; what was measured is written before any
+/// error is returned.
 fn rheometer(
     scene: &Scene,
     origin: &str,
@@ -565,29 +568,8 @@ fn rheometer(
     let total_cycles = params.total_cycles();
     if !a.quiet {
         print_comparability(&world, &params, prep_report.as_ref());
-    }
-    let bar = bar(
-        a.quiet,
-        1,
-        "{spinner} [{elapsed_precise}] {bar:30} {percent:>3}% cycle {msg} ETA {eta}",
-    );
-    if let Some(s) = sink.as_deref() {
-        let frames =
-            s.cycles_with_frames(u64::from(total_cycles)) * u64::from(s.frames_per_cycle());
-        let samples = u64::from(total_cycles) * u64::from(params.samples_per_cycle);
-        let est = crate::stream::frame::estimate_bytes(
-            n,
-            observe::mean_coordination(&world),
-            frames,
-            samples,
-            s.request().chains,
-        );
-        if !a.quiet {
-            outln!(
-                "recording to {}: {frames} frames, {samples} samples, about {:.1} MB",
-                s.describe(),
-                est as f64 / 1e6
-            );
+        if let Some(s) = sink.as_deref() {
+            announce_recording(s, &world, &params);
         }
     }
     let stride = if a.dumps.any() {
@@ -596,21 +578,115 @@ fn rheometer(
         1
     };
     let mut trajectory = Trajectory::open(&a.dumps)?;
-    // A write error stops the dumps, not the measurement; it is reported
-    // once the results are written.
-    let mut trajectory_error: Option<anyhow::Error> = None;
-    let mut feed = sink.as_deref_mut().map(|s| Feed::new(s, &params, &world));
+    let shear = shear_with_progress(
+        &mut world,
+        &params,
+        a.quiet,
+        stop,
+        sink.as_deref_mut(),
+        trajectory.as_mut().map(|t| (t, stride)),
+    );
+    let (report, failure) = match shear.result {
+        Ok(r) => (r, None),
+        Err(MeasureError::Param(e)) => return Err(e.into()),
+        Err(MeasureError::Sim { report, error }) => (*report, Some(error)),
+    };
+    // Whatever stopped the run, what was measured is written first.
+    let info = output::RunInfo {
+        scene: origin.to_owned(),
+        source,
+        threads,
+        wall_seconds: shear.wall_seconds,
+        grains: n,
+        failure: failure.as_ref().map(ToString::to_string),
+    };
+    output::write_all(&a.out, &world, &report, prep_report.as_ref(), &info)?;
+    if let Some(t) = trajectory {
+        finish_dumps(t, shear.dump_error, &world, &a.out, a.quiet)?;
+    }
+    if let Some(s) = sink.as_deref_mut() {
+        for (phase, f) in &report.fabric {
+            s.fabric(*phase, f);
+        }
+    }
+    if let Some(e) = failure {
+        return Err(anyhow::Error::new(e)
+            .context(format!("partial results written to {}", a.out.display())));
+    }
+    if !a.quiet {
+        print_moduli(&report, shear.wall_seconds, &a.out);
+    }
+    anyhow::ensure!(
+        report.complete,
+        "interrupted after {} of {total_cycles} cycles: partial results (\"complete\": false) written to {}",
+        report.cycles.len(),
+        a.out.display()
+    );
+    report
+        .check_energy_books(world.params.numerics.dt)
+        .with_context(|| format!("results written to {} but unreliable", a.out.display()))?;
+    Ok(())
+}
+
+/// One line: how much a recording of this measurement will hold.
+fn announce_recording(sink: &dyn Sink, world: &World, params: &RheometerParams) {
+    let total_cycles = params.total_cycles();
+    let frames =
+        sink.cycles_with_frames(u64::from(total_cycles)) * u64::from(sink.frames_per_cycle());
+    let samples = u64::from(total_cycles) * u64::from(params.samples_per_cycle);
+    let est = crate::stream::frame::estimate_bytes(
+        world.n_grains(),
+        observe::mean_coordination(world),
+        frames,
+        samples,
+        sink.request().chains,
+    );
+    outln!(
+        "recording to {}: {frames} frames, {samples} samples, about {:.1} MB",
+        sink.describe(),
+        est as f64 / 1e6
+    );
+}
+
+/// What [`shear_with_progress`] hands back.
+struct Shear {
+    result: Result<crate::protocol::rheometer::RheometerReport, MeasureError>,
+    wall_seconds: f64,
+    /// The first write error of the dumps, which stops the dumps but not
+    /// the measurement; reported once the results are written.
+    dump_error: Option<anyhow::Error>,
+}
+
+/// Runs the measurement with a progress bar and a line per cycle, feeding
+/// the sink and, every `stride` samples, the dumps.
+fn shear_with_progress(
+    world: &mut World,
+    params: &RheometerParams,
+    quiet: bool,
+    stop: &AtomicBool,
+    sink: Option<&mut (dyn Sink + 'static)>,
+    mut dumps: Option<(&mut Trajectory, u64)>,
+) -> Shear {
+    let n = world.n_grains();
+    let total_cycles = params.total_cycles();
+    let bar = bar(
+        quiet,
+        1,
+        "{spinner} [{elapsed_precise}] {bar:30} {percent:>3}% cycle {msg} ETA {eta}",
+    );
+    let mut dump_error: Option<anyhow::Error> = None;
+    let mut feed = sink.map(|s| Feed::new(s, params, &*world));
     let t0 = Instant::now();
-    let result = measure(&mut world, &params, stop, &mut |e| {
+    let result = measure(world, params, stop, &mut |e| {
         if let Some(f) = &mut feed {
             f.event(&e);
         }
-        if let (RheometerEvent::Observed { index, world }, Some(t)) = (&e, &mut trajectory)
-            && index.is_multiple_of(stride)
-            && trajectory_error.is_none()
+        if let (RheometerEvent::Observed { index, world }, Some((t, stride))) = (&e, &mut dumps)
+            && index.is_multiple_of(*stride)
+            && dump_error.is_none()
             && let Err(err) = t.frame(world)
         {
-            trajectory_error = Some(err);
+            dump_error = Some(err);
         }
         match e {
             RheometerEvent::Progress {
@@ -631,7 +707,7 @@ fn rheometer(
                 let kind = if c.measured { "measured" } else { "warm-up" };
                 super::say(
                     &bar,
-                    a.quiet,
+                    quiet,
                     format!(
                         "cycle {:>3}/{total_cycles} ({kind}): G' = {:.5e}  G'' = {:.5e}  G'_1 = {:.5e}  G''_1 = {:.5e}  phi = {:.5}  z = {:.3}",
                         c.cycle + 1,
@@ -649,79 +725,64 @@ fn rheometer(
     });
     drop(feed);
     bar.finish_and_clear();
-    let wall_seconds = t0.elapsed().as_secs_f64();
-    let (report, failure) = match result {
-        Ok(r) => (r, None),
-        Err(MeasureError::Param(e)) => return Err(e.into()),
-        Err(MeasureError::Sim { report, error }) => (*report, Some(error)),
-    };
-    // Whatever stopped the run, what was measured is written first.
-    let info = output::RunInfo {
-        scene: origin.to_owned(),
-        source,
-        threads,
-        wall_seconds,
-        grains: n,
-        failure: failure.as_ref().map(ToString::to_string),
-    };
-    output::write_all(&a.out, &world, &report, prep_report.as_ref(), &info)?;
-    if let Some(mut t) = trajectory {
-        // The state after the shear, or where it stopped.
-        if trajectory_error.is_none() && t.last_step() != Some(world.step) {
-            trajectory_error = t.frame(&world).err();
-        }
-        let written = t.finish();
-        if let Some(e) = trajectory_error {
-            return Err(e.context(format!(
-                "results written to {}; the dumps stopped",
-                a.out.display()
-            )));
-        }
-        let written = written?;
-        if !a.quiet {
-            outln!("{written}");
-        }
+    Shear {
+        result,
+        wall_seconds: t0.elapsed().as_secs_f64(),
+        dump_error,
     }
-    if let Some(s) = sink.as_deref_mut() {
-        for (phase, f) in &report.fabric {
-            s.fabric(*phase, f);
-        }
+}
+
+/// Writes the dumps' last frame (the state after the shear, or where it
+/// stopped) and closes them.
+fn finish_dumps(
+    mut t: Trajectory,
+    mut dump_error: Option<anyhow::Error>,
+    world: &World,
+    out: &Path,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    if dump_error.is_none() && t.last_step() != Some(world.step) {
+        dump_error = t.frame(world).err();
     }
-    if let Some(e) = failure {
-        return Err(anyhow::Error::new(e)
-            .context(format!("partial results written to {}", a.out.display())));
+    let written = t.finish();
+    if let Some(e) = dump_error {
+        return Err(e.context(format!(
+            "results written to {}; the dumps stopped",
+            out.display()
+        )));
     }
-    if !a.quiet {
-        let (g1, s1) = report.stat(|c| c.moduli.storage);
-        let (g2, s2) = report.stat(|c| c.moduli.loss);
-        let measured = report.measured().count();
-        // One cycle has no spread to quote.
-        let spread = |s: f64| {
-            if measured > 1 {
-                format!(" ± {s:.1e}")
-            } else {
-                String::new()
-            }
-        };
-        outln!(
-            "G' = {g1:.5e}{}, G'' = {g2:.5e}{} over {measured} measured cycles ({:.1} s, {} steps); results in {}",
-            spread(s1),
-            spread(s2),
-            wall_seconds,
-            report.steps,
-            a.out.display()
-        );
+    let written = written?;
+    if !quiet {
+        outln!("{written}");
     }
-    anyhow::ensure!(
-        report.complete,
-        "interrupted after {} of {total_cycles} cycles: partial results (\"complete\": false) written to {}",
-        report.cycles.len(),
-        a.out.display()
-    );
-    report
-        .check_energy_books(world.params.numerics.dt)
-        .with_context(|| format!("results written to {} but unreliable", a.out.display()))?;
     Ok(())
+}
+
+/// The closing line: the moduli over the measured cycles with their spread.
+fn print_moduli(
+    report: &crate::protocol::rheometer::RheometerReport,
+    wall_seconds: f64,
+    out: &Path,
+) {
+    let (g1, s1) = report.stat(|c| c.moduli.storage);
+    let (g2, s2) = report.stat(|c| c.moduli.loss);
+    let measured = report.measured().count();
+    // One cycle has no spread to quote.
+    let spread = |s: f64| {
+        if measured > 1 {
+            format!(" ± {s:.1e}")
+        } else {
+            String::new()
+        }
+    };
+    outln!(
+        "G' = {g1:.5e}{}, G'' = {g2:.5e}{} over {measured} measured cycles ({:.1} s, {} steps); results in {}",
+        spread(s1),
+        spread(s2),
+        wall_seconds,
+        report.steps,
+        out.display()
+    );
 }
 
 /// One line: the state point, and whether its moduli compare with the paper's.

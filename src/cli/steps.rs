@@ -152,25 +152,7 @@ pub(crate) fn run(
         .iter()
         .position(|d| !is_finished(d))
         .unwrap_or(dirs.len());
-    let (mut world, report, mut source) = if first > 0 {
-        // The state a finished step left holds its preparation report too.
-        let from = dirs[first - 1].join("state.ckpt");
-        let packing = Packing::load(&from)?;
-        if !s.quiet {
-            outln!(
-                "resuming at step {} of {} from {}",
-                first + 1,
-                dirs.len(),
-                from.display()
-            );
-        }
-        let source = format!("state after step {} ({})", first - 1, from.display());
-        (packing.world, packing.report, source)
-    } else {
-        let (world, report, source) = start()?;
-        let report = report.context("a step sweep needs a packing with its preparation report")?;
-        (world, report, source)
-    };
+    let (mut world, report, mut source) = starting_state(&s, &dirs, first, start)?;
     let dt = world.params.numerics.dt;
     let steps = s.sweep.steps(&s.base, dt)?;
     let n = world.n_grains();
@@ -216,50 +198,7 @@ pub(crate) fn run(
             grains: n,
             failure: failure.as_ref().map(ToString::to_string),
         };
-        // Written whole into a temporary, then renamed: a step folder is
-        // either complete (with the state to continue from) or absent.
-        let tmp = s
-            .out
-            .join("steps")
-            .join(format!(".{k:02}.{}.partial", std::process::id()));
-        if tmp.exists() {
-            std::fs::remove_dir_all(&tmp)?;
-        }
-        output::write_all(&tmp, &world, &r, Some(&report), &info)?;
-        if let Some(e) = failure {
-            let kept = s.out.join("steps").join(format!("{k:02}_failed"));
-            std::fs::remove_dir_all(&kept).ok();
-            std::fs::rename(&tmp, &kept)?;
-            rewrite_table(s.out, &dirs)?;
-            return Err(anyhow::Error::new(e).context(format!(
-                "step {k} failed; its partial results are in {}, the finished steps in {}",
-                kept.display(),
-                s.out.join("steps.csv").display()
-            )));
-        }
-        if !r.complete {
-            let kept = s.out.join("steps").join(format!("{k:02}_interrupted"));
-            std::fs::remove_dir_all(&kept).ok();
-            std::fs::rename(&tmp, &kept)?;
-            rewrite_table(s.out, &dirs)?;
-            anyhow::bail!(
-                "interrupted in step {k} of {}: its partial results (\"complete\": false) are in {}, the {k} finished step(s) in {}; rerun the same command to resume",
-                steps.len(),
-                kept.display(),
-                s.out.join("steps.csv").display()
-            );
-        }
-        Packing::save(&tmp.join("state.ckpt"), &world, &report)?;
-        if dirs[k].exists() {
-            std::fs::remove_dir_all(&dirs[k])?;
-        }
-        std::fs::rename(&tmp, &dirs[k])
-            .with_context(|| format!("finishing {}", dirs[k].display()))?;
-        // What an earlier attempt at this step left is superseded.
-        for stale in ["interrupted", "failed"] {
-            std::fs::remove_dir_all(s.out.join("steps").join(format!("{k:02}_{stale}"))).ok();
-        }
-        rewrite_table(s.out, &dirs)?;
+        store_step(s.out, k, &dirs, &world, &r, &report, &info, failure)?;
         source = format!("state after step {k}");
         let (g1, _) = r.stat(|c| c.moduli.storage);
         let (g2, _) = r.stat(|c| c.moduli.loss);
@@ -294,6 +233,93 @@ pub(crate) fn run(
         );
     }
     Ok(())
+}
+
+/// The world step `first` starts from: the state the step before left,
+/// or `start`'s packing for a new sweep.
+fn starting_state(
+    s: &SweepRun<'_>,
+    dirs: &[PathBuf],
+    first: usize,
+    start: impl FnOnce() -> anyhow::Result<(World, Option<PrepareReport>, String)>,
+) -> anyhow::Result<(World, PrepareReport, String)> {
+    if first > 0 {
+        // The state a finished step left holds its preparation report too.
+        let from = dirs[first - 1].join("state.ckpt");
+        let packing = Packing::load(&from)?;
+        if !s.quiet {
+            outln!(
+                "resuming at step {} of {} from {}",
+                first + 1,
+                dirs.len(),
+                from.display()
+            );
+        }
+        let source = format!("state after step {} ({})", first - 1, from.display());
+        Ok((packing.world, packing.report, source))
+    } else {
+        let (world, report, source) = start()?;
+        let report = report.context("a step sweep needs a packing with its preparation report")?;
+        Ok((world, report, source))
+    }
+}
+
+/// Writes step `k`'s results and the state it left, and rewrites
+/// `steps.csv`. The folder is written whole into a temporary, then renamed:
+/// a step folder is either complete (with the state to continue from) or
+/// absent. A failed or interrupted step is kept beside it under its own
+/// name and returned as the error.
+#[allow(clippy::too_many_arguments)]
+fn store_step(
+    out: &Path,
+    k: usize,
+    dirs: &[PathBuf],
+    world: &World,
+    r: &crate::protocol::rheometer::RheometerReport,
+    report: &PrepareReport,
+    info: &output::RunInfo,
+    failure: Option<crate::sim::error::SimError>,
+) -> anyhow::Result<()> {
+    let steps = out.join("steps");
+    let tmp = steps.join(format!(".{k:02}.{}.partial", std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp)?;
+    }
+    output::write_all(&tmp, world, r, Some(report), info)?;
+    let keep = |kind: &str| -> anyhow::Result<PathBuf> {
+        let kept = steps.join(format!("{k:02}_{kind}"));
+        std::fs::remove_dir_all(&kept).ok();
+        std::fs::rename(&tmp, &kept)?;
+        rewrite_table(out, dirs)?;
+        Ok(kept)
+    };
+    if let Some(e) = failure {
+        let kept = keep("failed")?;
+        return Err(anyhow::Error::new(e).context(format!(
+            "step {k} failed; its partial results are in {}, the finished steps in {}",
+            kept.display(),
+            out.join("steps.csv").display()
+        )));
+    }
+    if !r.complete {
+        let kept = keep("interrupted")?;
+        anyhow::bail!(
+            "interrupted in step {k} of {}: its partial results (\"complete\": false) are in {}, the {k} finished step(s) in {}; rerun the same command to resume",
+            dirs.len(),
+            kept.display(),
+            out.join("steps.csv").display()
+        );
+    }
+    Packing::save(&tmp.join("state.ckpt"), world, report)?;
+    if dirs[k].exists() {
+        std::fs::remove_dir_all(&dirs[k])?;
+    }
+    std::fs::rename(&tmp, &dirs[k]).with_context(|| format!("finishing {}", dirs[k].display()))?;
+    // What an earlier attempt at this step left is superseded.
+    for stale in ["interrupted", "failed"] {
+        std::fs::remove_dir_all(steps.join(format!("{k:02}_{stale}"))).ok();
+    }
+    rewrite_table(out, dirs)
 }
 
 /// `steps.csv` from the finished step folders, in run order.

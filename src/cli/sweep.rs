@@ -106,13 +106,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     let plan = Plan::parse(&text).with_context(|| format!("plan {}", plan_path.display()))?;
     let points = plan.points();
     if a.list {
-        let context = "writing the list to stdout";
-        result_line!("index\tkey\tpressure\tamplitude\tfriction\tfrequency\tgrains\tseed")
-            .context(context)?;
-        for (k, p) in points.iter().enumerate() {
-            result_line!("{k}\t{}", point_fields(p, '\t')).context(context)?;
-        }
-        return Ok(());
+        return list_points(&points);
     }
     let out = a
         .out
@@ -168,6 +162,47 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         &stop,
     )?;
 
+    let (finished, failures) = run_chains(
+        &out,
+        (&points, &plan),
+        &todo,
+        threads,
+        &stop,
+        (&bar, a.quiet),
+    )?;
+    bar.finish_and_clear();
+    rewrite_results(&out, Some(&points))?;
+    if !a.quiet {
+        outln!(
+            "{finished} point(s) finished now; results in {}",
+            out.join("results.csv").display()
+        );
+    }
+    if let Some(first) = failures.first() {
+        anyhow::bail!(
+            "{} point(s) failed (the others are kept); first: {first}",
+            failures.len()
+        );
+    }
+    anyhow::ensure!(
+        !stop.load(Ordering::Relaxed),
+        "interrupted: finished points are kept; rerun the same command to resume"
+    );
+    Ok(())
+}
+
+/// Runs the chains of the unfinished points `todo`, appending each
+/// finished point to results.csv; returns how many finished and the
+/// failures (one line each); an error only if no thread pool could be
+/// made.
+fn run_chains(
+    out: &Path,
+    (points, plan): (&[Point], &Plan),
+    todo: &[usize],
+    threads: usize,
+    stop: &AtomicBool,
+    (bar, quiet): (&ProgressBar, bool),
+) -> anyhow::Result<(usize, Vec<String>)> {
     // Chains (one point each when fresh) in parallel across cores when
     // there are enough, else inside. One pool for everything: a rayon
     // worker that installs into a second pool spins while it waits, which
@@ -197,13 +232,13 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     let done = |k: usize, summary: &serde_json::Value, secs: f64| {
         let p = &points[k];
         if let Ok(_guard) = results_lock.lock() {
-            append_result(&out, k, p, summary).ok();
+            append_result(out, k, p, summary).ok();
         }
         let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
         bar.set_position(n as u64);
         super::say(
-            &bar,
-            a.quiet,
+            bar,
+            quiet,
             format!(
                 "point {k} {}: G' = {:.4e}  G'' = {:.4e}  ({secs:.1} s)",
                 p.key(),
@@ -217,31 +252,25 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
             if stop.load(Ordering::Relaxed) {
                 return;
             }
-            if let Err(e) = run_chain(&out, chain, (&points, &plan), inner, &stop, &done) {
+            if let Err(e) = run_chain(out, chain, (points, plan), inner, stop, &done) {
                 failures.lock().map(|mut f| f.push(format!("{e:#}"))).ok();
             }
         });
     });
-    bar.finish_and_clear();
-    rewrite_results(&out, Some(&points))?;
-    let failures = failures.into_inner().unwrap_or_default();
-    let finished = finished.load(Ordering::Relaxed);
-    if !a.quiet {
-        outln!(
-            "{finished} point(s) finished now; results in {}",
-            out.join("results.csv").display()
-        );
+    Ok((
+        finished.load(Ordering::Relaxed),
+        failures.into_inner().unwrap_or_default(),
+    ))
+}
+
+/// `--list`: the plan's points, one tab-separated line each.
+fn list_points(points: &[Point]) -> anyhow::Result<()> {
+    let context = "writing the list to stdout";
+    result_line!("index\tkey\tpressure\tamplitude\tfriction\tfrequency\tgrains\tseed")
+        .context(context)?;
+    for (k, p) in points.iter().enumerate() {
+        result_line!("{k}\t{}", point_fields(p, '\t')).context(context)?;
     }
-    if let Some(first) = failures.first() {
-        anyhow::bail!(
-            "{} point(s) failed (the others are kept); first: {first}",
-            failures.len()
-        );
-    }
-    anyhow::ensure!(
-        !stop.load(Ordering::Relaxed),
-        "interrupted: finished points are kept; rerun the same command to resume"
-    );
     Ok(())
 }
 

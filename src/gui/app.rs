@@ -45,6 +45,129 @@ struct Edit {
     seed: u64,
 }
 
+impl Edit {
+    /// P̂, γ0, f and μ; each change is a command.
+    fn rheometer_sliders(&mut self, ui: &mut egui::Ui, cmds: &mut Vec<Command>) {
+        let e = self;
+        let r = ui.add(
+            egui::Slider::new(&mut e.pressure, range::PRESSURE.0..=range::PRESSURE.1)
+                .logarithmic(true)
+                .text("Pressure P"),
+        );
+        if r.changed() {
+            cmds.push(Command::SetPressure(e.pressure));
+        }
+        let r = ui.add(
+            egui::Slider::new(
+                &mut e.strain_amplitude,
+                range::STRAIN_AMPLITUDE.0..=range::STRAIN_AMPLITUDE.1,
+            )
+            .logarithmic(true)
+            .text("Amplitude γ0"),
+        );
+        if r.changed() {
+            cmds.push(Command::SetStrainAmplitude(e.strain_amplitude));
+        }
+        let r = ui.add(
+            egui::Slider::new(&mut e.frequency, range::FREQUENCY.0..=range::FREQUENCY.1)
+                .logarithmic(true)
+                .text("Frequency f"),
+        );
+        if r.changed() {
+            cmds.push(Command::SetFrequency(e.frequency));
+        }
+        let r = ui.add(
+            egui::Slider::new(&mut e.friction_coeff, 0.0..=2.0)
+                .clamping(egui::SliderClamping::Never)
+                .text("Friction μ"),
+        );
+        if r.changed() {
+            cmds.push(Command::SetFriction(e.friction_coeff));
+        }
+    }
+
+    /// Steps per second, or as fast as the machine goes.
+    fn speed(&mut self, ui: &mut egui::Ui, cmds: &mut Vec<Command>) {
+        let e = self;
+        ui.label("Speed");
+        let r = ui.checkbox(&mut e.unlimited, "as fast as possible");
+        let r2 = ui.add_enabled(
+            !e.unlimited,
+            egui::Slider::new(&mut e.steps_per_second, 10.0..=1e6)
+                .logarithmic(true)
+                .text("steps/s"),
+        );
+        if r.changed() || r2.changed() {
+            cmds.push(Command::SetSpeed(
+                (!e.unlimited).then_some(e.steps_per_second),
+            ));
+        }
+    }
+
+    /// N and seed of a new packing, and the accuracy presets.
+    fn packing(&mut self, ui: &mut egui::Ui, cmds: &mut Vec<Command>) {
+        let e = self;
+        ui.horizontal(|ui| {
+            let l = ui.label("N");
+            ui.add(egui::DragValue::new(&mut e.grains).range(4..=100_000))
+                .labelled_by(l.id);
+            let l = ui.label("seed");
+            ui.add(egui::DragValue::new(&mut e.seed)).labelled_by(l.id);
+        });
+        if ui.button("reset with N and seed").clicked() {
+            cmds.push(Command::Reset {
+                grains: e.grains,
+                seed: e.seed,
+            });
+        }
+        // A preset sets N and f (its cycles matter to `granrheo run`; here
+        // every cycle is shown).
+        egui::ComboBox::from_label("preset")
+            .selected_text("accuracy preset…")
+            .show_ui(ui, |ui| {
+                for p in Preset::ALL {
+                    let label = format!("{}: {}", p.name(), p.summary());
+                    if ui.selectable_label(false, label).clicked() {
+                        let s = p.settings();
+                        e.grains = s.grains;
+                        e.frequency = s.frequency;
+                        cmds.push(Command::SetFrequency(s.frequency));
+                        cmds.push(Command::Reset {
+                            grains: s.grains,
+                            seed: e.seed,
+                        });
+                    }
+                }
+            });
+    }
+}
+
+/// Which layers show, how grains are coloured, which chains are drawn.
+fn layer_controls(ui: &mut egui::Ui, v: &mut ViewState) {
+    ui.checkbox(&mut v.grains, "grains");
+    ui.checkbox(&mut v.chains, "force chains");
+    ui.checkbox(&mut v.walls, "walls");
+    ui.checkbox(&mut v.orientation, "rotation marks");
+    egui::ComboBox::from_label("colour")
+        .selected_text(
+            ColorMode::ALL
+                .iter()
+                .find(|(m, _)| *m == v.color_mode)
+                .map_or("", |x| x.1),
+        )
+        .show_ui(ui, |ui| {
+            for (m, label) in ColorMode::ALL {
+                ui.selectable_value(&mut v.color_mode, m, label);
+            }
+        });
+    ui.add(egui::Slider::new(&mut v.chain_threshold, 0.0..=3.0).text("chains above × mean |f_n|"));
+    ui.add(egui::Slider::new(&mut v.chain_width, 0.5..=8.0).text("chain width (px)"));
+    if ui.button("fit to window").clicked() {
+        v.zoom = 1.0;
+        v.pan = egui::Vec2::ZERO;
+    }
+}
+
 #[derive(Debug)]
 struct Bench {
     start: Instant,
@@ -452,45 +575,12 @@ impl GranrheoApp {
         });
     }
 
+    /// The side panel: rheometer settings, speed, packing, layers and the
+    /// messages; every change is sent to the simulation thread as a command.
     fn controls(&mut self, ui: &mut egui::Ui) {
         ui.heading("Rheometer");
-        let e = &mut self.edit;
         let mut cmds = Vec::new();
-        let r = ui.add(
-            egui::Slider::new(&mut e.pressure, range::PRESSURE.0..=range::PRESSURE.1)
-                .logarithmic(true)
-                .text("Pressure P"),
-        );
-        if r.changed() {
-            cmds.push(Command::SetPressure(e.pressure));
-        }
-        let r = ui.add(
-            egui::Slider::new(
-                &mut e.strain_amplitude,
-                range::STRAIN_AMPLITUDE.0..=range::STRAIN_AMPLITUDE.1,
-            )
-            .logarithmic(true)
-            .text("Amplitude γ0"),
-        );
-        if r.changed() {
-            cmds.push(Command::SetStrainAmplitude(e.strain_amplitude));
-        }
-        let r = ui.add(
-            egui::Slider::new(&mut e.frequency, range::FREQUENCY.0..=range::FREQUENCY.1)
-                .logarithmic(true)
-                .text("Frequency f"),
-        );
-        if r.changed() {
-            cmds.push(Command::SetFrequency(e.frequency));
-        }
-        let r = ui.add(
-            egui::Slider::new(&mut e.friction_coeff, 0.0..=2.0)
-                .clamping(egui::SliderClamping::Never)
-                .text("Friction μ"),
-        );
-        if r.changed() {
-            cmds.push(Command::SetFriction(e.friction_coeff));
-        }
+        self.edit.rheometer_sliders(ui, &mut cmds);
         if let Some(c) = &self.history.controls {
             ui.label(
                 RichText::new(format!(
@@ -501,53 +591,30 @@ impl GranrheoApp {
             );
         }
         ui.separator();
-        ui.label("Speed");
-        let r = ui.checkbox(&mut e.unlimited, "as fast as possible");
-        let r2 = ui.add_enabled(
-            !e.unlimited,
-            egui::Slider::new(&mut e.steps_per_second, 10.0..=1e6)
-                .logarithmic(true)
-                .text("steps/s"),
-        );
-        if r.changed() || r2.changed() {
-            cmds.push(Command::SetSpeed(
-                (!e.unlimited).then_some(e.steps_per_second),
-            ));
-        }
+        self.edit.speed(ui, &mut cmds);
         ui.separator();
         ui.heading("Packing");
-        ui.horizontal(|ui| {
-            let l = ui.label("N");
-            ui.add(egui::DragValue::new(&mut e.grains).range(4..=100_000))
-                .labelled_by(l.id);
-            let l = ui.label("seed");
-            ui.add(egui::DragValue::new(&mut e.seed)).labelled_by(l.id);
-        });
-        if ui.button("reset with N and seed").clicked() {
-            cmds.push(Command::Reset {
-                grains: e.grains,
-                seed: e.seed,
-            });
+        self.edit.packing(ui, &mut cmds);
+        self.load_controls(ui, &mut cmds);
+        ui.separator();
+        ui.heading("Layers");
+        layer_controls(ui, &mut self.view);
+        ui.separator();
+        for m in &self.history.messages {
+            let color = if m.starts_with("error") {
+                Color32::RED
+            } else {
+                ui.visuals().text_color()
+            };
+            ui.label(RichText::new(m).small().color(color));
         }
-        // A preset sets N and f (its cycles matter to `granrheo run`; here
-        // every cycle is shown).
-        egui::ComboBox::from_label("preset")
-            .selected_text("accuracy preset…")
-            .show_ui(ui, |ui| {
-                for p in Preset::ALL {
-                    let label = format!("{}: {}", p.name(), p.summary());
-                    if ui.selectable_label(false, label).clicked() {
-                        let s = p.settings();
-                        e.grains = s.grains;
-                        e.frequency = s.frequency;
-                        cmds.push(Command::SetFrequency(s.frequency));
-                        cmds.push(Command::Reset {
-                            grains: s.grains,
-                            seed: e.seed,
-                        });
-                    }
-                }
-            });
+        for c in cmds {
+            self.sim.send(c);
+        }
+    }
+
+    /// Loading a bundled scene or a checkpoint file.
+    fn load_controls(&mut self, ui: &mut egui::Ui, cmds: &mut Vec<Command>) {
         egui::ComboBox::from_label("scene")
             .selected_text("load a scene…")
             .show_ui(ui, |ui| {
@@ -573,45 +640,6 @@ impl GranrheoApp {
                 )));
             }
         });
-        ui.separator();
-        ui.heading("Layers");
-        let v = &mut self.view;
-        ui.checkbox(&mut v.grains, "grains");
-        ui.checkbox(&mut v.chains, "force chains");
-        ui.checkbox(&mut v.walls, "walls");
-        ui.checkbox(&mut v.orientation, "rotation marks");
-        egui::ComboBox::from_label("colour")
-            .selected_text(
-                ColorMode::ALL
-                    .iter()
-                    .find(|(m, _)| *m == v.color_mode)
-                    .map_or("", |x| x.1),
-            )
-            .show_ui(ui, |ui| {
-                for (m, label) in ColorMode::ALL {
-                    ui.selectable_value(&mut v.color_mode, m, label);
-                }
-            });
-        ui.add(
-            egui::Slider::new(&mut v.chain_threshold, 0.0..=3.0).text("chains above × mean |f_n|"),
-        );
-        ui.add(egui::Slider::new(&mut v.chain_width, 0.5..=8.0).text("chain width (px)"));
-        if ui.button("fit to window").clicked() {
-            v.zoom = 1.0;
-            v.pan = egui::Vec2::ZERO;
-        }
-        ui.separator();
-        for m in &self.history.messages {
-            let color = if m.starts_with("error") {
-                Color32::RED
-            } else {
-                ui.visuals().text_color()
-            };
-            ui.label(RichText::new(m).small().color(color));
-        }
-        for c in cmds {
-            self.sim.send(c);
-        }
     }
 
     /// The plots, sized to share `space` (the panel's height) so that all

@@ -195,6 +195,80 @@ pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Re
         );
         return response;
     }
+    let screen = navigate(ui, &response, state, frame);
+
+    if Arc::get_mut(&mut state.mesh).is_none() {
+        state.mesh = Arc::new(Mesh::default());
+    }
+    let mesh = Arc::get_mut(&mut state.mesh).expect("unique after the check");
+    mesh.clear();
+    let n = frame.positions.len();
+    let mean_r_px = frame.radii.iter().sum::<f32>() / n.max(1) as f32 * screen.scale;
+    let disk_shape = DiskShape::new((mean_r_px * 0.9).clamp(6.0, 40.0) as u32);
+    let drawn_grains = if state.grains {
+        draw_grains(mesh, frame, state.color_mode, &screen, &disk_shape)
+    } else {
+        0
+    };
+    if state.walls && frame.wall_y[0].is_finite() {
+        draw_walls(mesh, frame, &screen, &disk_shape);
+    }
+    if state.orientation && state.grains {
+        draw_orientations(mesh, frame, &screen, (0.08 * mean_r_px).clamp(0.5, 3.0));
+    }
+    let drawn_chains = if state.chains && !frame.chains.is_empty() {
+        draw_chains(
+            mesh,
+            frame,
+            (state.chain_threshold, state.chain_width),
+            &screen,
+        )
+    } else {
+        0
+    };
+    state.drawn = (drawn_grains, drawn_chains);
+    // Keep the periodic box's two copies from spilling over the side bars.
+    let box_painter = painter.with_clip_rect(Rect::from_x_y_ranges(
+        screen.box_left.max(rect.left())..=screen.box_right.min(rect.right()),
+        rect.y_range(),
+    ));
+    box_painter.add(Shape::mesh(state.mesh.clone()));
+    scale_bar(&painter, rect, screen.scale);
+    response
+}
+
+/// Where the box sits on screen: world coordinates to pixels, y up.
+struct Screen {
+    /// The painted area, also the clip rectangle.
+    rect: Rect,
+    /// The world point at the rectangle's centre.
+    centre: Pos2,
+    /// Pixels per unit length (d0).
+    scale: f32,
+    /// The box's x edges and width in pixels.
+    box_left: f32,
+    box_right: f32,
+    lx_px: f32,
+}
+
+impl Screen {
+    fn at(&self, x: f32, y: f32) -> Pos2 {
+        pos2(
+            self.rect.center().x + (x - self.centre.x) * self.scale,
+            self.rect.center().y - (y - self.centre.y) * self.scale,
+        )
+    }
+}
+
+/// Applies the user's zoom (wheel, pinch), pan (drag) and reset (double
+/// click) to `state` and returns the resulting mapping to the screen.
+fn navigate(
+    ui: &egui::Ui,
+    response: &egui::Response,
+    state: &mut ViewState,
+    frame: &Frame,
+) -> Screen {
+    let rect = response.rect;
     let world = world_rect(frame);
     // Fit: scale so the whole box shows, then the user's zoom and pan.
     let fit = (rect.width() / world.width()).min(rect.height() / world.height());
@@ -212,149 +286,175 @@ pub fn show(ui: &mut egui::Ui, frame: &Frame, state: &mut ViewState) -> egui::Re
     if response.dragged() {
         state.pan -= response.drag_delta() / scale * vec2(1.0, -1.0);
     }
-    let centre = world.center() + state.pan;
-    // y up on screen.
-    let to_screen = |x: f32, y: f32| {
-        pos2(
-            rect.center().x + (x - centre.x) * scale,
-            rect.center().y - (y - centre.y) * scale,
-        )
+    let mut screen = Screen {
+        rect,
+        centre: world.center() + state.pan,
+        scale,
+        box_left: 0.0,
+        box_right: 0.0,
+        lx_px: 0.0,
     };
-    let clip = rect;
-    let box_left = to_screen(0.0, 0.0).x;
-    let box_right = to_screen(frame.lx as f32, 0.0).x;
-    let lx_px = box_right - box_left;
+    screen.box_left = screen.at(0.0, 0.0).x;
+    screen.box_right = screen.at(frame.lx as f32, 0.0).x;
+    screen.lx_px = screen.box_right - screen.box_left;
+    screen
+}
 
-    if Arc::get_mut(&mut state.mesh).is_none() {
-        state.mesh = Arc::new(Mesh::default());
+/// A disk as a polygon: its segment count and unit vertices.
+struct DiskShape {
+    segments: u32,
+    unit: Vec<Vec2>,
+}
+
+impl DiskShape {
+    fn new(segments: u32) -> Self {
+        let unit = (0..segments)
+            .map(|k| {
+                let a = std::f32::consts::TAU * k as f32 / segments as f32;
+                vec2(a.cos(), a.sin())
+            })
+            .collect();
+        Self { segments, unit }
     }
-    let mesh = Arc::get_mut(&mut state.mesh).expect("unique after the check");
-    mesh.clear();
+}
+
+/// The grains, coloured by the chosen mode, with the periodic image of
+/// those straddling the x boundary; returns how many disks were drawn.
+fn draw_grains(
+    mesh: &mut Mesh,
+    frame: &Frame,
+    color_mode: ColorMode,
+    screen: &Screen,
+    shape: &DiskShape,
+) -> usize {
     let n = frame.positions.len();
-    let mean_r_px = frame.radii.iter().sum::<f32>() / n.max(1) as f32 * scale;
-    let segments = (mean_r_px * 0.9).clamp(6.0, 40.0) as u32;
-    let unit: Vec<Vec2> = (0..segments)
-        .map(|k| {
-            let a = std::f32::consts::TAU * k as f32 / segments as f32;
-            vec2(a.cos(), a.sin())
-        })
-        .collect();
-    let mut drawn_grains = 0;
-    if state.grains {
-        mesh.reserve_vertices(n * (segments as usize + 1));
-        mesh.reserve_triangles(n * segments as usize);
-        let r_max = frame.radii.iter().copied().fold(0.0, f32::max);
-        let omega_scale = {
-            let rms = (frame.omegas.iter().map(|w| w * w).sum::<f32>() / n.max(1) as f32).sqrt();
-            if rms > 0.0 { 1.0 / (3.0 * rms) } else { 1.0 }
+    let segments = shape.segments as usize;
+    mesh.reserve_vertices(n * (segments + 1));
+    mesh.reserve_triangles(n * segments);
+    let r_max = frame.radii.iter().copied().fold(0.0, f32::max);
+    let omega_scale = {
+        let rms = (frame.omegas.iter().map(|w| w * w).sum::<f32>() / n.max(1) as f32).sqrt();
+        if rms > 0.0 { 1.0 / (3.0 * rms) } else { 1.0 }
+    };
+    let clip = screen.rect;
+    let mut drawn = 0;
+    for i in 0..n {
+        let p = frame.positions[i];
+        let r = frame.radii[i];
+        let color = match color_mode {
+            ColorMode::SizeClass => {
+                if r >= 0.85 * r_max {
+                    LARGE
+                } else {
+                    SMALL
+                }
+            }
+            ColorMode::Rotation => diverging(frame.omegas[i] * omega_scale),
+            ColorMode::Coordination => frame
+                .contacts
+                .get(i)
+                .map_or(SMALL, |&z| coordination_color(z)),
+            ColorMode::Rattlers => {
+                if frame.rattler.get(i).copied().unwrap_or(false) {
+                    RATTLER
+                } else {
+                    LARGE
+                }
+            }
         };
-        for i in 0..n {
-            let p = frame.positions[i];
-            let r = frame.radii[i];
-            let color = match state.color_mode {
-                ColorMode::SizeClass => {
-                    if r >= 0.85 * r_max {
-                        LARGE
-                    } else {
-                        SMALL
-                    }
-                }
-                ColorMode::Rotation => diverging(frame.omegas[i] * omega_scale),
-                ColorMode::Coordination => frame
-                    .contacts
-                    .get(i)
-                    .map_or(SMALL, |&z| coordination_color(z)),
-                ColorMode::Rattlers => {
-                    if frame.rattler.get(i).copied().unwrap_or(false) {
-                        RATTLER
-                    } else {
-                        LARGE
-                    }
-                }
-            };
-            let c = to_screen(p[0], p[1]);
-            let rp = r * scale;
-            // The periodic image that straddles the x boundary shows on both sides.
-            for shift in [0.0, lx_px, -lx_px] {
-                let cs = pos2(c.x + shift, c.y);
-                if shift != 0.0 && !(cs.x + rp > box_left && cs.x - rp < box_right) {
-                    continue;
-                }
-                if cs.x + rp < clip.left()
-                    || cs.x - rp > clip.right()
-                    || cs.y + rp < clip.top()
-                    || cs.y - rp > clip.bottom()
-                {
-                    continue;
-                }
-                disk(mesh, cs, rp, segments, color, &unit);
-                drawn_grains += 1;
-            }
-        }
-    }
-    if state.walls && frame.wall_y[0].is_finite() {
-        let nw = frame.wall_base_x.len() / 2;
-        let r = 0.5 * frame.wall_disk_diameter as f32;
-        for (k, &bx) in frame.wall_base_x.iter().enumerate() {
-            let side = usize::from(k >= nw);
-            let lx = frame.lx as f32;
-            let mut x = bx + frame.wall_x[side] as f32;
-            x -= lx * (x / lx).floor();
-            let c = to_screen(x, frame.wall_y[side] as f32);
-            if clip.expand(r * scale).contains(c) {
-                disk(mesh, c, r * scale, segments, WALL, &unit);
-            }
-        }
-    }
-    if state.orientation && state.grains {
-        let w = (0.08 * mean_r_px).clamp(0.5, 3.0);
-        for i in 0..n {
-            let p = frame.positions[i];
-            let c = to_screen(p[0], p[1]);
-            if !clip.contains(c) {
+        let c = screen.at(p[0], p[1]);
+        let rp = r * screen.scale;
+        // The periodic image that straddles the x boundary shows on both sides.
+        for shift in [0.0, screen.lx_px, -screen.lx_px] {
+            let cs = pos2(c.x + shift, c.y);
+            if shift != 0.0 && !(cs.x + rp > screen.box_left && cs.x - rp < screen.box_right) {
                 continue;
             }
-            let a = frame.angles[i];
-            let e = c + vec2(a.cos(), -a.sin()) * frame.radii[i] * scale;
-            segment(mesh, c, e, w, Color32::from_gray(225));
-        }
-    }
-    let mut drawn_chains = 0;
-    if state.chains && !frame.chains.is_empty() {
-        let mean = frame.mean_normal_force.max(f32::MIN_POSITIVE);
-        let threshold = state.chain_threshold * mean;
-        for c in &frame.chains {
-            if c.normal_force < threshold {
+            if cs.x + rp < clip.left()
+                || cs.x - rp > clip.right()
+                || cs.y + rp < clip.top()
+                || cs.y - rp > clip.bottom()
+            {
                 continue;
             }
-            let width =
-                (state.chain_width * c.normal_force / mean).clamp(0.5, 6.0 * state.chain_width);
-            let color = if c.sliding { SLIDING } else { CHAIN };
-            let a = to_screen(c.from[0], c.from[1]);
-            let b = to_screen(c.to[0], c.to[1]);
-            let crosses = b.x < box_left || b.x > box_right;
-            for shift in [0.0, if b.x < box_left { lx_px } else { -lx_px }] {
-                if shift != 0.0 && !crosses {
-                    break;
-                }
-                let (a, b) = (pos2(a.x + shift, a.y), pos2(b.x + shift, b.y));
-                if !clip.intersects(Rect::from_two_pos(a, b)) {
-                    continue;
-                }
-                segment(mesh, a, b, width, color);
-                drawn_chains += 1;
-            }
+            disk(mesh, cs, rp, shape.segments, color, &shape.unit);
+            drawn += 1;
         }
     }
-    state.drawn = (drawn_grains, drawn_chains);
-    // Keep the periodic box's two copies from spilling over the side bars.
-    let box_painter = painter.with_clip_rect(Rect::from_x_y_ranges(
-        box_left.max(rect.left())..=box_right.min(rect.right()),
-        rect.y_range(),
-    ));
-    box_painter.add(Shape::mesh(state.mesh.clone()));
-    scale_bar(&painter, rect, scale);
-    response
+    drawn
+}
+
+/// The wall disks, each at its base site shifted by its wall's offset,
+/// wrapped into the box.
+fn draw_walls(mesh: &mut Mesh, frame: &Frame, screen: &Screen, shape: &DiskShape) {
+    let nw = frame.wall_base_x.len() / 2;
+    let r = 0.5 * frame.wall_disk_diameter as f32;
+    for (k, &bx) in frame.wall_base_x.iter().enumerate() {
+        let side = usize::from(k >= nw);
+        let lx = frame.lx as f32;
+        let mut x = bx + frame.wall_x[side] as f32;
+        x -= lx * (x / lx).floor();
+        let c = screen.at(x, frame.wall_y[side] as f32);
+        if screen.rect.expand(r * screen.scale).contains(c) {
+            disk(mesh, c, r * screen.scale, shape.segments, WALL, &shape.unit);
+        }
+    }
+}
+
+/// A radius per grain along its body angle, so rotation shows.
+fn draw_orientations(mesh: &mut Mesh, frame: &Frame, screen: &Screen, width: f32) {
+    for i in 0..frame.positions.len() {
+        let p = frame.positions[i];
+        let c = screen.at(p[0], p[1]);
+        if !screen.rect.contains(c) {
+            continue;
+        }
+        let a = frame.angles[i];
+        let e = c + vec2(a.cos(), -a.sin()) * frame.radii[i] * screen.scale;
+        segment(mesh, c, e, width, Color32::from_gray(225));
+    }
+}
+
+/// The force chains above the threshold, width by normal force, sliding
+/// contacts in their own colour, the periodic copy of a contact that
+/// crosses the x boundary; `threshold` in units of the mean normal force,
+/// `width` in pixels at the mean. Returns how many segments were drawn.
+fn draw_chains(
+    mesh: &mut Mesh,
+    frame: &Frame,
+    (threshold, chain_width): (f32, f32),
+    screen: &Screen,
+) -> usize {
+    let mean = frame.mean_normal_force.max(f32::MIN_POSITIVE);
+    let threshold = threshold * mean;
+    let mut drawn = 0;
+    for c in &frame.chains {
+        if c.normal_force < threshold {
+            continue;
+        }
+        let width = (chain_width * c.normal_force / mean).clamp(0.5, 6.0 * chain_width);
+        let color = if c.sliding { SLIDING } else { CHAIN };
+        let a = screen.at(c.from[0], c.from[1]);
+        let b = screen.at(c.to[0], c.to[1]);
+        let crosses = b.x < screen.box_left || b.x > screen.box_right;
+        let back = if b.x < screen.box_left {
+            screen.lx_px
+        } else {
+            -screen.lx_px
+        };
+        for shift in [0.0, back] {
+            if shift != 0.0 && !crosses {
+                break;
+            }
+            let (a, b) = (pos2(a.x + shift, a.y), pos2(b.x + shift, b.y));
+            if !screen.rect.intersects(Rect::from_two_pos(a, b)) {
+                continue;
+            }
+            segment(mesh, a, b, width, color);
+            drawn += 1;
+        }
+    }
+    drawn
 }
 
 fn scale_bar(painter: &egui::Painter, rect: Rect, scale: f32) {

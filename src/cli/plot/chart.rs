@@ -38,6 +38,7 @@ pub(crate) struct Figure<'a> {
     pub square: bool,
 }
 
+/// Draws `series` on `root`: mesh, lines, error bars, marks and legend.
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     fig: &Figure,
@@ -49,42 +50,7 @@ where
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
     let tx = |v: f64| if fig.log_x { v.log10() } else { v };
     let ty = |v: f64| if fig.log_y { v.log10() } else { v };
-    let all: Vec<(f64, f64)> = series
-        .iter()
-        .flat_map(|s| {
-            s.points.iter().enumerate().flat_map(|(k, &(x, y))| {
-                let e = s.y_err.get(k).copied().filter(|e| *e > 0.0).unwrap_or(0.0);
-                [(x, y), (x, y - e), (x, y + e)]
-            })
-        })
-        .filter(|&(x, y)| {
-            (!fig.log_x || x > 0.0) && (!fig.log_y || y > 0.0) && x.is_finite() && y.is_finite()
-        })
-        .map(|(x, y)| (tx(x), ty(y)))
-        .collect();
-    anyhow::ensure!(!all.is_empty(), "figure '{}' has no data", fig.title);
-    let (mut x0, mut x1, mut y0, mut y1) = all.iter().fold(
-        (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        ),
-        |(a, b, c, d), &(x, y)| (a.min(x), b.max(x), c.min(y), d.max(y)),
-    );
-    if fig.square {
-        let r = x0.abs().max(x1.abs()).max(y0.abs()).max(y1.abs());
-        (x0, x1, y0, y1) = (-r, r, -r, r);
-    }
-    let pad = |a: f64, b: f64| {
-        let d = if b > a {
-            0.05 * (b - a)
-        } else {
-            0.5 * a.abs().max(1e-12)
-        };
-        (a - d, b + d)
-    };
-    let ((x0, x1), (y0, y1)) = (pad(x0, x1), pad(y0, y1));
+    let ((x0, x1), (y0, y1)) = axis_ranges(fig, series)?;
     let mut chart = ChartBuilder::on(&root)
         .caption(fig.title, ("sans-serif", 28))
         .margin(20)
@@ -92,18 +58,8 @@ where
         .y_label_area_size(90)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let fmt = |log: bool, v: f64| {
-        if log {
-            format!("{:.1e}", 10f64.powf(v))
-        } else if v != 0.0 && v.abs() < 1e-2 {
-            // Stresses in units of k_n are 1e-3 and smaller.
-            format!("{v:.2e}")
-        } else {
-            format!("{v:.3}")
-        }
-    };
-    let fmt_x = |v: &f64| fmt(fig.log_x, *v);
-    let fmt_y = |v: &f64| fmt(fig.log_y, *v);
+    let fmt_x = |v: &f64| tick_label(fig.log_x, *v);
+    let fmt_y = |v: &f64| tick_label(fig.log_y, *v);
     chart
         .configure_mesh()
         .x_desc(fig.x_label)
@@ -163,6 +119,62 @@ where
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(())
+}
+
+/// The axes' ranges in plotted coordinates (log10 where the axis is): every
+/// point and error bar's end that the axis can show, padded by 5 %;
+/// symmetric about zero for a square figure.
+fn axis_ranges(fig: &Figure, series: &[Series]) -> anyhow::Result<((f64, f64), (f64, f64))> {
+    let tx = |v: f64| if fig.log_x { v.log10() } else { v };
+    let ty = |v: f64| if fig.log_y { v.log10() } else { v };
+    let all: Vec<(f64, f64)> = series
+        .iter()
+        .flat_map(|s| {
+            s.points.iter().enumerate().flat_map(|(k, &(x, y))| {
+                let e = s.y_err.get(k).copied().filter(|e| *e > 0.0).unwrap_or(0.0);
+                [(x, y), (x, y - e), (x, y + e)]
+            })
+        })
+        .filter(|&(x, y)| {
+            (!fig.log_x || x > 0.0) && (!fig.log_y || y > 0.0) && x.is_finite() && y.is_finite()
+        })
+        .map(|(x, y)| (tx(x), ty(y)))
+        .collect();
+    anyhow::ensure!(!all.is_empty(), "figure '{}' has no data", fig.title);
+    let (mut x0, mut x1, mut y0, mut y1) = all.iter().fold(
+        (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
+        |(a, b, c, d), &(x, y)| (a.min(x), b.max(x), c.min(y), d.max(y)),
+    );
+    if fig.square {
+        let r = x0.abs().max(x1.abs()).max(y0.abs()).max(y1.abs());
+        (x0, x1, y0, y1) = (-r, r, -r, r);
+    }
+    let pad = |a: f64, b: f64| {
+        let d = if b > a {
+            0.05 * (b - a)
+        } else {
+            0.5 * a.abs().max(1e-12)
+        };
+        (a - d, b + d)
+    };
+    Ok((pad(x0, x1), pad(y0, y1)))
+}
+
+/// A tick's text: powers of ten on a log axis, else three decimals or, for
+/// the small stresses in units of k_n (1e-3 and below), an exponent.
+fn tick_label(log: bool, v: f64) -> String {
+    if log {
+        format!("{:.1e}", 10f64.powf(v))
+    } else if v != 0.0 && v.abs() < 1e-2 {
+        format!("{v:.2e}")
+    } else {
+        format!("{v:.3}")
+    }
 }
 
 /// Makes the bundled font the figures' "sans-serif" (no system fonts are
