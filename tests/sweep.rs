@@ -306,12 +306,15 @@ samples_per_cycle = 40
     }
 }
 
-const AMPLITUDE_SWEEP_PLAN: &str = r#"
+/// A plan of three points on one 120-grain packing, run as a step sweep.
+fn step_sweep_plan(amplitude: &str, frequency: &str, protocol: &str) -> String {
+    format!(
+        r#"
 [grid]
 pressure = [1e-3]
-amplitude = [1e-2, 1e-4, 1e-3]
+amplitude = {amplitude}
 friction = [1.0]
-frequency = [2e-3]
+frequency = {frequency}
 grains = [120]
 seed = [1]
 
@@ -319,8 +322,10 @@ seed = [1]
 warmup_cycles = 1
 cycles = 2
 samples_per_cycle = 40
-protocol = "amplitude_sweep"
-"#;
+protocol = "{protocol}"
+"#
+    )
+}
 
 fn storage_bits(dir: &Path) -> u64 {
     let s: serde_json::Value =
@@ -328,39 +333,43 @@ fn storage_bits(dir: &Path) -> u64 {
     s["storage_modulus"].as_f64().unwrap().to_bits()
 }
 
-/// A plan's amplitude sweep runs the γ0 of one packing in ascending order,
+/// One step sweep of a plan against `run`'s on the same packing.
+struct StepSweepCase {
+    plan: String,
+    /// The point folders in the sweep's order.
+    keys: [&'static str; 3],
+    /// `run`'s flags: the fixed drive and the swept list (in the plan's
+    /// order, which `run` sorts as the plan does).
+    run_flags: [&'static str; 4],
+    /// `run`'s step folders, in the sweep's order.
+    steps: [&'static str; 3],
+}
+
+/// A plan's step sweep runs its points on one packing in ascending order,
 /// each from the state the one before left: its points are, bit for bit,
-/// the steps of `run --amplitudes` on the same packing, and a point lost
-/// after a crash is redone from the state its predecessor kept.
-#[test]
-fn a_plans_amplitude_sweep_is_the_step_sweep_of_run_and_resumes() {
+/// the steps of `run --amplitudes` (or `--frequencies`) on the same
+/// packing, and a point lost after a crash is redone from the state its
+/// predecessor kept.
+fn plan_sweep_is_the_step_sweep_of_run_and_resumes(case: &StepSweepCase) {
     let dir = tempfile::tempdir().unwrap();
     let plan = dir.path().join("plan.toml");
-    std::fs::write(&plan, AMPLITUDE_SWEEP_PLAN).unwrap();
+    std::fs::write(&plan, &case.plan).unwrap();
     let out = dir.path().join("sweep");
     let (p, o) = (plan.to_str().unwrap(), out.to_str().unwrap());
     let (ok, _, err) = sweep(&["--plan", p, "--out", o]);
     assert!(ok, "{err}");
     assert_eq!(rows(&out).len(), 3);
-    let key = |g: &str| format!("P1e-3_mu1_N120_seed1_f2e-3_g{g}");
     let points = out.join("points");
-    for g in ["1e-4", "1e-3", "1e-2"] {
-        assert!(points.join(key(g)).join("state.ckpt").exists(), "{g}");
+    for key in case.keys {
+        assert!(points.join(key).join("state.ckpt").exists(), "{key}");
     }
 
     let reference = dir.path().join("steps");
     let packing = out.join("packings").join("P1e-3_N120_seed1.ckpt");
     let run = Command::new(env!("CARGO_BIN_EXE_granrheo"))
         .args(["run", "--packing", packing.to_str().unwrap()])
-        .args([
-            "--pressure",
-            "1e-3",
-            "--friction",
-            "1",
-            "--frequency",
-            "2e-3",
-        ])
-        .args(["--amplitudes", "1e-2,1e-4,1e-3"])
+        .args(["--pressure", "1e-3", "--friction", "1"])
+        .args(case.run_flags)
         .args([
             "--warmup-cycles",
             "1",
@@ -377,21 +386,48 @@ fn a_plans_amplitude_sweep_is_the_step_sweep_of_run_and_resumes() {
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
-    for (k, g) in ["1e-4", "1e-3", "1e-2"].into_iter().enumerate() {
-        let step = reference.join("steps").join(format!("{k:02}_g{g}"));
+    for (key, step) in case.keys.iter().zip(case.steps) {
         assert_eq!(
-            storage_bits(&points.join(key(g))),
-            storage_bits(&step),
-            "γ0 = {g}"
+            storage_bits(&points.join(key)),
+            storage_bits(&reference.join("steps").join(step)),
+            "{key}"
         );
     }
 
     // The last point lost: redone from the second's state, to the same bits.
-    let last = points.join(key("1e-2"));
+    let last = points.join(case.keys[2]);
     let bits = storage_bits(&last);
     std::fs::remove_dir_all(&last).unwrap();
     let (ok, _, err) = sweep(&["--plan", p, "--out", o]);
     assert!(ok, "{err}");
     assert_eq!(storage_bits(&last), bits);
     assert_eq!(rows(&out).len(), 3);
+}
+
+#[test]
+fn a_plans_amplitude_sweep_is_the_step_sweep_of_run_and_resumes() {
+    plan_sweep_is_the_step_sweep_of_run_and_resumes(&StepSweepCase {
+        plan: step_sweep_plan("[1e-2, 1e-4, 1e-3]", "[2e-3]", "amplitude_sweep"),
+        keys: [
+            "P1e-3_mu1_N120_seed1_f2e-3_g1e-4",
+            "P1e-3_mu1_N120_seed1_f2e-3_g1e-3",
+            "P1e-3_mu1_N120_seed1_f2e-3_g1e-2",
+        ],
+        run_flags: ["--frequency", "2e-3", "--amplitudes", "1e-2,1e-4,1e-3"],
+        steps: ["00_g1e-4", "01_g1e-3", "02_g1e-2"],
+    });
+}
+
+#[test]
+fn a_plans_frequency_sweep_is_the_step_sweep_of_run_and_resumes() {
+    plan_sweep_is_the_step_sweep_of_run_and_resumes(&StepSweepCase {
+        plan: step_sweep_plan("[1e-3]", "[4e-3, 1e-3, 2e-3]", "frequency_sweep"),
+        keys: [
+            "P1e-3_mu1_N120_seed1_f1e-3_g1e-3",
+            "P1e-3_mu1_N120_seed1_f2e-3_g1e-3",
+            "P1e-3_mu1_N120_seed1_f4e-3_g1e-3",
+        ],
+        run_flags: ["--amplitude", "1e-3", "--frequencies", "4e-3,1e-3,2e-3"],
+        steps: ["00_f1e-3", "01_f2e-3", "02_f4e-3"],
+    });
 }

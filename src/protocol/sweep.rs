@@ -67,6 +67,9 @@ pub enum PointProtocol {
     /// one packing, as a rheometer measures a curve on one sample: each γ0
     /// continues from the state the one before left, in `sweep_order`.
     AmplitudeSweep,
+    /// The points that share (P̂, μ, N, seed, γ0) as one frequency sweep on
+    /// one packing, in the order of f.
+    FrequencySweep,
 }
 
 /// Settings shared by every point.
@@ -83,9 +86,9 @@ pub struct RunSettings {
     pub dt: f64,
     /// Friction while the packings are made (frictionless by default).
     pub preparation: Preparation,
-    /// Fresh packings or amplitude sweeps.
+    /// Fresh packings, amplitude sweeps or frequency sweeps.
     pub protocol: PointProtocol,
-    /// The order of an amplitude sweep's steps.
+    /// The order of a sweep's steps.
     pub sweep_order: SweepOrder,
 }
 
@@ -207,24 +210,33 @@ impl Plan {
     }
 
     /// The points measured on one packing one after the other: with
-    /// [`PointProtocol::AmplitudeSweep`] those sharing (P̂, μ, N, seed, f),
-    /// in the sweep's order of γ0 (indices into [`Plan::points`], groups in
-    /// the order of their first point); fresh, each point alone.
+    /// [`PointProtocol::AmplitudeSweep`] those sharing (P̂, μ, N, seed, f)
+    /// in the sweep's order of γ0, with [`PointProtocol::FrequencySweep`]
+    /// those sharing (P̂, μ, N, seed, γ0) in its order of f (indices into
+    /// [`Plan::points`], groups in the order of their first point); fresh,
+    /// each point alone.
     pub fn chains(&self) -> Vec<Vec<usize>> {
         let points = self.points();
+        let swept = |p: &Point| match self.run.protocol {
+            PointProtocol::Fresh => None,
+            PointProtocol::AmplitudeSweep => Some((p.amplitude, p.frequency)),
+            PointProtocol::FrequencySweep => Some((p.frequency, p.amplitude)),
+        };
         if self.run.protocol == PointProtocol::Fresh {
             return (0..points.len()).map(|k| vec![k]).collect();
         }
-        // The chain of each (P̂, μ, N, seed, f), by its first point's order.
+        // The chain of each (P̂, μ, N, seed, fixed drive), by its first
+        // point's order.
         let mut of_packing = std::collections::HashMap::new();
         let mut chains: Vec<Vec<usize>> = Vec::new();
         for (k, p) in points.iter().enumerate() {
+            let fixed = swept(p).map_or(0, |(_, fixed)| fixed.to_bits());
             let key = (
                 p.pressure.to_bits(),
                 p.friction.to_bits(),
                 p.grains,
                 p.seed,
-                p.frequency.to_bits(),
+                fixed,
             );
             let c = *of_packing.entry(key).or_insert_with(|| {
                 chains.push(Vec::new());
@@ -232,8 +244,9 @@ impl Plan {
             });
             chains[c].push(k);
         }
+        let step = |k: usize| swept(&points[k]).map_or(0.0, |(step, _)| step);
         for c in &mut chains {
-            c.sort_by(|&a, &b| points[a].amplitude.total_cmp(&points[b].amplitude));
+            c.sort_by(|&a, &b| step(a).total_cmp(&step(b)));
             if self.run.sweep_order == SweepOrder::Descending {
                 c.reverse();
             }
@@ -370,6 +383,48 @@ protocol = "amplitude_sweep"
         let fresh = Plan::parse(&text.replace("protocol = \"amplitude_sweep\"", "")).unwrap();
         assert_eq!(fresh.chains().len(), 6);
         assert!(fresh.chains().iter().all(|c| c.len() == 1));
+    }
+
+    /// A frequency sweep groups the points of one (P̂, μ, N, seed, γ0) in
+    /// the order of f; with γ0/P̂ the fixed γ0 differs between pressures.
+    #[test]
+    fn frequency_sweeps_chain_the_points_of_one_amplitude_in_the_order_of_f() {
+        let text = r#"
+[grid]
+pressure = [1e-3, 1e-4]
+amplitude_over_pressure = [0.1, 1]
+friction = [1.0]
+frequency = [1e-3, 1e-4, 3e-4]
+grains = [400]
+seed = [1]
+
+[run]
+protocol = "frequency_sweep"
+"#;
+        let plan = Plan::parse(text).unwrap();
+        let points = plan.points();
+        let chains = plan.chains();
+        assert_eq!(chains.len(), 4);
+        for c in &chains {
+            let f: Vec<f64> = c.iter().map(|&k| points[k].frequency).collect();
+            assert_eq!(f, [1e-4, 3e-4, 1e-3]);
+            let p0 = points[c[0]];
+            assert!(
+                c.iter()
+                    .all(|&k| points[k].amplitude == p0.amplitude
+                        && points[k].pressure == p0.pressure)
+            );
+        }
+        let descending = Plan::parse(&text.replace(
+            "protocol = \"frequency_sweep\"",
+            "protocol = \"frequency_sweep\"\nsweep_order = \"descending\"",
+        ))
+        .unwrap();
+        let first = &descending.chains()[0];
+        assert_eq!(points[first[0]].frequency, 1e-3);
+        let amplitude = Plan::parse(&text.replace("frequency_sweep", "amplitude_sweep")).unwrap();
+        assert_eq!(amplitude.chains().len(), 6);
+        assert_ne!(amplitude.fingerprint(), plan.fingerprint());
     }
 
     #[test]
