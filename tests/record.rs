@@ -156,20 +156,19 @@ fn a_recording_verifies_and_holds_the_run() {
     let rrd = dir.path().join("run.rrd");
     let out = dir.path().join("out");
     let contacts = dir.path().join("contacts.dump");
-    let st = granrheo()
-        .arg("record")
-        .args(SMALL)
-        .args(["--frames-per-cycle", "10", "--trajectory-frames", "10"])
-        .arg("--contacts")
-        .arg(&contacts)
-        .arg("--save")
-        .arg(&rrd)
-        .arg("--out")
-        .arg(&out)
-        .status()
-        .unwrap();
-    assert!(st.success());
-    assert!(verify(&rrd), "rerun rrd verify");
+    let c = contacts.to_str().unwrap();
+    record_small(
+        &rrd,
+        &out,
+        &[
+            "--frames-per-cycle",
+            "10",
+            "--trajectory-frames",
+            "10",
+            "--contacts",
+            c,
+        ],
+    );
     let sigma = "/series/sigma_xy";
     let v = read(&rrd, &[sigma, "--chains"]);
     assert_eq!(v["recordings"].as_array().unwrap().len(), 1);
@@ -204,28 +203,8 @@ fn a_recording_verifies_and_holds_the_run() {
     assert_eq!(e[sigma]["rows"], 120);
     assert_eq!(e["/series/sigma_tilde"]["rows"], 120);
     // The recorded series is timeseries.csv's, bit for bit.
-    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
-    let mut lines = csv.lines();
-    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = head.iter().position(|h| *h == "sigma_xy").unwrap();
-    let tcol = head.iter().position(|h| *h == "sim_time").unwrap();
-    let rows: Vec<(f64, f64)> = lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            (f[tcol].parse().unwrap(), f[col].parse().unwrap())
-        })
-        .collect();
-    let rec = v["series"][sigma].as_array().unwrap();
-    assert_eq!(rec.len(), rows.len());
-    for (r, (t, s)) in rec.iter().zip(&rows) {
-        let rt = r[1].as_f64().unwrap();
-        let rs: f64 = r[2].as_str().unwrap().parse().unwrap();
-        assert!(
-            (rt - t).abs() <= 1e-6 * t.abs().max(1.0),
-            "time {rt} vs {t}"
-        );
-        assert_eq!(rs, *s, "σ_xy at t = {t}");
-    }
+    let rows = sigma_series(&out);
+    assert_series_is(&v["series"][sigma], &rows);
     // Every entity is on the drive's clock too, and the chain strips carry
     // the contact numbers the --contacts dump holds at the same steps.
     for path in [
@@ -275,6 +254,96 @@ fn a_recording_verifies_and_holds_the_run() {
         chains.len(),
         dumped.len()
     );
+}
+
+/// `record` of the SMALL run with `extra` flags into `rrd` and `out`; the
+/// file verifies.
+fn record_small(rrd: &Path, out: &Path, extra: &[&str]) {
+    let st = granrheo()
+        .arg("record")
+        .args(SMALL)
+        .args(extra)
+        .arg("--save")
+        .arg(rrd)
+        .arg("--out")
+        .arg(out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert!(verify(rrd), "rerun rrd verify");
+}
+
+/// A recorded series (`read`'s [step, time, value] rows) is `expected`'s
+/// (time, value) pairs: times to 1e-6, values bit for bit.
+fn assert_series_is(recorded: &serde_json::Value, expected: &[(f64, f64)]) {
+    let rec = recorded.as_array().unwrap();
+    assert_eq!(rec.len(), expected.len());
+    for (r, (t, s)) in rec.iter().zip(expected) {
+        let rt = r[1].as_f64().unwrap();
+        let rs: f64 = r[2].as_str().unwrap().parse().unwrap();
+        assert!(
+            (rt - t).abs() <= 1e-6 * t.abs().max(1.0),
+            "time {rt} vs {t}"
+        );
+        assert_eq!(rs, *s, "value at t = {t}");
+    }
+}
+
+/// σ_xy and sim_time of a measurement folder's timeseries.csv.
+fn sigma_series(out: &Path) -> Vec<(f64, f64)> {
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = head.iter().position(|h| *h == "sigma_xy").unwrap();
+    let tcol = head.iter().position(|h| *h == "sim_time").unwrap();
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[tcol].parse().unwrap(), f[col].parse().unwrap())
+        })
+        .collect()
+}
+
+/// A step sweep records as one recording on one clock: every step's
+/// samples, cycles and loops, the timelines continuing from one step to
+/// the next, the controls showing each step's γ0, and each step's σ_xy
+/// the values of its own timeseries.csv.
+#[test]
+fn a_step_sweep_records_every_step_on_one_clock() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("sweep.rrd");
+    let out = dir.path().join("out");
+    record_small(
+        &rrd,
+        &out,
+        &["--amplitudes", "2e-2,1e-2", "--frames-per-cycle", "4"],
+    );
+    let (sigma, gamma0) = ("/series/sigma_xy", "/controls/strain_amplitude");
+    let v = read(&rrd, &[sigma, gamma0]);
+    let e = &v["entities"];
+    // Two steps of 1 + 2 cycles, 40 samples and 4 frames each.
+    assert_eq!(e["/moduli/storage"]["rows"], 6);
+    assert_eq!(e[sigma]["rows"], 240);
+    assert_eq!(e["/packing/grains"]["rows"], 48);
+    for k in 0..6 {
+        let path = format!("/lissajous/cycle_{k:04}");
+        assert!(e.get(&path).is_some(), "missing {path}");
+    }
+    let controls: Vec<f64> = v["series"][gamma0]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r[2].as_str().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(controls, [1e-2, 2e-2], "the steps in ascending order");
+    // Step 1 starts where step 0 ended: 3 cycles at f = 1e-2.
+    let mut expected = sigma_series(&out.join("steps/00_g1e-2"));
+    expected.extend(
+        sigma_series(&out.join("steps/01_g2e-2"))
+            .into_iter()
+            .map(|(t, s)| (t + 300.0, s)),
+    );
+    assert_series_is(&v["series"][sigma], &expected);
 }
 
 #[test]

@@ -89,6 +89,11 @@ fn options(
     if let Some(k) = c.cycles_recorded {
         anyhow::ensure!(k >= 1, "invalid --cycles-recorded: must be >= 1 (got {k})");
     }
+    let sweep = run.step_sweep.sweep();
+    anyhow::ensure!(
+        sweep.is_none() || c.cycles_recorded.is_none(),
+        "invalid --cycles-recorded: not with a step sweep (--amplitudes, --frequencies), whose every step is recorded"
+    );
     let total = u64::from(params.total_cycles());
     // A packing read from a file says itself how it was made.
     let preparation = match &run.packing {
@@ -116,6 +121,7 @@ fn options(
         "cycles": params.cycles,
         "samples_per_cycle": params.samples_per_cycle,
         "frames_per_cycle": c.frames_per_cycle,
+        "sweep": sweep,
     });
     Ok(RecordOptions {
         target,

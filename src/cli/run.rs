@@ -202,11 +202,6 @@ pub(crate) fn run_with_sink(
         ),
     };
     apply_overrides(&mut scene, &a);
-    if let (Some(command), Some(_)) = (command, a.step_sweep.sweep()) {
-        anyhow::bail!(
-            "invalid --amplitudes/--frequencies: a step sweep runs in `granrheo run` (not `{command}`)"
-        );
-    }
     if command == Some("serve") {
         anyhow::ensure!(
             a.save.is_none(),
@@ -277,18 +272,56 @@ pub(crate) fn run_with_sink(
     Ok(())
 }
 
+/// Where a measurement starts on a recording's clock: after the time and
+/// cycles of the steps of a sweep before it (zero for a single run), so
+/// that one recording holds a whole sweep on continuous timelines.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct ClockOffset {
+    /// t of the steps before.
+    pub time: f64,
+    /// Cycles of the steps before (warm-up included).
+    pub cycles: u32,
+}
+
+impl ClockOffset {
+    /// The offset after a measurement of `params` that started here.
+    pub(crate) fn after(self, params: &RheometerParams) -> Self {
+        Self {
+            time: self.time + f64::from(params.total_cycles()) / params.frequency,
+            cycles: self.cycles + params.total_cycles(),
+        }
+    }
+
+    fn shift(&self, s: &crate::protocol::rheometer::Sample) -> crate::protocol::rheometer::Sample {
+        let mut s = *s;
+        s.time += self.time;
+        s.phase += std::f64::consts::TAU * f64::from(self.cycles);
+        s.cycle += self.cycles;
+        s
+    }
+}
+
 /// Feeds a sink from a measurement's events: every sample, frames every
-/// M/F samples, every cycle.
+/// M/F samples, every cycle, each shifted by the measurement's
+/// [`ClockOffset`].
 pub(crate) struct Feed<'a> {
     sink: &'a mut dyn Sink,
     frame: Frame,
     every: u64,
     last: Option<crate::protocol::rheometer::Sample>,
     gamma0: f64,
+    offset: ClockOffset,
 }
 
 impl<'a> Feed<'a> {
-    pub(crate) fn new(sink: &'a mut dyn Sink, params: &RheometerParams, world: &World) -> Self {
+    /// Starts feeding `sink` for a measurement of `params` on `world`; the
+    /// sink's controls show the measurement's state point from `offset` on.
+    pub(crate) fn new(
+        sink: &'a mut dyn Sink,
+        params: &RheometerParams,
+        world: &World,
+        offset: ClockOffset,
+    ) -> Self {
         let every = u64::from(params.samples_per_cycle / sink.frames_per_cycle().max(1)).max(1);
         let controls = Controls {
             pressure: match world.walls.as_ref().map(|w| w.control) {
@@ -301,19 +334,21 @@ impl<'a> Feed<'a> {
             steps_per_second: None,
             paused: false,
         };
-        sink.controls(&controls, 0.0);
+        sink.controls(&controls, offset.time);
         Self {
             sink,
             frame: Frame::default(),
             every,
             last: None,
             gamma0: params.strain_amplitude,
+            offset,
         }
     }
 
+    /// Passes one measurement event on to the sink.
     pub(crate) fn event(&mut self, e: &RheometerEvent) {
         match e {
-            RheometerEvent::Sample(s) => self.last = Some(**s),
+            RheometerEvent::Sample(s) => self.last = Some(self.offset.shift(s)),
             RheometerEvent::Observed { index, world } => {
                 let Some(s) = self.last.take() else { return };
                 self.sink.sample(world.step, &s);
@@ -328,7 +363,7 @@ impl<'a> Feed<'a> {
                 }
             }
             RheometerEvent::Cycle(c) => self.sink.cycle(&LiveCycle {
-                cycle: u64::from(c.cycle),
+                cycle: u64::from(c.cycle + self.offset.cycles),
                 moduli: c.moduli,
                 strain_amplitude: self.gamma0,
                 disturbed: false,
@@ -542,8 +577,8 @@ fn rheometer(
 ) -> anyhow::Result<()> {
     if let Some(sweep) = a.step_sweep.sweep() {
         anyhow::ensure!(
-            sink.is_none() && !a.dumps.any(),
-            "invalid --save/--trajectory/--contacts: not with a step sweep (--amplitudes, --frequencies); record one step as its own run"
+            !a.dumps.any(),
+            "invalid --trajectory/--contacts: not with a step sweep (--amplitudes, --frequencies); dump one step as its own run"
         );
         let run = super::steps::SweepRun {
             sweep,
@@ -557,6 +592,7 @@ fn rheometer(
                 "scene": Scene { rheometer: None, ..scene.clone() },
                 "packing_file": a.packing,
             }),
+            sink: sink.as_deref_mut(),
         };
         return super::steps::run(run, || measurement_world(scene, a, stop), stop);
     }
@@ -675,7 +711,7 @@ fn shear_with_progress(
         "{spinner} [{elapsed_precise}] {bar:30} {percent:>3}% cycle {msg} ETA {eta}",
     );
     let mut dump_error: Option<anyhow::Error> = None;
-    let mut feed = sink.map(|s| Feed::new(s, params, &*world));
+    let mut feed = sink.map(|s| Feed::new(s, params, &*world, ClockOffset::default()));
     let t0 = Instant::now();
     let result = measure(world, params, stop, &mut |e| {
         if let Some(f) = &mut feed {

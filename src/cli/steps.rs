@@ -20,6 +20,9 @@ use crate::protocol::prepare::{Packing, PrepareReport};
 use crate::protocol::rheometer::{MeasureError, RheometerEvent, RheometerParams, measure};
 use crate::protocol::step_sweep::{StepSweep, SweepOrder, SweptQuantity};
 use crate::sim::world::World;
+use crate::stream::Sink;
+
+use super::run::{ClockOffset, Feed};
 
 /// The flags of a step sweep (`run` only).
 #[derive(Clone, Debug, Default, Args)]
@@ -82,6 +85,8 @@ pub(crate) struct SweepRun<'a> {
     /// The state point and packing as the flags and scene define them
     /// (checked against the folder's like the measurement settings).
     pub state_point: serde_json::Value,
+    /// A recording of the steps run now, on the sweep's continuous clock.
+    pub sink: Option<&'a mut (dyn Sink + 'static)>,
 }
 
 fn step_dir(out: &Path, k: usize, p: &RheometerParams, quantity: SweptQuantity) -> PathBuf {
@@ -136,7 +141,7 @@ fn check_folder(
 
 /// Runs the steps not yet finished; `start` makes the world of step 0.
 pub(crate) fn run(
-    s: SweepRun<'_>,
+    mut s: SweepRun<'_>,
     start: impl FnOnce() -> anyhow::Result<(World, Option<PrepareReport>, String)>,
     stop: &AtomicBool,
 ) -> anyhow::Result<()> {
@@ -155,6 +160,11 @@ pub(crate) fn run(
     let (mut world, report, mut source) = starting_state(&s, &dirs, first, start)?;
     let dt = world.params.numerics.dt;
     let steps = s.sweep.steps(&s.base, dt)?;
+    let mut sink = s.sink.take();
+    // A resumed sweep's recording continues the clock of the steps before.
+    let mut clock = steps[..first]
+        .iter()
+        .fold(ClockOffset::default(), |c, p| c.after(p));
     let n = world.n_grains();
     let per_step: Vec<u64> = steps
         .iter()
@@ -172,7 +182,13 @@ pub(crate) fn run(
     for (k, p) in steps.iter().enumerate().skip(first) {
         let offset: u64 = per_step[..k].iter().sum();
         let t0 = Instant::now();
+        let mut feed = sink
+            .as_deref_mut()
+            .map(|to| Feed::new(to, p, &world, clock));
         let result = measure(&mut world, p, stop, &mut |e| {
+            if let Some(f) = &mut feed {
+                f.event(&e);
+            }
             if let RheometerEvent::Progress { steps: done, .. } = e {
                 bar.set_position(offset + done);
                 bar.set_message(format!(
@@ -184,6 +200,8 @@ pub(crate) fn run(
                 ));
             }
         });
+        drop(feed);
+        clock = clock.after(p);
         let wall_seconds = t0.elapsed().as_secs_f64();
         let (r, failure) = match result {
             Ok(r) => (r, None),
@@ -198,6 +216,11 @@ pub(crate) fn run(
             grains: n,
             failure: failure.as_ref().map(ToString::to_string),
         };
+        if let Some(to) = sink.as_deref_mut() {
+            for (phase, f) in &r.fabric {
+                to.fabric(*phase, f);
+            }
+        }
         store_step(s.out, k, &dirs, &world, &r, &report, &info, failure)?;
         source = format!("state after step {k}");
         let (g1, _) = r.stat(|c| c.moduli.storage);
