@@ -5,6 +5,7 @@
 mod accuracy;
 mod bench;
 mod campaign;
+mod feed;
 mod output;
 mod plot;
 mod plot_run;
