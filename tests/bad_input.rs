@@ -356,6 +356,14 @@ fn viewer_inputs_are_refused_before_the_window_opens() {
         ],
         "reading the packing /nonexistent.ckpt",
     );
+    assert_refused(
+        &["view", "--amplitudes", "1e-3,1e-3", "--bench-seconds", "2"],
+        "invalid amplitudes: must not repeat",
+    );
+    assert_refused(
+        &["view", "--cycles", "3", "--bench-seconds", "2"],
+        "invalid --cycles",
+    );
 }
 
 /// Flags that the chosen mode would ignore are refused, not dropped.

@@ -23,6 +23,7 @@ fn config(source: Source) -> RunnerConfig {
         steps_per_second: None,
         samples_per_cycle: 40,
         sink: None,
+        sweep: None,
     }
 }
 
@@ -36,10 +37,14 @@ fn small() -> Source {
 }
 
 fn harness(source: Source) -> Harness<'static, GranrheoApp> {
+    harness_of(config(source))
+}
+
+fn harness_of(config: RunnerConfig) -> Harness<'static, GranrheoApp> {
     Harness::builder()
         .with_size(egui::vec2(1400.0, 850.0))
         .build_eframe(move |cc| {
-            GranrheoApp::new(&cc.egui_ctx, config(source), None, Automation::default())
+            GranrheoApp::new(&cc.egui_ctx, config, None, Automation::default())
                 .expect("simulation thread")
         })
 }
@@ -272,4 +277,43 @@ fn a_preset_from_the_menu_sets_f_and_rebuilds_with_its_n() {
             || matches!(&a.history.state, Some(granrheo::stream::RunState::Preparing(m)) if m.contains("4000 grains"));
         f_ok && preparing
     });
+}
+
+/// A live sweep shows its step and, as steps finish, their moduli against
+/// γ0 in a plot of its own.
+#[test]
+fn a_live_sweep_plots_each_finished_step() {
+    use granrheo::protocol::rheometer::RheometerParams;
+    use granrheo::protocol::step_sweep::SweptQuantity;
+    use granrheo::stream::sweep::LiveSweep;
+    let step = |g: f64| RheometerParams {
+        strain_amplitude: g,
+        frequency: 1e-2,
+        warmup_cycles: 0,
+        cycles: 1,
+        samples_per_cycle: 40,
+        ..RheometerParams::default()
+    };
+    let mut c = config(small());
+    c.sweep = Some(LiveSweep::new(
+        SweptQuantity::StrainAmplitude,
+        vec![step(5e-3), step(2e-2)],
+    ));
+    let mut h = harness_of(c);
+    until(&mut h, "both steps", |a| a.history.sweep_points.len() == 2);
+    h.step();
+    assert!(
+        h.query_by_label_contains("Sweep: G', G'' per step")
+            .is_some()
+    );
+    assert!(h.query_by_label_contains("step 2/2 at 2.000e-2").is_some());
+    let points = &h.state().history.sweep_points;
+    let g: Vec<f64> = points.iter().map(|p| p.value).collect();
+    assert_eq!(g, [5e-3, 2e-2]);
+    // Each step's one cycle counts: the change falls between cycles.
+    assert!(
+        points
+            .iter()
+            .all(|p| p.cycles == 1 && p.storage.is_finite())
+    );
 }

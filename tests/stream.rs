@@ -15,6 +15,16 @@ use granrheo::stream::{
 };
 
 fn start(request: FrameRequest, paused: bool) -> SimHandle {
+    start_with(request, paused, None)
+}
+
+/// The small packing at P̂ = 1e-3, γ0 = 1e-2, f = 1e-2, M = 40, with a
+/// live sweep if given.
+fn start_with(
+    request: FrameRequest,
+    paused: bool,
+    sweep: Option<granrheo::stream::sweep::LiveSweep>,
+) -> SimHandle {
     let world = common::small_packing().world.clone();
     spawn(
         RunnerConfig {
@@ -31,6 +41,7 @@ fn start(request: FrameRequest, paused: bool) -> SimHandle {
             steps_per_second: None,
             samples_per_cycle: 40,
             sink: None,
+            sweep,
         },
         None,
     )
@@ -50,6 +61,16 @@ fn until(h: &SimHandle, seen: &mut Vec<Event>, mut done: impl FnMut(&[Event]) ->
             seen.push(e);
         }
     }
+}
+
+/// The completed cycles among `seen`, in order.
+fn cycles_of(seen: &[Event]) -> Vec<granrheo::stream::LiveCycle> {
+    seen.iter()
+        .filter_map(|e| match e {
+            Event::Cycle(c) => Some(*c),
+            _ => None,
+        })
+        .collect()
 }
 
 fn last_step(seen: &[Event]) -> Option<u64> {
@@ -109,13 +130,7 @@ fn samples_are_never_dropped_and_cycles_complete() {
         assert!((s.phase - phase).abs() < 1e-12, "sample {g} off the grid");
         assert_eq!(s.cycle, (g / 40) as u32);
     }
-    let cycles: Vec<_> = seen
-        .iter()
-        .filter_map(|e| match e {
-            Event::Cycle(c) => Some(*c),
-            _ => None,
-        })
-        .collect();
+    let cycles = cycles_of(&seen);
     assert_eq!(cycles[0].cycle, 0);
     assert_eq!(cycles[1].cycle, 1);
     assert!(cycles.iter().all(|c| !c.disturbed));
@@ -305,4 +320,103 @@ fn live_controls_refuse_a_drive_the_walls_cannot_follow() {
     for _ in 0..50 {
         live.step(&mut |_| {}).unwrap();
     }
+}
+
+/// A live sweep runs its steps on the packing in order: each step starts
+/// with its value in the controls, lasts its warm-up and measured cycles,
+/// and reports the mean moduli of its measured cycles as they were sent.
+#[test]
+fn a_live_sweep_steps_through_its_values_and_reports_each_step() {
+    use granrheo::protocol::step_sweep::{StepSweep, SweepOrder, SweptQuantity};
+    use granrheo::stream::sweep::LiveSweep;
+    let base = RheometerParams {
+        strain_amplitude: 1e-2,
+        frequency: 1e-2,
+        warmup_cycles: 1,
+        cycles: 2,
+        samples_per_cycle: 40,
+        ..RheometerParams::default()
+    };
+    let sweep = StepSweep {
+        quantity: SweptQuantity::StrainAmplitude,
+        values: vec![2e-2, 5e-3],
+        order: SweepOrder::Ascending,
+    };
+    let h = start_with(
+        FrameRequest::GRAINS,
+        false,
+        Some(LiveSweep::new(
+            sweep.quantity,
+            sweep.steps(&base, 0.05).unwrap(),
+        )),
+    );
+    let mut seen = Vec::new();
+    until(&h, &mut seen, |s| {
+        s.iter()
+            .filter(|e| matches!(e, Event::SweepPoint(_)))
+            .count()
+            == 2
+    });
+    let steps: Vec<(usize, f64)> = seen
+        .iter()
+        .filter_map(|e| match e {
+            Event::SweepStep { step, value, .. } => Some((*step, *value)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(steps, [(0, 5e-3), (1, 2e-2)]);
+    // The first step ran at its own value, not the source's 1e-2.
+    let first_controls = seen.iter().find_map(|e| match e {
+        Event::Controls(c) => Some(c.strain_amplitude),
+        _ => None,
+    });
+    assert_eq!(first_controls, Some(5e-3));
+    let cycles = cycles_of(&seen);
+    let points: Vec<_> = seen
+        .iter()
+        .filter_map(|e| match e {
+            Event::SweepPoint(p) => Some(*p),
+            _ => None,
+        })
+        .collect();
+    // A step changes γ0 between cycles: no cycle mixes two amplitudes.
+    assert!(cycles[..6].iter().all(|c| !c.disturbed), "{cycles:?}");
+    for (k, p) in points.iter().enumerate() {
+        let measured = &cycles[3 * k + 1..3 * k + 3];
+        assert!(measured.iter().all(|c| c.strain_amplitude == p.value));
+        let mean = measured.iter().map(|c| c.moduli.storage).sum::<f64>() / 2.0;
+        assert_eq!((p.value, p.cycles), (steps[k].1, 2));
+        assert_eq!(p.storage, mean, "step {k}");
+    }
+}
+
+/// A change of γ0 inside a cycle flags that cycle as disturbed (its moduli
+/// mix two amplitudes); one between a cycle's last sample and the next
+/// one's first leaves both whole.
+#[test]
+fn only_a_change_inside_a_cycle_disturbs_it() {
+    let world = common::small_packing().world.clone();
+    let mut live = LiveRheometer::new(world, 1e-3, 1e-2, 1e-2, 40).unwrap();
+    let mut cycles = Vec::new();
+    let mut samples = 0u64;
+    live.collect(&mut |_| {});
+    let mut run_until = |live: &mut LiveRheometer, done: &dyn Fn(u64, usize) -> bool| {
+        while !done(samples, cycles.len()) {
+            live.step(&mut |e| match e {
+                LiveEvent::Sample { .. } => samples += 1,
+                LiveEvent::Cycle(c) => cycles.push(c),
+            })
+            .unwrap();
+        }
+    };
+    // Cycle 0 ends; the change falls before cycle 1's first sample.
+    run_until(&mut live, &|_, c| c == 1);
+    live.set_strain_amplitude(2e-2).unwrap();
+    // Half of cycle 1; a change there disturbs it.
+    run_until(&mut live, &|s, _| s >= 60);
+    live.set_strain_amplitude(1e-2).unwrap();
+    run_until(&mut live, &|_, c| c == 3);
+    assert!(!cycles[0].disturbed && !cycles[2].disturbed, "{cycles:?}");
+    assert!(cycles[1].disturbed, "{cycles:?}");
+    assert_eq!(cycles[2].strain_amplitude, 1e-2);
 }

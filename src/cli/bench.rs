@@ -328,6 +328,7 @@ fn live(a: LiveArgs) -> anyhow::Result<()> {
             steps_per_second: None,
             samples_per_cycle: 200,
             sink: None,
+            sweep: None,
         },
         None,
     )?;

@@ -22,9 +22,9 @@ use crate::protocol::step_sweep::{StepSweep, SweepOrder, SweptQuantity};
 use crate::sim::world::World;
 use crate::stream::Sink;
 
-use super::run::{ClockOffset, Feed};
+use super::feed::{ClockOffset, Feed};
 
-/// The flags of a step sweep (`run` only).
+/// The flags of a step sweep (`run`, `record`, `serve`, `view`).
 #[derive(Clone, Debug, Default, Args)]
 pub struct StepSweepArgs {
     /// Amplitude sweep: measure each γ0 of the list on one packing, each

@@ -8,7 +8,9 @@ use clap::Args;
 
 use crate::DEFAULT_SCENE;
 use crate::gui::{Automation, RecorderFactory};
+use crate::protocol::rheometer::RheometerParams;
 use crate::protocol::scene::Scene;
+use crate::stream::sweep::LiveSweep;
 use crate::stream::{FrameRequest, RunnerConfig, Source};
 
 /// Flags of `view`.
@@ -30,6 +32,18 @@ pub struct ViewArgs {
     /// Start paused.
     #[arg(long)]
     pub paused: bool,
+    /// A step sweep run live on the packing (as `run --amplitudes`,
+    /// `--frequencies`), started again on every packing loaded.
+    #[command(flatten)]
+    pub step_sweep: super::steps::StepSweepArgs,
+    /// Warm-up cycles of each step of a sweep [scene: [rheometer]
+    /// warmup_cycles; built-in scene: 2].
+    #[arg(long)]
+    pub warmup_cycles: Option<u32>,
+    /// Measured cycles of each step of a sweep [scene: [rheometer] cycles;
+    /// built-in scene: 4].
+    #[arg(long)]
+    pub cycles: Option<u32>,
     /// Save a screenshot of the window after `--after-cycles` cycles, then exit.
     #[arg(long, value_name = "FILE.png")]
     pub screenshot: Option<PathBuf>,
@@ -82,7 +96,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         !(a.paused && (a.screenshot.is_some() || a.bench_seconds.is_some())),
         "invalid --paused: --screenshot and --bench-seconds need the run going"
     );
-    let source = if let Some(p) = &a.packing {
+    let (source, base, dt) = if let Some(p) = &a.packing {
         let pt = &a.point;
         for (given, flag) in [
             (pt.preset.is_some(), "--preset"),
@@ -105,7 +119,16 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
             "invalid --packing: {} has no walls; the live rheometer needs a packing between walls",
             p.display()
         );
-        Source::Checkpoint(p.clone())
+        // The live run of a checkpoint starts at the sliders' defaults.
+        let mut base = Scene::parse(DEFAULT_SCENE, "default scene")?
+            .rheometer
+            .unwrap_or_default();
+        (base.strain_amplitude, base.frequency) = (1e-3, 1e-3);
+        (
+            Source::Checkpoint(p.clone()),
+            base,
+            c.world.params.numerics.dt,
+        )
     } else {
         let (mut scene, origin) = match &a.scene {
             Some(p) => (Scene::load(p)?, p.display().to_string()),
@@ -126,11 +149,14 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         let r = r.clone();
         scene.sim_params().validate()?;
         r.validate(scene.numerics.dt)?;
-        Source::Scene {
+        let dt = scene.numerics.dt;
+        let source = Source::Scene {
             scene: Box::new(scene),
             origin,
-        }
+        };
+        (source, r, dt)
     };
+    let sweep = live_sweep(&a, base, dt)?;
     if let Some(p) = &a.screenshot {
         // Found out now, not after the window has run its cycles.
         std::fs::File::create(p).map_err(|e| {
@@ -146,6 +172,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         steps_per_second: None,
         samples_per_cycle: 200,
         sink: None,
+        sweep,
     };
     let automation = Automation {
         screenshot: a.screenshot.clone(),
@@ -158,6 +185,37 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         eframe::Renderer::Wgpu
     };
     crate::gui::run_native(config, recorder_factory(), automation, size, renderer)
+}
+
+/// The live sweep of `--amplitudes`/`--frequencies`, each step `base`
+/// with its value and the cycle flags, checked against `dt`.
+fn live_sweep(
+    a: &ViewArgs,
+    mut base: RheometerParams,
+    dt: f64,
+) -> anyhow::Result<Option<LiveSweep>> {
+    let Some(sweep) = a.step_sweep.sweep() else {
+        for (given, flag) in [
+            (a.warmup_cycles.is_some(), "--warmup-cycles"),
+            (a.cycles.is_some(), "--cycles"),
+        ] {
+            anyhow::ensure!(
+                !given,
+                "invalid {flag}: sets the cycles of each step of a sweep (--amplitudes, --frequencies); the panel shears without end otherwise"
+            );
+        }
+        return Ok(None);
+    };
+    if let Some(k) = a.warmup_cycles {
+        base.warmup_cycles = k;
+    }
+    if let Some(k) = a.cycles {
+        base.cycles = k;
+    }
+    Ok(Some(LiveSweep::new(
+        sweep.quantity,
+        sweep.steps(&base, dt)?,
+    )))
 }
 
 #[cfg(feature = "record")]

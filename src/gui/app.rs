@@ -688,6 +688,11 @@ impl GranrheoApp {
                 );
                 plots::moduli(ui, &self.history, &self.plots, series_height);
             });
+        if self.history.sweep_step.is_some() {
+            egui::CollapsingHeader::new("Sweep: G', G'' per step")
+                .default_open(true)
+                .show(ui, |ui| plots::sweep(ui, &self.history, series_height));
+        }
         let fabric = egui::CollapsingHeader::new("Fabric ζ_N(θ)")
             .default_open(false)
             .show(ui, |ui| plots::fabric(ui, &self.frame.zeta_n, loop_height));

@@ -4,6 +4,8 @@
 use std::collections::VecDeque;
 
 use crate::protocol::rheometer::Sample;
+use crate::protocol::step_sweep::SweptQuantity;
+use crate::stream::sweep::SweepPoint;
 use crate::stream::{Controls, Event, LiveCycle, RunState};
 
 /// Cycles of loops kept (the oldest fade out).
@@ -46,6 +48,10 @@ pub struct History {
     pub messages: VecDeque<String>,
     /// Samples received since the world was loaded (none are dropped).
     pub samples_received: u64,
+    /// The finished steps of a live sweep on this packing, in run order.
+    pub sweep_points: Vec<SweepPoint>,
+    /// The live sweep's current step: (index, steps, quantity, value).
+    pub sweep_step: Option<(usize, usize, SweptQuantity, f64)>,
 }
 
 impl History {
@@ -64,6 +70,8 @@ impl History {
                 self.sample_gamma0.clear();
                 self.cycles.clear();
                 self.markers.clear();
+                self.sweep_points.clear();
+                self.sweep_step = None;
                 self.samples_received = 0;
                 self.grains = grains;
                 self.samples_per_cycle = samples_per_cycle;
@@ -109,6 +117,13 @@ impl History {
                 self.message(s);
                 self.recording = None;
             }
+            Event::SweepStep {
+                step,
+                steps,
+                quantity,
+                value,
+            } => self.sweep_step = Some((step, steps, quantity, value)),
+            Event::SweepPoint(p) => self.sweep_points.push(p),
             Event::Error(s) => self.message(format!("error: {s}")),
         }
     }

@@ -9,6 +9,8 @@ use egui_plot::{GridInput, GridMark, Line, MarkerShape, Plot, PlotPoints, Points
 
 use super::history::History;
 use crate::protocol::rheometer::Sample;
+use crate::protocol::step_sweep::SweptQuantity;
+use crate::stream::sweep::SweepPoint;
 
 /// Time series that can be plotted against t.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -421,6 +423,46 @@ pub fn moduli(ui: &mut egui::Ui, h: &History, st: &PlotState, height: f32) {
                         .shape(MarkerShape::Diamond)
                         .filled(true)
                         .radius(3.5),
+                );
+            }
+        });
+}
+
+/// A live sweep's curve: the mean G′ and G″ of each finished step against
+/// its γ0 (or f), both axes log10.
+pub fn sweep(ui: &mut egui::Ui, h: &History, height: f32) {
+    ui.horizontal_wrapped(|ui| {
+        key(ui, Glyph::Disk, STORAGE, "G'");
+        key(ui, Glyph::Disk, LOSS, "G''");
+        if let Some((step, steps, _, value)) = h.sweep_step {
+            ui.label(format!("step {}/{steps} at {value:.3e}", step + 1));
+        }
+    });
+    let x_label = match h.sweep_step.map(|s| s.2) {
+        Some(SweptQuantity::Frequency) => "log10 f",
+        _ => "log10 γ0",
+    };
+    plot("sweep", height)
+        .x_axis_label(x_label)
+        .y_axis_label("log10 modulus / k_n")
+        .show(ui, |p| {
+            let curve = |f: &dyn Fn(&SweepPoint) -> f64| -> Vec<[f64; 2]> {
+                h.sweep_points
+                    .iter()
+                    .filter(|s| s.value > 0.0 && f(s) > 0.0)
+                    .map(|s| [s.value.log10(), f(s).log10()])
+                    .collect()
+            };
+            for (name, color, pts) in [
+                ("G'", STORAGE, curve(&|s| s.storage)),
+                ("G''", LOSS, curve(&|s| s.loss)),
+            ] {
+                p.line(Line::new(name, PlotPoints::from(pts.clone())).color(color));
+                p.points(
+                    Points::new(name, PlotPoints::from(pts))
+                        .color(color)
+                        .radius(3.0)
+                        .filled(true),
                 );
             }
         });

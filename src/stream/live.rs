@@ -156,8 +156,15 @@ impl LiveRheometer {
         let omega = std::f64::consts::TAU * self.frequency;
         self.world.set_drive(amplitude, omega, phase)?;
         self.pending = None;
-        self.cycle_disturbed = true;
+        self.mark_change();
         Ok(())
+    }
+
+    /// A control changed: the cycle under way mixes two states if it has
+    /// samples already; a change between a cycle's last sample and the
+    /// next one's first (where a sweep steps) leaves the next cycle whole.
+    fn mark_change(&mut self) {
+        self.cycle_disturbed |= !self.cycle_stress.is_empty();
     }
 
     /// P̂, from the next step on.
@@ -165,7 +172,7 @@ impl LiveRheometer {
         in_range("pressure", p, range::PRESSURE.0, range::PRESSURE.1)?;
         self.world.set_wall_control(WallControl::Pressure(p))?;
         self.pressure = p;
-        self.cycle_disturbed = true;
+        self.mark_change();
         Ok(())
     }
 
@@ -198,7 +205,7 @@ impl LiveRheometer {
     pub fn set_friction(&mut self, mu: f64) -> Result<(), ParamError> {
         in_range("friction", mu, range::FRICTION.0, range::FRICTION.1)?;
         self.world.set_friction_coeff(mu)?;
-        self.cycle_disturbed = true;
+        self.mark_change();
         Ok(())
     }
 

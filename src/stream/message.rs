@@ -174,6 +174,19 @@ pub enum Event {
         /// Grain-steps per second over the last second.
         grain_steps_per_second: f64,
     },
+    /// A step of a live sweep began.
+    SweepStep {
+        /// Its index in run order.
+        step: usize,
+        /// Steps in the sweep.
+        steps: usize,
+        /// What is swept.
+        quantity: crate::protocol::step_sweep::SweptQuantity,
+        /// Its γ0 or f.
+        value: f64,
+    },
+    /// A step of a live sweep finished.
+    SweepPoint(super::sweep::SweepPoint),
     /// A recording started (its description, e.g. a path).
     RecordingStarted(String),
     /// A recording ended.

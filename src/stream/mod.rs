@@ -10,6 +10,7 @@ pub mod mailbox;
 pub mod message;
 pub mod palette;
 pub mod runner;
+pub mod sweep;
 
 pub use mailbox::Mailbox;
 pub use message::{Chain, Command, Controls, Event, Frame, FrameRequest, LiveCycle, RunState};

@@ -14,9 +14,11 @@ use super::Sink;
 use super::frame::fill_frame;
 use super::live::{LiveEvent, LiveRheometer};
 use super::mailbox::Mailbox;
-use super::message::{Command, Controls, Event, Frame, FrameRequest, RunState};
+use super::message::{Command, Controls, Event, Frame, FrameRequest, LiveCycle, RunState};
+use super::sweep::{LiveSweep, SweepAdvance};
 use crate::protocol::prepare::{Packing, Preparation, PrepareEvent, PrepareParams, prepare_until};
 use crate::protocol::scene::Scene;
+use crate::protocol::step_sweep::SweptQuantity;
 use crate::sim::walls::WallControl;
 use crate::sim::world::World;
 
@@ -64,6 +66,8 @@ pub struct RunnerConfig {
     pub samples_per_cycle: u32,
     /// A recorder fed from the start.
     pub sink: Option<Box<dyn Sink>>,
+    /// A step sweep run on every packing the thread loads.
+    pub sweep: Option<LiveSweep>,
 }
 
 impl Default for RunnerConfig {
@@ -83,6 +87,7 @@ impl Default for RunnerConfig {
             steps_per_second: None,
             samples_per_cycle: 200,
             sink: None,
+            sweep: None,
         }
     }
 }
@@ -175,6 +180,7 @@ pub fn spawn(config: RunnerConfig, waker: Option<Waker>) -> std::io::Result<SimH
         interrupt: interrupt.clone(),
         waker,
         sink: config.sink,
+        sweep: config.sweep,
         steps_left: None,
         live_events: Vec::with_capacity(16),
         throttle: None,
@@ -224,6 +230,7 @@ struct Runner {
     interrupt: Arc<AtomicBool>,
     waker: Option<Waker>,
     sink: Option<Box<dyn Sink>>,
+    sweep: Option<LiveSweep>,
     steps_left: Option<u64>,
     live_events: Vec<LiveEvent>,
     /// (instant, shear step) at which the speed limit's clock started.
@@ -399,6 +406,7 @@ impl Runner {
                     if let Some(sink) = &mut self.sink {
                         sink.cycle(&c);
                     }
+                    self.advance_sweep(&c);
                 }
             }
         }
@@ -748,9 +756,42 @@ impl Runner {
         }
     }
 
+    /// Counts a completed cycle in the sweep; at a step's end reports its
+    /// point and sets the next step's value as a user's change would.
+    fn advance_sweep(&mut self, c: &LiveCycle) {
+        let Some(s) = &mut self.sweep else { return };
+        let (quantity, steps) = (s.quantity(), s.len());
+        match s.on_cycle(c) {
+            SweepAdvance::Continue | SweepAdvance::Done => {}
+            SweepAdvance::Finished(point) => self.send(Event::SweepPoint(point)),
+            SweepAdvance::Next(point, step, value) => {
+                self.send(Event::SweepPoint(point));
+                self.send(Event::SweepStep {
+                    step,
+                    steps,
+                    quantity,
+                    value,
+                });
+                self.handle(match quantity {
+                    SweptQuantity::StrainAmplitude => Command::SetStrainAmplitude(value),
+                    SweptQuantity::Frequency => Command::SetFrequency(value),
+                });
+            }
+        }
+    }
+
     fn install(&mut self, world: World, pressure: f64, gamma0: f64, f: f64, source: String) {
         let n = world.n_grains();
         let lx = world.lx;
+        // A sweep starts again on every new packing, at its first value.
+        let (mut gamma0, mut f) = (gamma0, f);
+        if let Some(s) = &mut self.sweep {
+            let v = s.restart();
+            match s.quantity() {
+                SweptQuantity::StrainAmplitude => gamma0 = v,
+                SweptQuantity::Frequency => f = v,
+            }
+        }
         match LiveRheometer::new(world, pressure, gamma0, f, self.samples_per_cycle) {
             Ok(mut live) => {
                 self.failed = false;
@@ -774,6 +815,14 @@ impl Runner {
                 }
                 self.frame.positions.clear();
                 self.sync_controls();
+                if let Some(s) = &self.sweep {
+                    self.send(Event::SweepStep {
+                        step: 0,
+                        steps: s.len(),
+                        quantity: s.quantity(),
+                        value: s.value(0),
+                    });
+                }
                 self.publish_frame();
                 self.send(Event::State {
                     state: self.state(),
