@@ -431,3 +431,50 @@ fn a_plans_frequency_sweep_is_the_step_sweep_of_run_and_resumes() {
         steps: ["00_f1e-3", "01_f2e-3", "02_f4e-3"],
     });
 }
+
+/// A mixed plan sweeps the amplitudes below `fresh_from_ratio` on one
+/// packing and measures those at or above it from the fresh packing: the
+/// swept points are the amplitude sweep's, the fresh one the fresh plan's,
+/// bit for bit.
+#[test]
+fn a_mixed_plan_sweeps_below_its_ratio_and_starts_fresh_above() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_plan = |name: &str, text: String| {
+        let plan = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&plan, text).unwrap();
+        let out = dir.path().join(name);
+        let (ok, _, err) = sweep(&[
+            "--plan",
+            plan.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "{name}: {err}");
+        out.join("points")
+    };
+    let amplitudes = "[1e-2, 1e-4, 1e-3]";
+    let mixed = run_plan(
+        "mixed",
+        step_sweep_plan(amplitudes, "[2e-3]", "amplitude_sweep") + "fresh_from_ratio = 5\n",
+    );
+    let swept = run_plan(
+        "swept",
+        step_sweep_plan(amplitudes, "[2e-3]", "amplitude_sweep"),
+    );
+    let fresh = run_plan("fresh", step_sweep_plan(amplitudes, "[2e-3]", "fresh"));
+    let key = |g: &str| format!("P1e-3_mu1_N120_seed1_f2e-3_g{g}");
+    for g in ["1e-4", "1e-3"] {
+        assert_eq!(
+            storage_bits(&mixed.join(key(g))),
+            storage_bits(&swept.join(key(g))),
+            "{g}"
+        );
+    }
+    let g = key("1e-2");
+    assert_eq!(storage_bits(&mixed.join(&g)), storage_bits(&fresh.join(&g)));
+    assert_ne!(storage_bits(&mixed.join(&g)), storage_bits(&swept.join(&g)));
+    assert!(
+        !mixed.join(&g).join("state.ckpt").exists(),
+        "a fresh point keeps no state"
+    );
+}

@@ -90,6 +90,10 @@ pub struct RunSettings {
     pub protocol: PointProtocol,
     /// The order of a sweep's steps.
     pub sweep_order: SweepOrder,
+    /// In an amplitude sweep, the points with γ0/P̂ at or above this are
+    /// measured from fresh packings instead (a mixed plan: the sweep where
+    /// it agrees with fresh packings, the paper's protocol beyond).
+    pub fresh_from_ratio: Option<f64>,
 }
 
 impl Default for RunSettings {
@@ -103,6 +107,7 @@ impl Default for RunSettings {
             preparation: Preparation::default(),
             protocol: PointProtocol::default(),
             sweep_order: SweepOrder::default(),
+            fresh_from_ratio: None,
         }
     }
 }
@@ -230,6 +235,10 @@ impl Plan {
         let mut of_packing = std::collections::HashMap::new();
         let mut chains: Vec<Vec<usize>> = Vec::new();
         for (k, p) in points.iter().enumerate() {
+            if self.is_fresh_in_a_sweep(p) {
+                chains.push(vec![k]);
+                continue;
+            }
             let fixed = swept(p).map_or(0, |(_, fixed)| fixed.to_bits());
             let key = (
                 p.pressure.to_bits(),
@@ -254,6 +263,16 @@ impl Plan {
         chains
     }
 
+    /// Whether an amplitude sweep's point is measured from a fresh packing
+    /// (γ0/P̂ at or above `fresh_from_ratio`).
+    fn is_fresh_in_a_sweep(&self, p: &Point) -> bool {
+        self.run.protocol == PointProtocol::AmplitudeSweep
+            && self
+                .run
+                .fresh_from_ratio
+                .is_some_and(|r| p.amplitude >= twelve_digits(r * p.pressure))
+    }
+
     /// Checks ranges; an empty plan is an error.
     pub fn validate(&self) -> Result<(), ParamError> {
         if let Some(g) = &self.grid {
@@ -274,6 +293,15 @@ impl Plan {
                     return Err(ParamError::new(name, "must list at least one value"));
                 }
             }
+        }
+        if let Some(r) = self.run.fresh_from_ratio {
+            if self.run.protocol != PointProtocol::AmplitudeSweep {
+                return Err(ParamError::new(
+                    "run.fresh_from_ratio",
+                    "only with protocol = \"amplitude_sweep\"",
+                ));
+            }
+            crate::sim::params::in_range("run.fresh_from_ratio", r, 0.0, 1e9)?;
         }
         let points = self.points();
         if points.is_empty() {
@@ -318,6 +346,9 @@ impl Plan {
         // folders stay valid.
         if r.protocol != PointProtocol::Fresh {
             h.bytes(format!("{:?} {:?}", r.protocol, r.sweep_order).as_bytes());
+        }
+        if let Some(ratio) = r.fresh_from_ratio {
+            h.bytes(&ratio.to_bits().to_le_bytes());
         }
         format!("{:016x}", h.0)
     }
@@ -383,6 +414,46 @@ protocol = "amplitude_sweep"
         let fresh = Plan::parse(&text.replace("protocol = \"amplitude_sweep\"", "")).unwrap();
         assert_eq!(fresh.chains().len(), 6);
         assert!(fresh.chains().iter().all(|c| c.len() == 1));
+    }
+
+    /// A mixed plan: the amplitude sweep below `fresh_from_ratio`, each
+    /// point at or above it alone on a fresh packing.
+    #[test]
+    fn a_mixed_plan_sweeps_below_the_ratio_and_measures_fresh_above() {
+        let text = r#"
+[grid]
+pressure = [1e-3, 1e-4]
+amplitude_over_pressure = [0.1, 0.3, 1, 3]
+friction = [1.0]
+frequency = [1e-3]
+grains = [400]
+seed = [1]
+
+[run]
+protocol = "amplitude_sweep"
+fresh_from_ratio = 1
+"#;
+        let plan = Plan::parse(text).unwrap();
+        let points = plan.points();
+        let ratios = |c: &[usize]| -> Vec<f64> {
+            c.iter()
+                .map(|&k| twelve_digits(points[k].amplitude / points[k].pressure))
+                .collect()
+        };
+        let chains = plan.chains();
+        assert_eq!(chains.len(), 2 + 4);
+        assert_eq!(ratios(&chains[0]), [0.1, 0.3]);
+        assert_eq!(ratios(&chains[1]), [1.0]);
+        assert_eq!(ratios(&chains[2]), [3.0]);
+        let plain = Plan::parse(&text.replace("fresh_from_ratio = 1\n", "")).unwrap();
+        assert_ne!(plain.fingerprint(), plan.fingerprint());
+        let wrong = text.replace("protocol = \"amplitude_sweep\"\n", "");
+        assert!(
+            Plan::parse(&wrong)
+                .unwrap_err()
+                .to_string()
+                .contains("fresh_from_ratio")
+        );
     }
 
     /// A frequency sweep groups the points of one (P̂, μ, N, seed, γ0) in
