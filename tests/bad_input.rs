@@ -364,6 +364,10 @@ fn viewer_inputs_are_refused_before_the_window_opens() {
         &["view", "--cycles", "3", "--bench-seconds", "2"],
         "invalid --cycles",
     );
+    assert_refused(
+        &["view", "--amplitudes", "1e-3,2", "--bench-seconds", "2"],
+        "invalid --amplitudes: the panel takes",
+    );
 }
 
 /// Flags that the chosen mode would ignore are refused, not dropped.

@@ -336,6 +336,14 @@ fn a_step_sweep_records_every_step_on_one_clock() {
         .map(|r| r[2].as_str().unwrap().parse().unwrap())
         .collect();
     assert_eq!(controls, [1e-2, 2e-2], "the steps in ascending order");
+    // Each step's controls are stamped at its first sample.
+    let stamped: Vec<f64> = v["series"][gamma0]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r[1].as_f64().unwrap())
+        .collect();
+    assert_eq!(stamped, [0.0, 300.0]);
     // Step 1 starts where step 0 ended: 3 cycles at f = 1e-2.
     let mut expected = sigma_series(&out.join("steps/00_g1e-2"));
     expected.extend(

@@ -15,15 +15,16 @@ use granrheo::stream::{
 };
 
 fn start(request: FrameRequest, paused: bool) -> SimHandle {
-    start_with(request, paused, None)
+    start_with(request, paused, None, 1e-2)
 }
 
-/// The small packing at P̂ = 1e-3, γ0 = 1e-2, f = 1e-2, M = 40, with a
-/// live sweep if given.
+/// The small packing at P̂ = 1e-3, γ0 = 1e-2, M = 40 and `frequency`, with
+/// a live sweep if given.
 fn start_with(
     request: FrameRequest,
     paused: bool,
     sweep: Option<granrheo::stream::sweep::LiveSweep>,
+    frequency: f64,
 ) -> SimHandle {
     let world = common::small_packing().world.clone();
     spawn(
@@ -32,7 +33,7 @@ fn start_with(
                 world: Box::new(world),
                 pressure: 1e-3,
                 strain_amplitude: 1e-2,
-                frequency: 1e-2,
+                frequency,
             },
             threads: 1,
             frame_interval: 0.0,
@@ -349,6 +350,7 @@ fn a_live_sweep_steps_through_its_values_and_reports_each_step() {
             sweep.quantity,
             sweep.steps(&base, 0.05).unwrap(),
         )),
+        1e-2,
     );
     let mut seen = Vec::new();
     until(&h, &mut seen, |s| {
@@ -419,4 +421,48 @@ fn only_a_change_inside_a_cycle_disturbs_it() {
     assert!(!cycles[0].disturbed && !cycles[2].disturbed, "{cycles:?}");
     assert!(cycles[1].disturbed, "{cycles:?}");
     assert_eq!(cycles[2].strain_amplitude, 1e-2);
+}
+
+/// A step the panel refuses (the walls would move too far per step) stops
+/// the sweep with a message instead of plotting that step at the value
+/// before it.
+#[test]
+fn a_refused_step_stops_the_live_sweep() {
+    use granrheo::protocol::step_sweep::SweptQuantity;
+    use granrheo::stream::sweep::LiveSweep;
+    let step = |g: f64| RheometerParams {
+        strain_amplitude: g,
+        // An amplitude sweep keeps the live run's f, the source's 0.1.
+        frequency: 0.1,
+        warmup_cycles: 0,
+        cycles: 1,
+        samples_per_cycle: 40,
+        ..RheometerParams::default()
+    };
+    let h = start_with(
+        FrameRequest::GRAINS,
+        false,
+        Some(LiveSweep::new(
+            SweptQuantity::StrainAmplitude,
+            vec![step(1e-2), step(1.0)],
+        )),
+        0.1,
+    );
+    let mut seen = Vec::new();
+    until(&h, &mut seen, |s| {
+        s.iter()
+            .any(|e| matches!(e, Event::Error(m) if m.contains("the sweep stopped at step 2")))
+    });
+    // Two more cycles at the value in use, and no point for the refused step.
+    let cycles = cycles_of(&seen).len();
+    until(&h, &mut seen, |s| cycles_of(s).len() >= cycles + 2);
+    let points: Vec<f64> = seen
+        .iter()
+        .filter_map(|e| match e {
+            Event::SweepPoint(p) => Some(p.value),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(points, [1e-2]);
+    assert!(cycles_of(&seen).iter().all(|c| c.strain_amplitude == 1e-2));
 }

@@ -47,11 +47,15 @@ pub(crate) struct Feed<'a> {
     last: Option<Sample>,
     gamma0: f64,
     offset: ClockOffset,
+    /// The measurement's controls, sent with its first sample so that a
+    /// recorder stamps them there (not at the last sample before).
+    controls: Option<Controls>,
 }
 
 impl<'a> Feed<'a> {
     /// Starts feeding `sink` for a measurement of `params` on `world`; the
-    /// sink's controls show the measurement's state point from `offset` on.
+    /// sink's controls show the measurement's state point from its first
+    /// sample on.
     pub(crate) fn new(
         sink: &'a mut dyn Sink,
         params: &RheometerParams,
@@ -70,7 +74,6 @@ impl<'a> Feed<'a> {
             steps_per_second: None,
             paused: false,
         };
-        sink.controls(&controls, offset.time);
         Self {
             sink,
             frame: Frame::default(),
@@ -78,6 +81,7 @@ impl<'a> Feed<'a> {
             last: None,
             gamma0: params.strain_amplitude,
             offset,
+            controls: Some(controls),
         }
     }
 
@@ -88,6 +92,9 @@ impl<'a> Feed<'a> {
             RheometerEvent::Observed { index, world } => {
                 let Some(s) = self.last.take() else { return };
                 self.sink.sample(world.step, &s);
+                if let Some(c) = self.controls.take() {
+                    self.sink.controls(&c, s.time);
+                }
                 if index % self.every == 0 {
                     fill_frame(
                         world,

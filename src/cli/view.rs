@@ -10,8 +10,13 @@ use crate::DEFAULT_SCENE;
 use crate::gui::{Automation, RecorderFactory};
 use crate::protocol::rheometer::RheometerParams;
 use crate::protocol::scene::Scene;
+use crate::protocol::step_sweep::SweptQuantity;
+use crate::stream::live::range;
 use crate::stream::sweep::LiveSweep;
 use crate::stream::{FrameRequest, RunnerConfig, Source};
+
+/// Samples per cycle of a checkpoint's live run (a scene sets its own).
+const SAMPLES_PER_CYCLE: u32 = 200;
 
 /// Flags of `view`.
 #[derive(Debug, Args)]
@@ -124,6 +129,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
             .rheometer
             .unwrap_or_default();
         (base.strain_amplitude, base.frequency) = (1e-3, 1e-3);
+        base.samples_per_cycle = SAMPLES_PER_CYCLE;
         (
             Source::Checkpoint(p.clone()),
             base,
@@ -170,7 +176,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         request: FrameRequest::GRAINS,
         paused: a.paused,
         steps_per_second: None,
-        samples_per_cycle: 200,
+        samples_per_cycle: SAMPLES_PER_CYCLE,
         sink: None,
         sweep,
     };
@@ -212,10 +218,31 @@ fn live_sweep(
     if let Some(k) = a.cycles {
         base.cycles = k;
     }
-    Ok(Some(LiveSweep::new(
-        sweep.quantity,
-        sweep.steps(&base, dt)?,
-    )))
+    let steps = sweep.steps(&base, dt)?;
+    // What the panel's rheometer takes (a value it refused mid-sweep would
+    // be plotted with the moduli of the one before).
+    for p in &steps {
+        let (name, v, (lo, hi)) = match sweep.quantity {
+            SweptQuantity::StrainAmplitude => {
+                ("amplitudes", p.strain_amplitude, range::STRAIN_AMPLITUDE)
+            }
+            SweptQuantity::Frequency => (
+                "frequencies",
+                p.frequency,
+                (
+                    range::FREQUENCY.0,
+                    range::FREQUENCY
+                        .1
+                        .min(1.0 / (dt * f64::from(p.samples_per_cycle))),
+                ),
+            ),
+        };
+        anyhow::ensure!(
+            (lo..=hi).contains(&v),
+            "invalid --{name}: the panel takes [{lo:e}, {hi:e}] (got {v:e})"
+        );
+    }
+    Ok(Some(LiveSweep::new(sweep.quantity, steps)))
 }
 
 #[cfg(feature = "record")]

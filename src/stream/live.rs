@@ -155,16 +155,17 @@ impl LiveRheometer {
         let amplitude = 0.5 * self.strain_amplitude * self.world.lx;
         let omega = std::f64::consts::TAU * self.frequency;
         self.world.set_drive(amplitude, omega, phase)?;
-        self.pending = None;
         self.mark_change();
+        self.pending = None;
         Ok(())
     }
 
     /// A control changed: the cycle under way mixes two states if it has
-    /// samples already; a change between a cycle's last sample and the
-    /// next one's first (where a sweep steps) leaves the next cycle whole.
+    /// samples already, or half of one (whose interpolation the change
+    /// spoils); a change between a cycle's last sample and the next one's
+    /// first (where a sweep steps) leaves the next cycle whole.
     fn mark_change(&mut self) {
-        self.cycle_disturbed |= !self.cycle_stress.is_empty();
+        self.cycle_disturbed |= !self.cycle_stress.is_empty() || self.pending.is_some();
     }
 
     /// P̂, from the next step on.

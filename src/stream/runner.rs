@@ -776,6 +776,21 @@ impl Runner {
                     SweptQuantity::StrainAmplitude => Command::SetStrainAmplitude(value),
                     SweptQuantity::Frequency => Command::SetFrequency(value),
                 });
+                // Refused (the walls would move too far per step): the
+                // sweep stops rather than plot this step at another value.
+                let in_use = match quantity {
+                    SweptQuantity::StrainAmplitude => self.controls.strain_amplitude,
+                    SweptQuantity::Frequency => self.controls.frequency,
+                };
+                if in_use != value {
+                    if let Some(s) = &mut self.sweep {
+                        s.stop();
+                    }
+                    self.refuse(format!(
+                        "the sweep stopped at step {}: {value:e} was not taken",
+                        step + 1
+                    ));
+                }
             }
         }
     }

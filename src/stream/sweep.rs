@@ -35,6 +35,9 @@ pub struct LiveSweep {
     storage_sum: f64,
     loss_sum: f64,
     measured: u32,
+    /// A control changed in this step: its later cycles are not the
+    /// scheduled state.
+    disturbed: bool,
 }
 
 /// What a completed cycle did to the sweep.
@@ -61,6 +64,7 @@ impl LiveSweep {
             storage_sum: 0.0,
             loss_sum: 0.0,
             measured: 0,
+            disturbed: false,
         }
     }
 
@@ -101,17 +105,26 @@ impl LiveSweep {
         self.storage_sum = 0.0;
         self.loss_sum = 0.0;
         self.measured = 0;
+        self.disturbed = false;
+    }
+
+    /// Ends the sweep where it is (the run goes on at the value in use).
+    pub fn stop(&mut self) {
+        self.step = self.steps.len();
     }
 
     /// Counts a completed cycle: past the step's warm-up its moduli go into
-    /// the step's means (a cycle a user's change disturbed does not).
+    /// the step's means, unless a user's change disturbed it or a cycle
+    /// before it in the step (from then on the state is not the scheduled
+    /// one).
     pub fn on_cycle(&mut self, c: &LiveCycle) -> SweepAdvance {
         let Some(p) = self.steps.get(self.step) else {
             return SweepAdvance::Done;
         };
         let (warmup, total) = (p.warmup_cycles, p.total_cycles());
         self.cycles_in_step += 1;
-        if self.cycles_in_step > warmup && !c.disturbed {
+        self.disturbed |= c.disturbed;
+        if self.cycles_in_step > warmup && !self.disturbed {
             self.storage_sum += c.moduli.storage;
             self.loss_sum += c.moduli.loss;
             self.measured += 1;
@@ -164,7 +177,8 @@ mod tests {
     }
 
     /// Each step averages its measured cycles only (not its warm-up, not a
-    /// disturbed cycle) and hands over to the next value after its last.
+    /// disturbed cycle nor any after it) and hands over to the next value
+    /// after its last; a stopped sweep is done.
     #[test]
     fn steps_average_their_measured_cycles_and_hand_over() {
         let step = |g: f64| RheometerParams {
@@ -186,8 +200,12 @@ mod tests {
         let SweepAdvance::Finished(p) = s.on_cycle(&cycle(1.0, false)) else {
             panic!("the last step ends the sweep");
         };
-        assert_eq!((p.value, p.storage, p.cycles), (1e-3, 1.0, 1));
+        // After the disturbed cycle the state is not the scheduled one.
+        assert_eq!((p.value, p.cycles), (1e-3, 0));
+        assert!(p.storage.is_nan());
         assert_eq!(s.on_cycle(&cycle(1.0, false)), SweepAdvance::Done);
         assert_eq!(s.restart(), 1e-4);
+        s.stop();
+        assert_eq!(s.on_cycle(&cycle(1.0, false)), SweepAdvance::Done);
     }
 }
