@@ -541,7 +541,7 @@ fn run_point(
     stop: &AtomicBool,
 ) -> anyhow::Result<Option<serde_json::Value>> {
     let p = run.point;
-    let params = p.rheometer(&plan.run);
+    let params = plan.measurement(p);
     let t0 = Instant::now();
     let report = match measure(world, &params, stop, &mut |_| {}) {
         Ok(r) => r,

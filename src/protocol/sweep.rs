@@ -94,6 +94,10 @@ pub struct RunSettings {
     /// measured from fresh packings instead (a mixed plan: the sweep where
     /// it agrees with fresh packings, the paper's protocol beyond).
     pub fresh_from_ratio: Option<f64>,
+    /// N_ini of each swept step of a mixed plan (default `warmup_cycles`).
+    pub step_warmup_cycles: Option<u32>,
+    /// N_T of each swept step of a mixed plan (default `cycles`).
+    pub step_cycles: Option<u32>,
 }
 
 impl Default for RunSettings {
@@ -108,6 +112,8 @@ impl Default for RunSettings {
             protocol: PointProtocol::default(),
             sweep_order: SweepOrder::default(),
             fresh_from_ratio: None,
+            step_warmup_cycles: None,
+            step_cycles: None,
         }
     }
 }
@@ -263,6 +269,18 @@ impl Plan {
         chains
     }
 
+    /// The measurement of point `p`: the plan's cycles, or in a mixed plan
+    /// the swept steps' own.
+    pub fn measurement(&self, p: &Point) -> RheometerParams {
+        let mut params = p.rheometer(&self.run);
+        if self.run.fresh_from_ratio.is_some() && !self.is_fresh_in_a_sweep(p) {
+            let r = &self.run;
+            params.warmup_cycles = r.step_warmup_cycles.unwrap_or(r.warmup_cycles);
+            params.cycles = r.step_cycles.unwrap_or(r.cycles);
+        }
+        params
+    }
+
     /// Whether an amplitude sweep's point is measured from a fresh packing
     /// (γ0/P̂ at or above `fresh_from_ratio`).
     fn is_fresh_in_a_sweep(&self, p: &Point) -> bool {
@@ -303,6 +321,14 @@ impl Plan {
             }
             crate::sim::params::in_range("run.fresh_from_ratio", r, 0.0, 1e9)?;
         }
+        if self.run.fresh_from_ratio.is_none()
+            && (self.run.step_warmup_cycles.is_some() || self.run.step_cycles.is_some())
+        {
+            return Err(ParamError::new(
+                "run.step_cycles",
+                "step_warmup_cycles and step_cycles are for a mixed plan (with fresh_from_ratio)",
+            ));
+        }
         let points = self.points();
         if points.is_empty() {
             return Err(ParamError::new(
@@ -326,7 +352,7 @@ impl Plan {
             };
             prep.validate()?;
             crate::sim::params::in_range("friction", p.friction, 0.0, 100.0)?;
-            p.rheometer(&self.run).validate(self.run.dt)?;
+            self.measurement(p).validate(self.run.dt)?;
         }
         Ok(())
     }
@@ -349,6 +375,9 @@ impl Plan {
         }
         if let Some(ratio) = r.fresh_from_ratio {
             h.bytes(&ratio.to_bits().to_le_bytes());
+            for c in [r.step_warmup_cycles, r.step_cycles] {
+                h.bytes(&c.map_or(u32::MAX, |c| c).to_le_bytes());
+            }
         }
         format!("{:016x}", h.0)
     }
@@ -445,6 +474,17 @@ fresh_from_ratio = 1
         assert_eq!(ratios(&chains[0]), [0.1, 0.3]);
         assert_eq!(ratios(&chains[1]), [1.0]);
         assert_eq!(ratios(&chains[2]), [3.0]);
+        // The swept steps take their own cycles, the fresh points the plan's.
+        let cycles =
+            Plan::parse(&(text.to_owned() + "step_warmup_cycles = 2\nstep_cycles = 5\n")).unwrap();
+        let of = |k: usize| {
+            let m = cycles.measurement(&points[k]);
+            (m.warmup_cycles, m.cycles)
+        };
+        let defaults = RunSettings::default();
+        assert_eq!(of(chains[0][0]), (2, 5));
+        assert_eq!(of(chains[1][0]), (defaults.warmup_cycles, defaults.cycles));
+        assert_ne!(cycles.fingerprint(), plan.fingerprint());
         let plain = Plan::parse(&text.replace("fresh_from_ratio = 1\n", "")).unwrap();
         assert_ne!(plain.fingerprint(), plan.fingerprint());
         let wrong = text.replace("protocol = \"amplitude_sweep\"\n", "");
