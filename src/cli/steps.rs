@@ -90,10 +90,7 @@ pub(crate) struct SweepRun<'a> {
 }
 
 fn step_dir(out: &Path, k: usize, p: &RheometerParams, quantity: SweptQuantity) -> PathBuf {
-    let v = match quantity {
-        SweptQuantity::StrainAmplitude => p.strain_amplitude,
-        SweptQuantity::Frequency => p.frequency,
-    };
+    let v = quantity.of(p);
     let name = match quantity {
         SweptQuantity::StrainAmplitude => "g",
         SweptQuantity::Frequency => "f",

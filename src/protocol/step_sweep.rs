@@ -19,6 +19,24 @@ pub enum SweptQuantity {
     Frequency,
 }
 
+impl SweptQuantity {
+    /// The swept value in the measurement `p`.
+    pub fn of(self, p: &RheometerParams) -> f64 {
+        match self {
+            Self::StrainAmplitude => p.strain_amplitude,
+            Self::Frequency => p.frequency,
+        }
+    }
+
+    /// Sets the swept value of the measurement `p`.
+    pub fn set(self, p: &mut RheometerParams, value: f64) {
+        match self {
+            Self::StrainAmplitude => p.strain_amplitude = value,
+            Self::Frequency => p.frequency = value,
+        }
+    }
+}
+
 /// The order of the steps.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -73,10 +91,7 @@ impl StepSweep {
             .into_iter()
             .map(|v| {
                 let mut p = base.clone();
-                match self.quantity {
-                    SweptQuantity::StrainAmplitude => p.strain_amplitude = v,
-                    SweptQuantity::Frequency => p.frequency = v,
-                }
+                self.quantity.set(&mut p, v);
                 p.validate(dt)?;
                 Ok(p)
             })

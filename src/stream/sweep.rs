@@ -85,11 +85,7 @@ impl LiveSweep {
 
     /// The swept value of step `k`.
     pub fn value(&self, k: usize) -> f64 {
-        let p = &self.steps[k];
-        match self.quantity {
-            SweptQuantity::StrainAmplitude => p.strain_amplitude,
-            SweptQuantity::Frequency => p.frequency,
-        }
+        self.quantity.of(&self.steps[k])
     }
 
     /// Back to the first step (a new packing starts the sweep again);
