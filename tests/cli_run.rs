@@ -489,7 +489,7 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
     let first = run();
     let err = String::from_utf8_lossy(&first.stderr).into_owned();
     assert!(first.status.success(), "{err}");
-    assert!(err.contains("0 cached"), "{err}");
+    assert!(err.contains(", 0 cached"), "{err}");
     let md = std::fs::read_to_string(dir.path().join("accuracy.md")).unwrap();
     let csv_first = std::fs::read_to_string(dir.path().join("accuracy.csv")).unwrap();
     assert!(md.contains("| paper (reference) |"), "{md}");
@@ -511,7 +511,7 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
     assert!(second.status.success(), "{err}");
     // Only the runs the preparation refuses (N = 4 < 12) are recomputed.
     assert!(
-        err.contains("to compute") && !err.contains("0 cached"),
+        err.contains("to compute") && !err.contains(", 0 cached"),
         "{err}"
     );
     assert_eq!(
@@ -523,6 +523,112 @@ fn bench_accuracy_computes_tables_and_reuses_its_cache() {
         std::fs::read_to_string(dir.path().join("accuracy.csv")).unwrap(),
         csv_first,
         "and the same CSV, to the last digit"
+    );
+}
+
+#[test]
+fn bench_accuracys_sweep_rows_are_the_steps_of_run_amplitudes() {
+    // `--only-sweeps`: the reference and one amplitude sweep per packing up
+    // through the points. Each step must be, bit for bit, what `run
+    // --amplitudes` measures on the same packing, or the rows would not say
+    // what the protocol a user runs costs in accuracy.
+    let dir = tempfile::tempdir().unwrap();
+    let out = succeed(
+        granrheo()
+            .args([
+                "bench",
+                "accuracy",
+                "--only-sweeps",
+                "--sweep-cycles",
+                "1+2",
+            ])
+            .args(["--reference-grains", "64", "--reference-frequency", "1e-2"])
+            .args(["--reference-warmup-cycles", "2", "--reference-cycles", "2"])
+            .args([
+                "--seeds",
+                "1",
+                "--points",
+                "1,0.1",
+                "--samples-per-cycle",
+                "40",
+            ])
+            .arg("--quiet")
+            .arg("--out")
+            .arg(dir.path()),
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    // The reference at two points and the sweep's two steps, of which the
+    // first is computed by the chain of the second.
+    assert!(
+        err.contains("4 runs needed, 0 cached, 3 to compute"),
+        "{err}"
+    );
+    let md = std::fs::read_to_string(dir.path().join("accuracy.md")).unwrap();
+    assert!(md.contains("| amplitude sweep 1+2 |"), "{md}");
+    assert!(!md.contains("f ×10"), "only the sweep rows: {md}");
+    let run_file = |after: bool| {
+        let found = std::fs::read_dir(dir.path().join("runs"))
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .find(|p| {
+                let name = p.file_name().unwrap().to_string_lossy().into_owned();
+                name.contains("_g0.001_") && name.contains("_after") == after
+            })
+            .unwrap_or_else(|| panic!("no run file (after: {after})"));
+        serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(found).unwrap()).unwrap()
+    };
+    let packing = dir.path().join("packings/P0.001_frictionless_N64_s1.ckpt");
+    let steps = dir.path().join("steps");
+    succeed(
+        granrheo()
+            .arg("run")
+            .arg("--packing")
+            .arg(&packing)
+            .args([
+                "--friction",
+                "1",
+                "--frequency",
+                "1e-2",
+                "--amplitudes",
+                "1e-3,1e-4",
+            ])
+            .args([
+                "--warmup-cycles",
+                "1",
+                "--cycles",
+                "2",
+                "--samples-per-cycle",
+                "40",
+            ])
+            .args(["--threads", "1", "--quiet", "--out"])
+            .arg(&steps),
+    );
+    let summary = |k: &str| -> serde_json::Value {
+        serde_json::from_str(
+            &std::fs::read_to_string(steps.join("steps").join(k).join("summary.json")).unwrap(),
+        )
+        .unwrap()
+    };
+    let bits = |v: &serde_json::Value| v.as_f64().unwrap().to_bits();
+    let swept = run_file(true);
+    let measured: Vec<u64> = swept["moduli"].as_array().unwrap()[1..3]
+        .iter()
+        .map(|c| bits(&c["storage"]))
+        .collect();
+    let stepped: Vec<u64> = summary("01_g1e-3")["storage_modulus_cycles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(bits)
+        .collect();
+    assert_eq!(measured, stepped, "the sweep's second step");
+    // And the step from the fresh packing differs from it: the history counts.
+    let fresh = run_file(false);
+    assert_ne!(
+        bits(&fresh["moduli"][1]["storage"]),
+        measured[0],
+        "a fresh packing at the same γ0"
     );
 }
 

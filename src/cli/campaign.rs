@@ -9,6 +9,11 @@
 //! cycle's moduli: the observations never change the dynamics, so the first
 //! w + m cycles of a run are exactly a run of w warm-up and m measured cycles,
 //! and every cycle count is read off one trajectory.
+//!
+//! A run may be a step of an amplitude sweep: it starts from the state that
+//! the steps before it (`RunKey::preceding`) left on the packing, as
+//! `run --amplitudes` does. One integration of the longest chain of a sweep
+//! caches every step of it.
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -65,14 +70,32 @@ pub(crate) struct RunKey {
     pub cycles: u32,
     /// Samples per cycle.
     pub samples_per_cycle: u32,
+    /// The steps of an amplitude sweep run on the packing before this one,
+    /// in order (empty: a fresh packing).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub preceding: Vec<SweepStep>,
+}
+
+/// A step of an amplitude sweep run before a run: its γ0 and cycles.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub(crate) struct SweepStep {
+    /// γ0.
+    pub strain_amplitude: f64,
+    /// Cycles integrated.
+    pub cycles: u32,
 }
 
 impl RunKey {
     /// The cache file of the run.
     pub fn file_name(&self) -> String {
         let n = &self.numerics;
+        let after: String = self
+            .preceding
+            .iter()
+            .map(|s| format!("_after{}x{}", s.strain_amplitude, s.cycles))
+            .collect();
         format!(
-            "P{}_mu{}_{}_g{}_N{}_f{}_dt{}_skin{}_c{}_M{}_s{}.json",
+            "P{}_mu{}_{}_g{}_N{}_f{}_dt{}_skin{}_c{}_M{}_s{}{after}.json",
             self.pressure,
             self.friction,
             self.preparation,
@@ -87,9 +110,40 @@ impl RunKey {
         )
     }
 
-    /// Its cost.
+    /// Its cost, with the sweep steps before it.
     pub fn grain_steps(&self) -> f64 {
-        self.numerics.grain_steps(self.cycles)
+        let before: u32 = self.preceding.iter().map(|s| s.cycles).sum();
+        self.numerics.grain_steps(self.cycles + before)
+    }
+
+    /// The sweep steps before this run, then this run as a step: the chain
+    /// one integration runs.
+    fn chain(&self) -> Vec<SweepStep> {
+        let mut chain = self.preceding.clone();
+        chain.push(SweepStep {
+            strain_amplitude: self.strain_amplitude,
+            cycles: self.cycles,
+        });
+        chain
+    }
+
+    /// The run of step `k` of this run's chain (k = the number of steps
+    /// before it).
+    fn step(&self, k: usize) -> RunKey {
+        let chain = self.chain();
+        RunKey {
+            strain_amplitude: chain[k].strain_amplitude,
+            cycles: chain[k].cycles,
+            preceding: chain[..k].to_vec(),
+            ..self.clone()
+        }
+    }
+
+    /// Whether this run is an earlier step of `other`'s chain (so that
+    /// integrating `other` computes it).
+    fn is_earlier_step_of(&self, other: &RunKey) -> bool {
+        let k = self.preceding.len();
+        other.preceding.len() > k && other.step(k) == *self
     }
 
     /// The packing it shears: one per (P̂, N, seed), and per μ when the
@@ -257,11 +311,17 @@ impl Campaign<'_> {
     }
 
     /// The keys not cached yet, most expensive first (so that the workers
-    /// finish together).
+    /// finish together). A sweep step that a longer chain in the list
+    /// computes is left to that chain.
     pub fn todo(&self, keys: &[RunKey]) -> Vec<RunKey> {
-        let mut todo: Vec<RunKey> = keys
+        let missing: Vec<RunKey> = keys
             .iter()
             .filter(|k| self.cached(k).is_none())
+            .cloned()
+            .collect();
+        let mut todo: Vec<RunKey> = missing
+            .iter()
+            .filter(|k| !missing.iter().any(|o| k.is_earlier_step_of(o)))
             .cloned()
             .collect();
         todo.sort_by(|x, y| y.grain_steps().total_cmp(&x.grain_steps()));
@@ -342,36 +402,51 @@ impl Campaign<'_> {
         let computed = Mutex::new(Vec::new());
         each_on_jobs(jobs, &todo, stop, |key| {
             if let Some((_, why)) = refused.iter().find(|(p, _)| *p == key.packing_name()) {
+                let steps =
+                    (0..=key.preceding.len()).map(|k| RunResult::failed(&key.step(k), why.clone()));
                 computed
                     .lock()
                     .unwrap_or_else(|e| e.into_inner())
-                    .push(RunResult::failed(key, why.clone()));
+                    .extend(steps);
                 return;
             }
             match self.compute(key, stop, &bar) {
-                Ok(Some(r)) => {
+                Ok(steps) => {
                     if !self.quiet {
-                        bar.println(format!(
-                            "done {} in {:.0} s{}",
-                            key.file_name(),
-                            r.seconds.iter().sum::<f64>(),
-                            if r.failure.is_empty() {
-                                String::new()
-                            } else {
-                                format!(" ({})", r.failure)
-                            }
-                        ));
+                        for r in &steps {
+                            bar.println(format!(
+                                "done {} in {:.0} s{}",
+                                r.key.file_name(),
+                                r.seconds.iter().sum::<f64>(),
+                                if r.failure.is_empty() {
+                                    String::new()
+                                } else {
+                                    format!(" ({})", r.failure)
+                                }
+                            ));
+                        }
                     }
-                    computed.lock().unwrap_or_else(|e| e.into_inner()).push(r);
+                    computed
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .extend(steps);
                 }
-                Ok(None) => {}
                 Err(e) => fail(e),
             }
         });
         bar.finish_and_clear();
-        results.extend(computed.into_inner().unwrap_or_else(|e| e.into_inner()));
+        // A chain recomputes its earlier steps even where they were cached.
+        for r in computed.into_inner().unwrap_or_else(|e| e.into_inner()) {
+            if !results.iter().any(|c| c.key == r.key) {
+                results.push(r);
+            }
+        }
+        let missing = unique
+            .iter()
+            .filter(|k| !results.iter().any(|r| r.key == **k))
+            .count();
         Ok(Outcome {
-            missing: unique.len() - results.len(),
+            missing,
             results,
             error: first_error.into_inner().unwrap_or_else(|e| e.into_inner()),
         })
@@ -409,31 +484,67 @@ impl Campaign<'_> {
             .with_context(|| format!("writing {}", path.display()))
     }
 
-    /// Integrates one run and caches it; `None` when interrupted.
+    /// Integrates one run, after the sweep steps before it, and caches each
+    /// step: the steps finished (none when interrupted in the first).
     fn compute(
         &self,
         key: &RunKey,
         stop: &AtomicBool,
         bar: &ProgressBar,
-    ) -> anyhow::Result<Option<RunResult>> {
+    ) -> anyhow::Result<Vec<RunResult>> {
         let mut world = Packing::load(&self.packing_path(key))?.world;
-        if let Err(e) = world.set_friction_coeff(key.friction) {
-            return Ok(Some(RunResult::failed(key, format!("refused: {e}"))));
-        }
-        let r = super::with_threads(1, || integrate(world, key, stop, &|d| bar.inc(d)))??;
-        let Some(r) = r else { return Ok(None) };
-        if r.moduli.is_empty() && r.steps == 0 {
+        super::with_threads(1, || self.integrate_chain(&mut world, key, stop, bar))?
+    }
+
+    /// [`Self::compute`] on the current (one-thread) pool.
+    fn integrate_chain(
+        &self,
+        world: &mut World,
+        key: &RunKey,
+        stop: &AtomicBool,
+        bar: &ProgressBar,
+    ) -> anyhow::Result<Vec<RunResult>> {
+        let chain = 0..=key.preceding.len();
+        if let Err(why) = start(world, key) {
             // Refused before it started: reported, not cached.
-            return Ok(Some(r));
+            return Ok(chain
+                .map(|k| RunResult::failed(&key.step(k), why.clone()))
+                .collect());
         }
-        let path = self.runs_dir().join(key.file_name());
+        let mut steps = Vec::new();
+        for k in chain {
+            let Some(r) = integrate(world, &key.step(k), stop, &|d| bar.inc(d))? else {
+                return Ok(steps);
+            };
+            if r.moduli.is_empty() && r.steps == 0 {
+                // Refused before it started: reported, not cached.
+                steps.push(r);
+                return Ok(steps);
+            }
+            let failure = r.failure.clone();
+            steps.push(self.cache(&r)?);
+            if !failure.is_empty() {
+                // The later steps have no state to start from.
+                for later in k + 1..=key.preceding.len() {
+                    let why = format!("failed: an earlier sweep step {failure}");
+                    steps.push(self.cache(&RunResult::failed(&key.step(later), why))?);
+                }
+                break;
+            }
+        }
+        Ok(steps)
+    }
+
+    /// Writes a result to its cache file and returns what a rerun reads
+    /// back, so that the first report and a cached one agree to the last
+    /// digit.
+    fn cache(&self, r: &RunResult) -> anyhow::Result<RunResult> {
+        let path = self.runs_dir().join(r.key.file_name());
         let tmp = path.with_extension(format!("json.{}.tmp", std::process::id()));
-        let text = serde_json::to_string_pretty(&r)?;
+        let text = serde_json::to_string_pretty(r)?;
         std::fs::write(&tmp, &text).with_context(|| format!("writing {}", tmp.display()))?;
         std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
-        // What a rerun reads back, so that the first report and a cached one
-        // agree to the last digit.
-        Ok(Some(serde_json::from_str(&text)?))
+        Ok(serde_json::from_str(&text)?)
     }
 }
 
@@ -455,23 +566,29 @@ fn each_on_jobs<T: Sync>(jobs: usize, items: &[T], stop: &AtomicBool, f: impl Fn
     });
 }
 
-/// Integrates one run on the current (one-thread) pool.
+/// Sets the run's μ and numerics on its packing, or says why they are
+/// refused.
+fn start(world: &mut World, key: &RunKey) -> Result<(), String> {
+    let refused = |e: &dyn std::fmt::Display| format!("refused: {e}");
+    world
+        .set_friction_coeff(key.friction)
+        .map_err(|e| refused(&e))?;
+    let mut numerics = world.params.numerics;
+    numerics.dt = key.numerics.dt;
+    numerics.skin = key.numerics.skin;
+    numerics.validate().map_err(|e| refused(&e))?;
+    world.params.numerics = numerics;
+    world.rebuild_neighbors().map_err(|e| refused(&e))
+}
+
+/// Integrates one run (one sweep step) on the world as it is, on the
+/// current (one-thread) pool.
 fn integrate(
-    mut world: World,
+    world: &mut World,
     key: &RunKey,
     stop: &AtomicBool,
     progress: &dyn Fn(u64),
 ) -> anyhow::Result<Option<RunResult>> {
-    let mut numerics = world.params.numerics;
-    numerics.dt = key.numerics.dt;
-    numerics.skin = key.numerics.skin;
-    if let Err(e) = numerics.validate() {
-        return Ok(Some(RunResult::failed(key, format!("refused: {e}"))));
-    }
-    world.params.numerics = numerics;
-    if let Err(e) = world.rebuild_neighbors() {
-        return Ok(Some(RunResult::failed(key, format!("refused: {e}"))));
-    }
     let params = RheometerParams {
         strain_amplitude: key.strain_amplitude,
         frequency: key.numerics.frequency,
@@ -489,7 +606,7 @@ fn integrate(
     let grains = world.n_grains() as u64;
     let mut last = Instant::now();
     let mut done = 0u64;
-    let outcome = measure(&mut world, &params, stop, &mut |e| match e {
+    let outcome = measure(world, &params, stop, &mut |e| match e {
         RheometerEvent::Cycle(c) => {
             result.moduli.push(c.moduli);
             result.sliding_fraction.push(c.sliding_fraction);
@@ -520,7 +637,76 @@ fn integrate(
 
 #[cfg(test)]
 mod tests {
-    use super::mean_sd;
+    use super::*;
+
+    fn key(amplitude: f64, preceding: &[f64]) -> RunKey {
+        RunKey {
+            pressure: 1e-3,
+            friction: 1.0,
+            preparation: Preparation::Frictionless,
+            strain_amplitude: amplitude,
+            numerics: Numerics {
+                grains: 4000,
+                frequency: 1e-4,
+                dt: 0.05,
+                skin: 0.3,
+            },
+            seed: 1,
+            cycles: 7,
+            samples_per_cycle: 200,
+            preceding: preceding
+                .iter()
+                .map(|&g| SweepStep {
+                    strain_amplitude: g,
+                    cycles: 7,
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn a_fresh_runs_file_and_json_are_those_of_caches_written_before_sweeps() {
+        let k = key(1e-4, &[]);
+        assert_eq!(
+            k.file_name(),
+            "P0.001_mu1_frictionless_g0.0001_N4000_f0.0001_dt0.05_skin0.3_c7_M200_s1.json"
+        );
+        let json = serde_json::to_string(&k).unwrap();
+        assert!(!json.contains("preceding"), "{json}");
+        assert_eq!(serde_json::from_str::<RunKey>(&json).unwrap(), k);
+    }
+
+    #[test]
+    fn a_sweep_step_names_its_chain_and_is_left_to_the_longest_chain() {
+        let last = key(1e-2, &[1e-4, 1e-3]);
+        assert!(
+            last.file_name()
+                .ends_with("_s1_after0.0001x7_after0.001x7.json")
+        );
+        let three_steps = 3.0 * key(1e-4, &[]).grain_steps();
+        assert!((last.grain_steps() / three_steps - 1.0).abs() < 1e-12);
+        let (first, second) = (key(1e-4, &[]), key(1e-3, &[1e-4]));
+        assert_eq!(last.step(0), first);
+        assert_eq!(last.step(1), second);
+        assert_eq!(last.step(2), last);
+        assert!(first.is_earlier_step_of(&last) && second.is_earlier_step_of(&last));
+        assert!(!last.is_earlier_step_of(&last) && !last.is_earlier_step_of(&second));
+        // Another chain, or a step of other cycles, is not computed by it.
+        assert!(!key(1e-3, &[2e-4]).is_earlier_step_of(&last));
+        let longer = RunKey {
+            cycles: 8,
+            ..second.clone()
+        };
+        assert!(!longer.is_earlier_step_of(&last));
+        let dir = tempfile::tempdir().unwrap();
+        let campaign = Campaign {
+            dir: dir.path(),
+            jobs: 1,
+            quiet: true,
+        };
+        let todo = campaign.todo(&[first.clone(), last.clone(), second, key(1e-3, &[])]);
+        assert_eq!(todo, vec![last, key(1e-3, &[])]);
+    }
 
     #[test]
     fn mean_and_sample_spread() {

@@ -193,6 +193,7 @@ impl Scale {
             seed,
             cycles: s.warmup + s.cycles,
             samples_per_cycle: 200,
+            preceding: Vec::new(),
         }
     }
 }

@@ -14,7 +14,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::campaign::{Campaign, Numerics, Outcome, RunKey, RunResult, mean_sd};
+use super::campaign::{Campaign, Numerics, Outcome, RunKey, RunResult, SweepStep, mean_sd};
 use crate::sim::params::SimParams;
 
 mod report;
@@ -60,6 +60,16 @@ pub struct AccuracyArgs {
     /// Samples per cycle M.
     #[arg(long, default_value_t = 200)]
     pub samples_per_cycle: u32,
+    /// Amplitude-sweep rows: on each reference packing one sweep up through
+    /// the points (ascending γ0, the reference's N, f, Δt), W warm-up and C
+    /// measured cycles per step, as `run --amplitudes`; one row per W+C
+    /// given (none: `--sweep-cycles ""`).
+    #[arg(long, value_delimiter = ',', default_value = "2+5", value_parser = parse_cycles)]
+    pub sweep_cycles: Vec<(u32, u32)>,
+    /// Only the reference and the amplitude-sweep rows (for a pressure
+    /// where the other settings are not wanted).
+    #[arg(long)]
+    pub only_sweeps: bool,
     /// Worker threads: runs at once, each on one thread (0 = one per core).
     #[arg(long, alias = "jobs", default_value_t = 0)]
     pub threads: usize,
@@ -71,6 +81,20 @@ pub struct AccuracyArgs {
     pub quiet: bool,
 }
 
+/// "W+C" as (warm-up, measured) cycles, each measured count at least 1.
+fn parse_cycles(text: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("{text:?} is not W+C (warm-up and measured cycles, e.g. 2+5)");
+    let (w, c) = text.split_once('+').ok_or_else(bad)?;
+    let (w, c): (u32, u32) = (
+        w.trim().parse().map_err(|_| bad())?,
+        c.trim().parse().map_err(|_| bad())?,
+    );
+    if c == 0 || w + c > 1000 {
+        return Err(format!("{text:?}: needs C >= 1 and W + C <= 1000"));
+    }
+    Ok((w, c))
+}
+
 /// A setting of the table: numerics plus how many warm-up and measured
 /// cycles are used, and on which seeds.
 #[derive(Clone, Debug)]
@@ -80,6 +104,9 @@ struct Setting {
     warmup: u32,
     cycles: u32,
     seeds: Vec<u64>,
+    /// A step of an amplitude sweep up through the points, not a fresh
+    /// packing.
+    swept: bool,
 }
 
 /// The settings compared, in table order: the reference first.
@@ -107,7 +134,20 @@ fn settings(a: &AccuracyArgs) -> Vec<Setting> {
         warmup: w,
         cycles: m,
         seeds: all.clone(),
+        swept: false,
     }];
+    let sweeps = a.sweep_cycles.iter().map(|&(sw, sc)| Setting {
+        name: format!("amplitude sweep {sw}+{sc}"),
+        numerics: reference,
+        warmup: sw,
+        cycles: sc,
+        seeds: all.clone(),
+        swept: true,
+    });
+    if a.only_sweeps {
+        out.extend(sweeps);
+        return out;
+    }
     let mut push = |name: String, numerics: Numerics, seeds: &[u64]| {
         out.push(Setting {
             name,
@@ -115,6 +155,7 @@ fn settings(a: &AccuracyArgs) -> Vec<Setting> {
             warmup: w,
             cycles: m,
             seeds: seeds.to_vec(),
+            swept: false,
         })
     };
     let n_ref = a.reference_grains;
@@ -164,10 +205,47 @@ fn settings(a: &AccuracyArgs) -> Vec<Setting> {
                 warmup: cw,
                 cycles: cm,
                 seeds: b.seeds.clone(),
+                swept: false,
             });
         }
     }
+    out.extend(sweeps);
     out
+}
+
+/// The run that gives setting `s` at γ0/P̂ = `ratio` on packing `seed`: a
+/// fresh setting reads its cycles off one run of the reference's length; a
+/// swept one is the sweep's step at `ratio`, after the steps below it.
+fn key_of(a: &AccuracyArgs, s: &Setting, ratio: f64, seed: u64) -> RunKey {
+    let step_cycles = s.warmup + s.cycles;
+    let preceding = if s.swept {
+        let mut below: Vec<f64> = a.points.iter().copied().filter(|&r| r < ratio).collect();
+        below.sort_by(f64::total_cmp);
+        below
+            .into_iter()
+            .map(|r| SweepStep {
+                strain_amplitude: r * a.pressure,
+                cycles: step_cycles,
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    RunKey {
+        pressure: a.pressure,
+        friction: a.friction,
+        preparation: a.preparation.into(),
+        strain_amplitude: ratio * a.pressure,
+        numerics: s.numerics,
+        seed,
+        cycles: if s.swept {
+            step_cycles
+        } else {
+            a.reference_warmup_cycles + a.reference_cycles
+        },
+        samples_per_cycle: a.samples_per_cycle,
+        preceding,
+    }
 }
 
 /// One row of the table.
@@ -215,22 +293,12 @@ pub fn run(a: AccuracyArgs) -> anyhow::Result<()> {
     validate(&a)?;
     let stop = super::stop_on_ctrl_c();
     let settings = settings(&a);
-    let total_cycles = a.reference_warmup_cycles + a.reference_cycles;
     // Every run needed, once.
     let mut keys: Vec<RunKey> = Vec::new();
     for &ratio in &a.points {
         for s in &settings {
             for &seed in &s.seeds {
-                let key = RunKey {
-                    pressure: a.pressure,
-                    friction: a.friction,
-                    preparation: a.preparation.into(),
-                    strain_amplitude: ratio * a.pressure,
-                    numerics: s.numerics,
-                    seed,
-                    cycles: total_cycles,
-                    samples_per_cycle: a.samples_per_cycle,
-                };
+                let key = key_of(&a, s, ratio, seed);
                 if !keys.contains(&key) {
                     keys.push(key);
                 }
@@ -305,6 +373,12 @@ fn validate(a: &AccuracyArgs) -> anyhow::Result<()> {
     for &p in &a.points {
         positive("points", p)?;
     }
+    let mut sorted = a.points.clone();
+    sorted.sort_by(f64::total_cmp);
+    anyhow::ensure!(
+        sorted.windows(2).all(|w| w[0] != w[1]),
+        "invalid --points: must not repeat a value (an amplitude sweep steps through them)"
+    );
     anyhow::ensure!(
         (1..=100).contains(&a.seeds),
         "invalid --seeds: must be in [1, 100] (got {})",
@@ -345,20 +419,16 @@ struct PointTable {
 
 /// The rows of every setting at every point.
 fn table(a: &AccuracyArgs, settings: &[Setting], results: &[RunResult]) -> Vec<PointTable> {
-    let find = |ratio: f64, n: &Numerics, seed: u64| {
-        results.iter().find(|r| {
-            r.key.strain_amplitude == ratio * a.pressure
-                && r.key.numerics == *n
-                && r.key.seed == seed
-        })
+    let find = |s: &Setting, ratio: f64, seed: u64| {
+        let key = key_of(a, s, ratio, seed);
+        results.iter().find(|r| r.key == key)
     };
     let reference = &settings[0];
     let mut tables = Vec::new();
     for &ratio in &a.points {
         let mut rows = Vec::new();
         let ref_moduli = |seed: u64| {
-            find(ratio, &reference.numerics, seed)
-                .and_then(|r| r.moduli(reference.warmup, reference.cycles))
+            find(reference, ratio, seed).and_then(|r| r.moduli(reference.warmup, reference.cycles))
         };
         let all_ref: Vec<[f64; 4]> = (1..=a.seeds).filter_map(ref_moduli).collect();
         let mut floor = [f64::NAN; 4];
@@ -379,7 +449,7 @@ fn table(a: &AccuracyArgs, settings: &[Setting], results: &[RunResult]) -> Vec<P
             let mut seconds = Vec::new();
             let mut outcome = String::new();
             for &seed in &s.seeds {
-                let Some(r) = find(ratio, &s.numerics, seed) else {
+                let Some(r) = find(s, ratio, seed) else {
                     outcome = "not computed".into();
                     continue;
                 };
