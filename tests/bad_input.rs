@@ -291,6 +291,16 @@ fn command_line_errors_are_one_line_naming_the_flag() {
         "invalid --bootstrap: must be in [2, 100000]",
     );
     assert_refused(&["run", "--preset", "bogus"], "possible values: quick");
+    for cycles in ["5", "2+0", "4000000000+4000000000", "a+b"] {
+        assert_refused(
+            &["bench", "accuracy", "--dry-run", "--sweep-cycles", cycles],
+            "--sweep-cycles",
+        );
+    }
+    assert_refused(
+        &["bench", "accuracy", "--dry-run", "--points", "1,0.1,1"],
+        "invalid --points: must not repeat a value",
+    );
     assert_refused(&["prepare"], "--packing");
     assert_refused(&["run", "--no-such-flag"], "--no-such-flag");
     // clap's suggestion stays on the line.

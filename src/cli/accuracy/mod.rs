@@ -63,7 +63,7 @@ pub struct AccuracyArgs {
     /// Amplitude-sweep rows: on each reference packing one sweep up through
     /// the points (ascending γ0, the reference's N, f, Δt), W warm-up and C
     /// measured cycles per step, as `run --amplitudes`; one row per W+C
-    /// given (none: `--sweep-cycles ""`).
+    /// given.
     #[arg(long, value_delimiter = ',', default_value = "2+5", value_parser = parse_cycles)]
     pub sweep_cycles: Vec<(u32, u32)>,
     /// Only the reference and the amplitude-sweep rows (for a pressure
@@ -89,7 +89,7 @@ fn parse_cycles(text: &str) -> Result<(u32, u32), String> {
         w.trim().parse().map_err(|_| bad())?,
         c.trim().parse().map_err(|_| bad())?,
     );
-    if c == 0 || w + c > 1000 {
+    if c == 0 || w.checked_add(c).is_none_or(|total| total > 1000) {
         return Err(format!("{text:?}: needs C >= 1 and W + C <= 1000"));
     }
     Ok((w, c))
