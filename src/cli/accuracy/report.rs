@@ -146,7 +146,9 @@ pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::
         "# Run time against error\n\nP̂ = {}, μ = {}; reference: N = {}, f = {}, Δt = {}, {} + {} cycles, M = {}, seeds 1–{}. \
          Errors are |Δ|/|G_ref| against the reference on the same seeds; the noise floor is the reference's \
          spread between packings (sd/|mean|). Seconds: one thread per run, two runs sharing the two cores, mean per seed. \
-         Settings with fewer cycles are read off the first w + m cycles of the same runs. Δt ×1.5 and ×2 are run \
+         Settings with fewer cycles are read off the first w + m cycles of the same runs. An amplitude sweep W+C is \
+         one sweep per seed up through the points in ascending γ0 on the reference's packing, W + C cycles per step \
+         as `run --amplitudes` runs it; its cost is one step's. Δt ×1.5 and ×2 are run \
          without the contact network's Δt guard, which refuses them in `run` (bound 0.064 for these packings).\n",
         a.pressure,
         a.friction,
