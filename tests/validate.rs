@@ -109,3 +109,27 @@ fn a_frictional_preparation_fails_the_friction_check() {
     );
     assert!(rows.iter().all(|r| r.0 == "mu"), "only the μ series ran");
 }
+
+#[test]
+fn a_dry_run_lists_each_run_once_and_computes_nothing() {
+    // G′ and G″ share their runs at the quick scale, and the series share
+    // their baselines: the work a dry run announces is that of distinct runs.
+    let dir = tempfile::tempdir().unwrap();
+    let out = granrheo()
+        .args(["validate", "--quick", "--dry-run", "--out"])
+        .arg(dir.path().join("v"))
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    let listed: Vec<&str> = err.lines().skip(1).map(str::trim).collect();
+    let mut distinct = listed.clone();
+    distinct.sort_unstable();
+    distinct.dedup();
+    assert_eq!(listed.len(), distinct.len(), "{err}");
+    assert!(
+        err.starts_with(&format!("{} runs to compute", listed.len())),
+        "{err}"
+    );
+    assert!(!dir.path().join("v").exists(), "a dry run wrote its folder");
+}

@@ -343,7 +343,12 @@ fn keys(scale: &Scale, prep: Preparation) -> Vec<RunKey> {
                 for ratio in scale.ratios(v) {
                     for seed in 1..=scale.seeds {
                         let (n, mu, s) = point(scale, v, value, m);
-                        out.push(scale.key(prep, ratio, n, mu, s, seed));
+                        let key = scale.key(prep, ratio, n, mu, s, seed);
+                        // Series and moduli share runs (the baselines, G′ and
+                        // G″ from one setting): each is listed once.
+                        if !out.contains(&key) {
+                            out.push(key);
+                        }
                     }
                 }
             }
