@@ -109,7 +109,17 @@ fn job_array_points_then_a_full_run_resume_without_duplicates() {
         })
         .unwrap();
     assert!(
-        ok && stdout.contains("all 4 selected points are finished"),
+        ok && stdout.contains("all 4 selected point(s) are finished"),
+        "{stdout}"
+    );
+    // A job array's finished point says it is one, not the whole plan.
+    let again = Command::new(env!("CARGO_BIN_EXE_granrheo"))
+        .args(["sweep", "--plan", &plan, "--out", o, "--point", "3"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&again.stdout);
+    assert!(
+        again.status.success() && stdout.contains("all 1 selected point(s) are finished"),
         "{stdout}"
     );
 }

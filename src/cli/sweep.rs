@@ -124,6 +124,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     };
     prepare_folder(&out, &plan, &text)?;
     rewrite_results(&out, Some(&points))?;
+    let n_selected = selected.len();
     let todo: Vec<usize> = selected
         .into_iter()
         .filter(|&k| !is_finished(&out, &points[k]))
@@ -145,8 +146,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         bar.finish_and_clear();
         if !a.quiet {
             outln!(
-                "all {} selected points are finished in {}",
-                points.len(),
+                "all {n_selected} selected point(s) are finished in {}",
                 out.display()
             );
         }
