@@ -560,7 +560,7 @@ fn bench_accuracys_sweep_rows_are_the_steps_of_run_amplitudes() {
     // The reference at two points and the sweep's two steps, of which the
     // first is computed by the chain of the second.
     assert!(
-        err.contains("4 runs needed, 0 cached, 3 to compute"),
+        err.contains("4 runs needed, 0 cached, 4 to compute in 3 integrations"),
         "{err}"
     );
     let md = std::fs::read_to_string(dir.path().join("accuracy.md")).unwrap();

@@ -328,6 +328,23 @@ impl Campaign<'_> {
         todo
     }
 
+    /// "N runs needed, C cached, M to compute (W grain-steps)" for `todo`
+    /// (from [`Self::todo`]), naming the integrations when sweep chains
+    /// compute several runs each.
+    pub fn plan_line(needed: usize, cached: usize, todo: &[RunKey]) -> String {
+        // An empty f64 sum is −0.0, which would print as "-0.00e0".
+        let work = 0.0 + todo.iter().map(RunKey::grain_steps).sum::<f64>();
+        let missing = needed - cached;
+        let chains = if missing == todo.len() {
+            String::new()
+        } else {
+            format!(" in {} integrations", todo.len())
+        };
+        format!(
+            "{needed} runs needed, {cached} cached, {missing} to compute{chains} ({work:.2e} grain-steps)"
+        )
+    }
+
     /// Computes every key not cached (each once), and returns all results.
     pub fn run(&self, keys: &[RunKey], stop: &AtomicBool) -> anyhow::Result<Outcome> {
         let runs_dir = self.runs_dir();
@@ -342,15 +359,8 @@ impl Campaign<'_> {
         }
         let mut results: Vec<RunResult> = unique.iter().filter_map(|k| self.cached(k)).collect();
         let todo = self.todo(&unique);
-        // An empty f64 sum is −0.0, which would print as "-0.00e0".
         let work = 0.0 + todo.iter().map(RunKey::grain_steps).sum::<f64>();
-        errln!(
-            "{} runs needed, {} cached, {} to compute ({:.2e} grain-steps)",
-            unique.len(),
-            results.len(),
-            todo.len(),
-            work
-        );
+        errln!("{}", Self::plan_line(unique.len(), results.len(), &todo));
         let jobs = super::resolve_threads(self.jobs).clamp(1, todo.len().max(1));
         let bar = if self.quiet {
             ProgressBar::hidden()

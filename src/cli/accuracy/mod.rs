@@ -312,14 +312,8 @@ pub fn run(a: AccuracyArgs) -> anyhow::Result<()> {
     };
     if a.dry_run {
         let todo = campaign.todo(&keys);
-        let work: f64 = todo.iter().map(RunKey::grain_steps).sum();
-        errln!(
-            "{} runs needed, {} cached, {} to compute ({:.2e} grain-steps)",
-            keys.len(),
-            keys.len() - todo.len(),
-            todo.len(),
-            work
-        );
+        let cached = keys.iter().filter(|k| campaign.cached(k).is_some()).count();
+        errln!("{}", Campaign::plan_line(keys.len(), cached, &todo));
         for k in &todo {
             errln!("  {} ({:.2e} grain-steps)", k.file_name(), k.grain_steps());
         }
