@@ -90,6 +90,27 @@ fn a_small_sweep_gives_every_figure_and_the_fits() {
         out.join("fits.json").exists(),
         "the plot without --friction is kept"
     );
+    // A folder kept without its time series (as docs/validation/paper/):
+    // every figure but the coupled stress, the fits, and a line naming the
+    // missing file.
+    for point in std::fs::read_dir(out.join("points")).unwrap() {
+        std::fs::remove_file(point.unwrap().path().join("timeseries.csv")).unwrap();
+    }
+    let trimmed = dir.path().join("figs_trimmed");
+    let p = plot(&["--out", trimmed.to_str().unwrap(), "--bootstrap", "20"]);
+    let err = String::from_utf8_lossy(&p.stderr);
+    assert!(p.status.success(), "{err}");
+    assert!(
+        err.contains("coupled_stress not made") && err.contains("timeseries.csv"),
+        "{err}"
+    );
+    assert!(!trimmed.join("coupled_stress.png").exists());
+    for name in ["collapse_storage", "lissajous", "fabric", "fabric_polar"] {
+        assert!(
+            trimmed.join(format!("{name}.svg")).exists(),
+            "{name} missing"
+        );
+    }
     for (args, flag) in [
         (&["--plateau-ratio", "-1"][..], "--plateau-ratio"),
         (&["--plateau-ratio", "nan"][..], "--plateau-ratio"),

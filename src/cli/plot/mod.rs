@@ -632,7 +632,8 @@ impl<'a> Study<'a> {
     }
 
     /// The fabric (Cartesian and polar) and the coupled stress of the
-    /// point `r` (the largest amplitude at the first pressure).
+    /// point `r` (the largest amplitude at the first pressure); the coupled
+    /// stress only where the point kept its `timeseries.csv`.
     fn largest_amplitude_figures(&self, r: &Row) -> anyhow::Result<()> {
         let p0 = self.first_pressure();
         let dir = self.dir.join("points").join(&r.key);
@@ -695,7 +696,17 @@ impl<'a> Study<'a> {
             },
             &[polar(izn, "ζ_N", false), polar(ifn, "a + b sin 2θ", true)],
         )?;
-        let (h, data) = read_csv(&dir.join("timeseries.csv"))?;
+        let series = dir.join("timeseries.csv");
+        if !series.exists() {
+            // A study folder kept small (docs/validation/paper/) drops the
+            // time series; every other figure and the fits need none.
+            eprintln!(
+                "warning: coupled_stress not made: {} is missing",
+                series.display()
+            );
+            return Ok(());
+        }
+        let (h, data) = read_csv(&series)?;
         let (ig, ir, ixx, iyy, ic) = (
             column(&h, "strain")?,
             column(&h, "coupled_stress")?,
