@@ -58,8 +58,8 @@ where
         .y_label_area_size(90)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let fmt_x = |v: &f64| tick_label(fig.log_x, *v);
-    let fmt_y = |v: &f64| tick_label(fig.log_y, *v);
+    let fmt_x = |v: &f64| tick_label(fig.log_x, *v, x1 - x0);
+    let fmt_y = |v: &f64| tick_label(fig.log_y, *v, y1 - y0);
     chart
         .configure_mesh()
         .x_desc(fig.x_label)
@@ -166,11 +166,15 @@ fn axis_ranges(fig: &Figure, series: &[Series]) -> anyhow::Result<((f64, f64), (
 }
 
 /// A tick's text: powers of ten on a log axis, else three decimals or, for
-/// the small stresses in units of k_n (1e-3 and below), an exponent.
-fn tick_label(log: bool, v: f64) -> String {
+/// the small stresses in units of k_n (1e-3 and below), an exponent. The
+/// tick at zero of a linear axis spanning `span` comes out of the tick
+/// arithmetic as a round-off (−2.2e-16 on [−1, 1]): it reads 0.
+fn tick_label(log: bool, v: f64, span: f64) -> String {
     if log {
         format!("{:.1e}", 10f64.powf(v))
-    } else if v != 0.0 && v.abs() < 1e-2 {
+    } else if v.abs() <= 1e-9 * span.abs() {
+        format!("{:.3}", 0.0)
+    } else if v.abs() < 1e-2 {
         format!("{v:.2e}")
     } else {
         format!("{v:.3}")
@@ -205,4 +209,19 @@ pub(crate) fn figure(
     draw(SVGBackend::new(&svg, size).into_drawing_area(), fig, series)
         .with_context(|| format!("drawing {}", svg.display()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick_label;
+
+    #[test]
+    fn a_round_off_tick_at_zero_reads_zero_and_small_stresses_keep_their_exponent() {
+        assert_eq!(tick_label(false, -2.220446049250313e-16, 2.0), "0.000");
+        assert_eq!(tick_label(false, 0.0, 2.0), "0.000");
+        assert_eq!(tick_label(false, 2.5e-3, 5e-3), "2.50e-3");
+        assert_eq!(tick_label(false, -1.0e-4, 1e-3), "-1.00e-4");
+        assert_eq!(tick_label(false, 0.2, 2.0), "0.200");
+        assert_eq!(tick_label(true, 2.0, 4.0), "1.0e2");
+    }
 }
