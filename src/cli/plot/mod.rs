@@ -50,44 +50,71 @@ fn plateau_of(curves: &[Curve], pressure: f64, ratio: f64) -> f64 {
 }
 
 /// G″ against Ω̂ = 2πf at the small strains of each pressure (γ0/P̂ at
-/// most `ratio`), where the paper finds G″/k_n ∝ Ω̂ ξ̂_n: the log–log slope
-/// with its standard error, for every pressure measured at two frequencies
-/// or more.
+/// most `ratio`), where the paper finds G″/k_n ∝ Ω̂ ξ̂_n: one entry per
+/// pressure and γ0/P̂ measured at two frequencies or more. Each amplitude
+/// is fitted on its own because G″ grows with γ0 even at small strain, so
+/// pooling amplitudes measured at some frequencies only would bias the
+/// slope. Two fits: the log–log slope (1 if G″ ∝ Ω̂) and the straight line
+/// G″ = G″_0 + η Ω̂, whose intercept G″_0 is the rate-independent part
+/// (sliding contacts) the paper's law leaves out.
 fn small_strain_loss(rows: &[Row], mu: f64, ratio: f64) -> serde_json::Value {
-    let mut by_p: BTreeMap<u64, BTreeMap<u64, Vec<f64>>> = BTreeMap::new();
+    type ByFrequency = BTreeMap<u64, Vec<f64>>;
+    // γ0/P̂ to 9 significant digits: the grid's ratio, whatever the
+    // round-off of γ0 = ratio × P̂.
+    let ratio_key = |r: &Row| format!("{:.8e}", r.amplitude / r.pressure);
+    let mut groups: BTreeMap<(u64, String), (f64, ByFrequency)> = BTreeMap::new();
     for r in rows
         .iter()
         .filter(|r| r.friction == mu && r.amplitude / r.pressure <= ratio && r.loss > 0.0)
     {
-        by_p.entry(r.pressure.to_bits())
-            .or_default()
+        let key = ratio_key(r);
+        let ratio_value = key.parse().unwrap_or(r.amplitude / r.pressure);
+        groups
+            .entry((r.pressure.to_bits(), key))
+            .or_insert_with(|| (ratio_value, BTreeMap::new()))
+            .1
             .entry(r.frequency.to_bits())
             .or_default()
             .push(r.loss);
     }
-    let out: Vec<serde_json::Value> = by_p
+    let mut entries: Vec<(f64, f64, serde_json::Value)> = groups
         .into_iter()
-        .filter(|(_, m)| m.len() >= 2)
-        .filter_map(|(p, m)| {
-            let (xs, ys): (Vec<f64>, Vec<f64>) = m
+        .filter(|(_, (_, m))| m.len() >= 2)
+        .filter_map(|((p, _), (ratio_value, m))| {
+            let (omega, loss): (Vec<f64>, Vec<f64>) = m
                 .iter()
                 .map(|(f, v)| {
-                    let omega = 2.0 * std::f64::consts::PI * f64::from_bits(*f);
-                    (omega.ln(), (v.iter().sum::<f64>() / v.len() as f64).ln())
+                    (
+                        2.0 * std::f64::consts::PI * f64::from_bits(*f),
+                        v.iter().sum::<f64>() / v.len() as f64,
+                    )
                 })
                 .unzip();
-            let fit = crate::protocol::fits::linear_fit(&xs, &ys)?;
-            Some(json!({
-                "pressure": f64::from_bits(p),
-                "frequencies": xs.len(),
-                "omega": xs.iter().map(|x| x.exp()).collect::<Vec<_>>(),
-                "loss_modulus": ys.iter().map(|y| y.exp()).collect::<Vec<_>>(),
-                "slope": fit.slope,
-                "slope_error": fit.slope_error,
-            }))
+            let ln = |v: &[f64]| v.iter().map(|x| x.ln()).collect::<Vec<_>>();
+            let log_fit = crate::protocol::fits::linear_fit(&ln(&omega), &ln(&loss))?;
+            let line = crate::protocol::fits::linear_fit(&omega, &loss)?;
+            let pressure = f64::from_bits(p);
+            Some((
+                pressure,
+                ratio_value,
+                json!({
+                    "pressure": pressure,
+                    "gamma0_over_p": ratio_value,
+                    "frequencies": omega.len(),
+                    "omega": omega,
+                    "loss_modulus": loss,
+                    "slope": log_fit.slope,
+                    "slope_error": log_fit.slope_error,
+                    "loss_at_zero_frequency": line.intercept,
+                    "loss_at_zero_frequency_error": line.intercept_error,
+                    "loss_per_omega": line.slope,
+                    "loss_per_omega_error": line.slope_error,
+                }),
+            ))
         })
         .collect();
-    serde_json::Value::Array(out)
+    entries.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    serde_json::Value::Array(entries.into_iter().map(|e| e.2).collect())
 }
 
 /// One row of results.csv.
@@ -810,12 +837,27 @@ impl<'a> Study<'a> {
         }
         if let Some(f) = small_strain_loss.as_array().filter(|v| !v.is_empty()) {
             for e in f {
+                let num = |k: &str| e[k].as_f64().unwrap_or(f64::NAN);
+                // Two frequencies fix both fits and leave no error estimate.
+                let err = |k: &str, precision: usize| {
+                    let v = num(k);
+                    if v.is_finite() {
+                        format!(" ± {v:.precision$e}")
+                    } else {
+                        String::new()
+                    }
+                };
                 outln!(
-                    "small-strain G'' against Omega at P = {:e}: slope {:.3} ± {:.3} in log-log over {} frequencies (the paper: G''/k_n ∝ Omega xi_n, slope 1)",
-                    e["pressure"].as_f64().unwrap_or(f64::NAN),
-                    e["slope"].as_f64().unwrap_or(f64::NAN),
-                    e["slope_error"].as_f64().unwrap_or(f64::NAN),
-                    e["frequencies"].as_u64().unwrap_or(0)
+                    "small-strain G'' against Omega at P = {:e}, gamma0/P = {}: log-log slope {:.3}{} over {} frequencies (the paper: G''/k_n ∝ Omega xi_n, slope 1); G'' = {:.3e}{} + {:.3e}{} Omega",
+                    num("pressure"),
+                    num("gamma0_over_p"),
+                    num("slope"),
+                    err("slope_error", 1),
+                    e["frequencies"].as_u64().unwrap_or(0),
+                    num("loss_at_zero_frequency"),
+                    err("loss_at_zero_frequency_error", 1),
+                    num("loss_per_omega"),
+                    err("loss_per_omega_error", 1),
                 );
             }
         }
@@ -836,6 +878,68 @@ impl<'a> Study<'a> {
                 f.slope,
                 err(f.slope_error)
             );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(pressure: f64, ratio: f64, frequency: f64, loss: f64) -> Row {
+        Row {
+            key: format!("P{pressure}_g{ratio}_f{frequency}"),
+            pressure,
+            amplitude: ratio * pressure,
+            friction: 1.0,
+            frequency,
+            storage: 0.3,
+            loss,
+        }
+    }
+
+    /// G″ = G″_0(γ0) + η Ω̂ on a grid where the largest small amplitude is
+    /// measured at one frequency only (as `paper.toml` with
+    /// `paper_frequency.toml`): each amplitude is fitted alone, so a purely
+    /// viscous G″ gives slope 1 and G″_0 = 0, and a rate-independent part is
+    /// recovered as the intercept.
+    #[test]
+    fn small_strain_loss_fits_each_amplitude_on_its_own() {
+        let eta = 0.38;
+        let mut rows = Vec::new();
+        for (p, base) in [(2e-5, 0.0), (1e-3, 9e-5)] {
+            for f in [1e-4, 3e-4, 1e-3] {
+                let omega = 2.0 * std::f64::consts::PI * f;
+                for (ratio, grow) in [(0.01, 1.0), (0.03, 2.0)] {
+                    rows.push(row(p, ratio, f, base * grow + eta * omega));
+                }
+            }
+            // Only at the plan's own frequency, with a larger G″.
+            rows.push(row(p, 0.1, 1e-4, 5e-3));
+            // Above the small-strain limit: left out.
+            rows.push(row(p, 1.0, 1e-4, 1e-2));
+            rows.push(row(p, 1.0, 1e-3, 2e-2));
+        }
+        let fits = small_strain_loss(&rows, 1.0, 0.2);
+        let fits = fits.as_array().unwrap();
+        assert_eq!(fits.len(), 4, "{fits:#?}");
+        for e in fits {
+            let num = |k: &str| e[k].as_f64().unwrap();
+            assert_eq!(e["frequencies"], 3);
+            let ratio = num("gamma0_over_p");
+            assert!(ratio == 0.01 || ratio == 0.03, "{ratio}");
+            let grow = if ratio == 0.01 { 1.0 } else { 2.0 };
+            assert!((num("loss_per_omega") - eta).abs() < 1e-9 * eta, "{e}");
+            if num("pressure") == 2e-5 {
+                assert!((num("slope") - 1.0).abs() < 1e-12, "{e}");
+                assert!(num("loss_at_zero_frequency").abs() < 1e-15, "{e}");
+            } else {
+                assert!(num("slope") < 0.95, "{e}");
+                assert!(
+                    (num("loss_at_zero_frequency") - 9e-5 * grow).abs() < 1e-12,
+                    "{e}"
+                );
+            }
         }
     }
 }
