@@ -169,9 +169,17 @@ fn axis_ranges(fig: &Figure, series: &[Series]) -> anyhow::Result<((f64, f64), (
 /// the small stresses in units of k_n (1e-3 and below), an exponent. The
 /// tick at zero of a linear axis spanning `span` comes out of the tick
 /// arithmetic as a round-off (−2.2e-16 on [−1, 1]): it reads 0.
+///
+/// A log axis is drawn in log10 coordinates with ticks evenly spaced there,
+/// so its ticks are rarely round numbers: on an axis spanning a fraction of
+/// a decade (G′_res against P̂) two digits would misstate a tick by more
+/// than its distance to the next. The mantissa gets as many digits as keep
+/// the rounding below a twentieth of the spacing of about ten ticks.
 fn tick_label(log: bool, v: f64, span: f64) -> String {
     if log {
-        format!("{:.1e}", 10f64.powf(v))
+        let relative_step = (span.abs() / 10.0 * std::f64::consts::LN_10).max(1e-12);
+        let digits = ((20.0 / relative_step).log10().ceil() as i64 - 1).clamp(1, 6) as usize;
+        format!("{:.digits$e}", 10f64.powf(v))
     } else if v.abs() <= 1e-9 * span.abs() {
         format!("{:.3}", 0.0)
     } else if v.abs() < 1e-2 {
@@ -223,5 +231,15 @@ mod tests {
         assert_eq!(tick_label(false, -1.0e-4, 1e-3), "-1.00e-4");
         assert_eq!(tick_label(false, 0.2, 2.0), "0.200");
         assert_eq!(tick_label(true, 2.0, 4.0), "1.0e2");
+    }
+
+    #[test]
+    fn a_log_tick_on_a_narrow_axis_keeps_the_digits_that_tell_it_from_the_next() {
+        // G′_res from 0.267 to 0.350: 0.12 decades, ticks 2.8 % apart.
+        let span = (0.35f64 / 0.267).log10() * 1.1;
+        assert_eq!(tick_label(true, 0.3467f64.log10(), span), "3.47e-1");
+        assert_eq!(tick_label(true, 0.2882f64.log10(), span), "2.88e-1");
+        // Four decades: half-decade ticks keep two digits.
+        assert_eq!(tick_label(true, -1.5, 4.4), "3.2e-2");
     }
 }
