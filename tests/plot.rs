@@ -9,7 +9,7 @@ fn a_small_sweep_gives_every_figure_and_the_fits() {
     let plan = dir.path().join("plan.toml");
     std::fs::write(
         &plan,
-        "[grid]\npressure = [1e-3, 3e-4]\namplitude = [1e-4, 1e-3, 1e-2]\nfriction = [1.0]\nfrequency = [2e-3]\n\
+        "[grid]\npressure = [1e-3, 3e-4]\namplitude = [1e-4, 1e-3, 1e-2]\nfriction = [1.0]\nfrequency = [2e-3, 6e-3]\n\
          grains = [120]\nseed = [1]\n[run]\nwarmup_cycles = 1\ncycles = 2\nsamples_per_cycle = 40\n",
     )
     .unwrap();
@@ -44,6 +44,7 @@ fn a_small_sweep_gives_every_figure_and_the_fits() {
         "collapse_loss",
         "residual_modulus",
         "moduli_frequency",
+        "loss_frequency",
         "lissajous",
         "fabric",
         "fabric_polar",
@@ -72,6 +73,14 @@ fn a_small_sweep_gives_every_figure_and_the_fits() {
     );
     assert!(fits["residual_modulus_fit"]["g1"].is_number());
     assert_eq!(fits["per_pressure"].as_array().unwrap().len(), 2);
+    // Two frequencies: G″ against Ω̂ at the one small strain (γ0/P̂ = 0.1 at
+    // P̂ = 1e-3; 0.33 at 3e-4 is above --plateau-ratio).
+    let loss = fits["small_strain_loss_vs_frequency"].as_array().unwrap();
+    assert_eq!(loss.len(), 1, "{loss:?}");
+    assert_eq!(loss[0]["pressure"], 1e-3);
+    assert_eq!(loss[0]["gamma0_over_p"], 0.1);
+    assert_eq!(loss[0]["frequencies"], 2);
+    assert!(loss[0]["slope"].is_number() && loss[0]["loss_per_omega"].is_number());
 
     // One μ asked for: its own fits and figures, the others' kept.
     let plot = |args: &[&str]| {

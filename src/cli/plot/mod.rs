@@ -287,6 +287,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
         study.largest_amplitude_figures(r)?;
     }
     let small_strain_loss = small_strain_loss(&rows, study.mu, a.plateau_ratio);
+    study.loss_frequency_figure(&small_strain_loss)?;
     study.write_fits(&fits_path, &small_strain_loss)?;
     outln!(
         "figures in {}; fits in {}",
@@ -538,6 +539,77 @@ impl<'a> Study<'a> {
                 square: false,
             },
             &fseries,
+        )
+    }
+
+    /// G″ against Ω̂ at the smallest γ0/P̂ of each pressure measured at
+    /// several frequencies, beside the paper's G″ ∝ Ω̂ through the first
+    /// pressure's fastest point (slope 1 on these axes); only when some
+    /// pressure has several frequencies.
+    fn loss_frequency_figure(&self, small_strain_loss: &serde_json::Value) -> anyhow::Result<()> {
+        let Some(entries) = small_strain_loss.as_array().filter(|e| !e.is_empty()) else {
+            return Ok(());
+        };
+        let floats = |v: &serde_json::Value| -> Vec<f64> {
+            v.as_array()
+                .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+                .unwrap_or_default()
+        };
+        let mut series: Vec<Series> = Vec::new();
+        let mut seen: Vec<f64> = Vec::new();
+        // Entries come sorted by pressure, then γ0/P̂: the first of each
+        // pressure is its smallest amplitude.
+        for e in entries {
+            let p = e["pressure"].as_f64().unwrap_or(f64::NAN);
+            if seen.contains(&p) {
+                continue;
+            }
+            seen.push(p);
+            let points: Vec<(f64, f64)> = floats(&e["omega"])
+                .into_iter()
+                .zip(floats(&e["loss_modulus"]))
+                .collect();
+            series.push(Series {
+                name: format!(
+                    "P = {p:e}, γ0/P = {}",
+                    e["gamma0_over_p"].as_f64().unwrap_or(f64::NAN)
+                ),
+                points,
+                line: true,
+                marks: true,
+                y_err: Vec::new(),
+            });
+        }
+        let (w_lo, w_hi) = series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.0))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), w| {
+                (a.min(w), b.max(w))
+            });
+        if let Some(&(w, g)) = series
+            .first()
+            .and_then(|s| s.points.iter().max_by(|a, b| a.0.total_cmp(&b.0)))
+        {
+            series.push(Series {
+                name: "∝ Ω (the paper's G″/k_n ∝ Ω ξ_n)".to_owned(),
+                points: vec![(w_lo, g * w_lo / w), (w_hi, g * w_hi / w)],
+                line: true,
+                marks: false,
+                y_err: Vec::new(),
+            });
+        }
+        figure(
+            &self.out,
+            "loss_frequency",
+            &Figure {
+                title: &format!("small-strain loss modulus against Ω, μ = {}", self.mu),
+                x_label: "Ω = 2π f",
+                y_label: "G″ / k_n",
+                log_x: true,
+                log_y: true,
+                square: false,
+            },
+            &series,
         )
     }
 
