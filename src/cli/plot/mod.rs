@@ -57,30 +57,29 @@ fn plateau_of(curves: &[Curve], pressure: f64, ratio: f64) -> f64 {
 /// slope. Two fits: the log–log slope (1 if G″ ∝ Ω̂) and the straight line
 /// G″ = G″_0 + η Ω̂, whose intercept G″_0 is the rate-independent part
 /// (sliding contacts) the paper's law leaves out.
-fn small_strain_loss(rows: &[Row], mu: f64, ratio: f64) -> serde_json::Value {
-    type ByFrequency = BTreeMap<u64, Vec<f64>>;
-    // γ0/P̂ to 9 significant digits: the grid's ratio, whatever the
-    // round-off of γ0 = ratio × P̂.
-    let ratio_key = |r: &Row| format!("{:.8e}", r.amplitude / r.pressure);
-    let mut groups: BTreeMap<(u64, String), (f64, ByFrequency)> = BTreeMap::new();
+fn small_strain_loss(rows: &[Row], mu: f64, ratio: f64) -> Vec<LossAgainstFrequency> {
+    // Keyed by the bits of P̂ and of γ0/P̂ rounded to 9 significant digits
+    // (the grid's ratio, whatever the round-off of γ0 = ratio × P̂): both
+    // positive, so the map's order is by P̂, then γ0/P̂.
+    let mut groups: BTreeMap<(u64, u64), BTreeMap<u64, Vec<f64>>> = BTreeMap::new();
     for r in rows
         .iter()
         .filter(|r| r.friction == mu && r.amplitude / r.pressure <= ratio && r.loss > 0.0)
     {
-        let key = ratio_key(r);
-        let ratio_value = key.parse().unwrap_or(r.amplitude / r.pressure);
+        let rounded: f64 = format!("{:.8e}", r.amplitude / r.pressure)
+            .parse()
+            .unwrap_or(r.amplitude / r.pressure);
         groups
-            .entry((r.pressure.to_bits(), key))
-            .or_insert_with(|| (ratio_value, BTreeMap::new()))
-            .1
+            .entry((r.pressure.to_bits(), rounded.to_bits()))
+            .or_default()
             .entry(r.frequency.to_bits())
             .or_default()
             .push(r.loss);
     }
-    let mut entries: Vec<(f64, f64, serde_json::Value)> = groups
+    groups
         .into_iter()
-        .filter(|(_, (_, m))| m.len() >= 2)
-        .filter_map(|((p, _), (ratio_value, m))| {
+        .filter(|(_, m)| m.len() >= 2)
+        .filter_map(|((p, g), m)| {
             let (omega, loss): (Vec<f64>, Vec<f64>) = m
                 .iter()
                 .map(|(f, v)| {
@@ -93,28 +92,39 @@ fn small_strain_loss(rows: &[Row], mu: f64, ratio: f64) -> serde_json::Value {
             let ln = |v: &[f64]| v.iter().map(|x| x.ln()).collect::<Vec<_>>();
             let log_fit = crate::protocol::fits::linear_fit(&ln(&omega), &ln(&loss))?;
             let line = crate::protocol::fits::linear_fit(&omega, &loss)?;
-            let pressure = f64::from_bits(p);
-            Some((
-                pressure,
-                ratio_value,
-                json!({
-                    "pressure": pressure,
-                    "gamma0_over_p": ratio_value,
-                    "frequencies": omega.len(),
-                    "omega": omega,
-                    "loss_modulus": loss,
-                    "slope": log_fit.slope,
-                    "slope_error": log_fit.slope_error,
-                    "loss_at_zero_frequency": line.intercept,
-                    "loss_at_zero_frequency_error": line.intercept_error,
-                    "loss_per_omega": line.slope,
-                    "loss_per_omega_error": line.slope_error,
-                }),
-            ))
+            Some(LossAgainstFrequency {
+                pressure: f64::from_bits(p),
+                gamma0_over_p: f64::from_bits(g),
+                frequencies: omega.len(),
+                omega,
+                loss_modulus: loss,
+                slope: log_fit.slope,
+                slope_error: log_fit.slope_error,
+                loss_at_zero_frequency: line.intercept,
+                loss_at_zero_frequency_error: line.intercept_error,
+                loss_per_omega: line.slope,
+                loss_per_omega_error: line.slope_error,
+            })
         })
-        .collect();
-    entries.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    serde_json::Value::Array(entries.into_iter().map(|e| e.2).collect())
+        .collect()
+}
+
+/// The small-strain G″ against Ω̂ at one P̂ and γ0/P̂: an entry of
+/// `small_strain_loss_vs_frequency` in fits.json (errors `null` from two
+/// frequencies).
+#[derive(Debug, serde::Serialize)]
+struct LossAgainstFrequency {
+    pressure: f64,
+    gamma0_over_p: f64,
+    frequencies: usize,
+    omega: Vec<f64>,
+    loss_modulus: Vec<f64>,
+    slope: f64,
+    slope_error: f64,
+    loss_at_zero_frequency: f64,
+    loss_at_zero_frequency_error: f64,
+    loss_per_omega: f64,
+    loss_per_omega_error: f64,
 }
 
 /// One row of results.csv.
@@ -546,40 +556,29 @@ impl<'a> Study<'a> {
     /// several frequencies, beside the paper's G″ ∝ Ω̂ through the first
     /// pressure's fastest point (slope 1 on these axes); only when some
     /// pressure has several frequencies.
-    fn loss_frequency_figure(&self, small_strain_loss: &serde_json::Value) -> anyhow::Result<()> {
-        let Some(entries) = small_strain_loss.as_array().filter(|e| !e.is_empty()) else {
+    fn loss_frequency_figure(&self, fits: &[LossAgainstFrequency]) -> anyhow::Result<()> {
+        if fits.is_empty() {
             return Ok(());
-        };
-        let floats = |v: &serde_json::Value| -> Vec<f64> {
-            v.as_array()
-                .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
-                .unwrap_or_default()
-        };
-        let mut series: Vec<Series> = Vec::new();
-        let mut seen: Vec<f64> = Vec::new();
-        // Entries come sorted by pressure, then γ0/P̂: the first of each
-        // pressure is its smallest amplitude.
-        for e in entries {
-            let p = e["pressure"].as_f64().unwrap_or(f64::NAN);
-            if seen.contains(&p) {
-                continue;
-            }
-            seen.push(p);
-            let points: Vec<(f64, f64)> = floats(&e["omega"])
-                .into_iter()
-                .zip(floats(&e["loss_modulus"]))
-                .collect();
-            series.push(Series {
-                name: format!(
-                    "P = {p:e}, γ0/P = {}",
-                    e["gamma0_over_p"].as_f64().unwrap_or(f64::NAN)
-                ),
-                points,
+        }
+        // Sorted by P̂, then γ0/P̂: the first of each pressure is its
+        // smallest amplitude.
+        let mut smallest: Vec<&LossAgainstFrequency> = fits.iter().collect();
+        smallest.dedup_by(|b, a| a.pressure == b.pressure);
+        let mut series: Vec<Series> = smallest
+            .iter()
+            .map(|e| Series {
+                name: format!("P = {:e}, γ0/P = {}", e.pressure, e.gamma0_over_p),
+                points: e
+                    .omega
+                    .iter()
+                    .copied()
+                    .zip(e.loss_modulus.iter().copied())
+                    .collect(),
                 line: true,
                 marks: true,
                 y_err: Vec::new(),
-            });
-        }
+            })
+            .collect();
         let (w_lo, w_hi) = series
             .iter()
             .flat_map(|s| s.points.iter().map(|p| p.0))
@@ -842,7 +841,11 @@ impl<'a> Study<'a> {
 
     /// `fits.json`: the exponents, the residual fit, per pressure the
     /// plateau, bending point and loss peak, and the small-strain G″.
-    fn write_fits(&self, path: &Path, small_strain_loss: &serde_json::Value) -> anyhow::Result<()> {
+    fn write_fits(
+        &self,
+        path: &Path,
+        small_strain_loss: &[LossAgainstFrequency],
+    ) -> anyhow::Result<()> {
         let (b1, b2, res_fit) = (self.b1, self.b2, self.res_fit);
         let per_p: Vec<_> = self
             .n1
@@ -880,7 +883,7 @@ impl<'a> Study<'a> {
     }
 
     /// The fitted numbers, a line each.
-    fn print_fits(&self, small_strain_loss: &serde_json::Value) {
+    fn print_fits(&self, small_strain_loss: &[LossAgainstFrequency]) {
         let (n1, n2) = (&self.n1, &self.n2);
         // The collapse exponent is searched in [0, 2]: at an end of it, no
         // collapse was found inside.
@@ -907,31 +910,27 @@ impl<'a> Study<'a> {
                 at(peak(l))
             );
         }
-        if let Some(f) = small_strain_loss.as_array().filter(|v| !v.is_empty()) {
-            for e in f {
-                let num = |k: &str| e[k].as_f64().unwrap_or(f64::NAN);
-                // Two frequencies fix both fits and leave no error estimate.
-                let err = |k: &str, precision: usize| {
-                    let v = num(k);
-                    if v.is_finite() {
-                        format!(" ± {v:.precision$e}")
-                    } else {
-                        String::new()
-                    }
-                };
-                outln!(
-                    "small-strain G'' against Omega at P = {:e}, gamma0/P = {}: log-log slope {:.3}{} over {} frequencies (the paper: G''/k_n ∝ Omega xi_n, slope 1); G'' = {:.3e}{} + {:.3e}{} Omega",
-                    num("pressure"),
-                    num("gamma0_over_p"),
-                    num("slope"),
-                    err("slope_error", 1),
-                    e["frequencies"].as_u64().unwrap_or(0),
-                    num("loss_at_zero_frequency"),
-                    err("loss_at_zero_frequency_error", 1),
-                    num("loss_per_omega"),
-                    err("loss_per_omega_error", 1),
-                );
+        // Two frequencies fix both fits and leave no error estimate.
+        let err = |v: f64| {
+            if v.is_finite() {
+                format!(" ± {v:.1e}")
+            } else {
+                String::new()
             }
+        };
+        for e in small_strain_loss {
+            outln!(
+                "small-strain G'' against Omega at P = {:e}, gamma0/P = {}: log-log slope {:.3}{} over {} frequencies (the paper: G''/k_n ∝ Omega xi_n, slope 1); G'' = {:.3e}{} + {:.3e}{} Omega",
+                e.pressure,
+                e.gamma0_over_p,
+                e.slope,
+                err(e.slope_error),
+                e.frequencies,
+                e.loss_at_zero_frequency,
+                err(e.loss_at_zero_frequency_error),
+                e.loss_per_omega,
+                err(e.loss_per_omega_error),
+            );
         }
         if let Some(f) = self.res_fit {
             // Two pressures fix the line and leave nothing to estimate its
@@ -992,7 +991,7 @@ mod tests {
             rows.push(row(p, 1.0, 1e-4, 1e-2));
             rows.push(row(p, 1.0, 1e-3, 2e-2));
         }
-        let fits = small_strain_loss(&rows, 1.0, 0.2);
+        let fits = serde_json::to_value(small_strain_loss(&rows, 1.0, 0.2)).unwrap();
         let fits = fits.as_array().unwrap();
         assert_eq!(fits.len(), 4, "{fits:#?}");
         for e in fits {
