@@ -5,6 +5,8 @@ use std::path::Path;
 
 use anyhow::Context;
 use plotters::coord::Shift;
+use plotters::coord::ranged1d::{KeyPointHint, NoDefaultFormatting, Ranged, ValueFormatter};
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 const COLORS: [RGBColor; 8] = [
@@ -28,7 +30,7 @@ pub(crate) struct Series {
     pub y_err: Vec<f64>,
 }
 
-/// A figure: axes in log10 when asked (ticks printed as powers of ten).
+/// A figure: axes in log10 when asked, ticks at round values on both kinds.
 pub(crate) struct Figure<'a> {
     pub title: &'a str,
     pub x_label: &'a str,
@@ -56,7 +58,7 @@ where
         .margin(20)
         .x_label_area_size(60)
         .y_label_area_size(90)
-        .build_cartesian_2d(x0..x1, y0..y1)
+        .build_cartesian_2d(Axis::new(fig.log_x, x0, x1), Axis::new(fig.log_y, y0, y1))
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let fmt_x = |v: &f64| tick_label(fig.log_x, *v, x1 - x0);
     let fmt_y = |v: &f64| tick_label(fig.log_y, *v, y1 - y0);
@@ -121,6 +123,53 @@ where
     Ok(())
 }
 
+/// An f64 axis with the ticks of `ticks` and the grid lines of
+/// `minor_ticks` (plotters' own ticks are evenly spaced in the plotted
+/// coordinate, which on a log axis are rarely round values).
+struct Axis {
+    coord: RangedCoordf64,
+    ticks: Vec<f64>,
+    grid: Vec<f64>,
+}
+
+impl Axis {
+    fn new(log: bool, lo: f64, hi: f64) -> Self {
+        Axis {
+            coord: (lo..hi).into(),
+            ticks: ticks(log, lo, hi),
+            grid: minor_ticks(log, lo, hi),
+        }
+    }
+}
+
+impl Ranged for Axis {
+    type ValueType = f64;
+    type FormatOption = NoDefaultFormatting;
+
+    fn range(&self) -> std::ops::Range<f64> {
+        self.coord.range()
+    }
+
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        self.coord.map(value, limit)
+    }
+
+    fn key_points<Hint: KeyPointHint>(&self, hint: Hint) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            self.grid.clone()
+        } else {
+            self.ticks.clone()
+        }
+    }
+}
+
+/// Only the fallback: every figure sets its own label formatter.
+impl ValueFormatter<f64> for Axis {
+    fn format(value: &f64) -> String {
+        format!("{value}")
+    }
+}
+
 /// The axes' ranges in plotted coordinates (log10 where the axis is): every
 /// point and error bar's end that the axis can show, padded by 5 %;
 /// symmetric about zero for a square figure.
@@ -165,21 +214,122 @@ fn axis_ranges(fig: &Figure, series: &[Series]) -> anyhow::Result<((f64, f64), (
     Ok((pad(x0, x1), pad(y0, y1)))
 }
 
-/// A tick's text: powers of ten on a log axis, else three decimals or, for
-/// the small stresses in units of k_n (1e-3 and below), an exponent. The
-/// tick at zero of a linear axis spanning `span` comes out of the tick
-/// arithmetic as a round-off (−2.2e-16 on [−1, 1]): it reads 0.
-///
-/// A log axis is drawn in log10 coordinates with ticks evenly spaced there,
-/// so its ticks are rarely round numbers: on an axis spanning a fraction of
-/// a decade (G′_res against P̂) two digits would misstate a tick by more
-/// than its distance to the next. The mantissa gets as many digits as keep
-/// the rounding below a twentieth of the spacing of about ten ticks.
+/// The 1-2-5 step nearest to `raw` (on a log scale).
+fn nice_step(raw: f64) -> f64 {
+    let base = 10f64.powf(raw.log10().floor());
+    let m = raw / base;
+    base * if m < 2f64.sqrt() {
+        1.0
+    } else if m < 10f64.sqrt() {
+        2.0
+    } else if m < 50f64.sqrt() {
+        5.0
+    } else {
+        10.0
+    }
+}
+
+/// Multiples of a 1-2-5 step in [lo, hi], about `target` of them.
+fn linear_ticks(lo: f64, hi: f64, target: f64) -> Vec<f64> {
+    let step = nice_step((hi - lo) / target);
+    let (k0, k1) = ((lo / step).ceil() as i64, (hi / step).floor() as i64);
+    (k0..=k1)
+        .map(|k| k as f64 * step)
+        .filter(|v| (lo..=hi).contains(v))
+        .collect()
+}
+
+/// Values m·10^e for the mantissas `mantissas`, as log10, inside [lo, hi].
+fn log_ticks(lo: f64, hi: f64, mantissas: &[f64]) -> Vec<f64> {
+    let (e0, e1) = (lo.floor() as i64, hi.ceil() as i64);
+    (e0..=e1)
+        .flat_map(|e| mantissas.iter().map(move |m| m.log10() + e as f64))
+        .filter(|t| (lo..=hi).contains(t))
+        .collect()
+}
+
+/// Where an axis over [lo, hi] (log10 of the values on a log axis) has its
+/// labelled ticks: at round values, so that a tick's label is its value.
+/// A log axis gets powers of ten over several decades, 1-2-5 or every
+/// digit over one or two, and, over a fraction of a decade (G′_res against
+/// P̂ spans 0.12), the round values a linear axis would get there.
+fn ticks(log: bool, lo: f64, hi: f64) -> Vec<f64> {
+    if !log {
+        return linear_ticks(lo, hi, 8.0);
+    }
+    let decades = hi - lo;
+    let t = if decades >= 3.0 {
+        let stride = (decades / 8.0).ceil() as i64;
+        (lo.ceil() as i64..=hi.floor() as i64)
+            .filter(|e| e.rem_euclid(stride) == 0)
+            .map(|e| e as f64)
+            .collect()
+    } else if decades >= 1.2 {
+        log_ticks(lo, hi, &[1.0, 2.0, 5.0])
+    } else if decades >= 0.6 {
+        log_ticks(lo, hi, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+    } else {
+        Vec::new()
+    };
+    if t.len() >= 2 {
+        return t;
+    }
+    let (a, b) = (10f64.powf(lo), 10f64.powf(hi));
+    linear_ticks(a, b, 6.0)
+        .into_iter()
+        .filter(|v| *v > 0.0)
+        .map(f64::log10)
+        .filter(|t| (lo..=hi).contains(t))
+        .collect()
+}
+
+/// The unlabelled grid lines between the ticks: every digit of each decade
+/// on a log axis of a few decades, else a fifth of the step where the
+/// ticks are evenly spaced in value (a linear axis, a log axis over a
+/// fraction of a decade).
+fn minor_ticks(log: bool, lo: f64, hi: f64) -> Vec<f64> {
+    let decades = hi - lo;
+    if log && (1.2..=6.0).contains(&decades) {
+        log_ticks(lo, hi, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+    } else if log && decades >= 0.6 {
+        // Powers of ten over many decades, every digit over one.
+        Vec::new()
+    } else {
+        let major = ticks(log, lo, hi);
+        let (a, b) = if log {
+            (10f64.powf(lo), 10f64.powf(hi))
+        } else {
+            (lo, hi)
+        };
+        let step = match major.as_slice() {
+            [t0, t1, ..] if !log => (t1 - t0) / 5.0,
+            [t0, t1, ..] => (10f64.powf(*t1) - 10f64.powf(*t0)) / 5.0,
+            _ => return Vec::new(),
+        };
+        let (k0, k1) = ((a / step).ceil() as i64, (b / step).floor() as i64);
+        (k0..=k1)
+            .map(|k| k as f64 * step)
+            .filter(|v| !log || *v > 0.0)
+            .map(|v| if log { v.log10() } else { v })
+            .collect()
+    }
+}
+
+/// A tick's text: on a log axis the tick's value with the digits it has
+/// (`ticks` puts them at round values: "2e-3", "3.5e-1"), else three
+/// decimals or, for the small stresses in units of k_n (1e-3 and below), an
+/// exponent. The tick at zero of a linear axis spanning `span` comes out of
+/// the tick arithmetic as a round-off: it reads 0.
 fn tick_label(log: bool, v: f64, span: f64) -> String {
     if log {
-        let relative_step = (span.abs() / 10.0 * std::f64::consts::LN_10).max(1e-12);
-        let digits = ((20.0 / relative_step).log10().ceil() as i64 - 1).clamp(1, 6) as usize;
-        format!("{:.digits$e}", 10f64.powf(v))
+        let text = format!("{:.5e}", 10f64.powf(v));
+        let (mantissa, exponent) = text.split_once('e').unwrap_or((&text, "0"));
+        let mantissa = if mantissa.contains('.') {
+            mantissa.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            mantissa
+        };
+        format!("{mantissa}e{exponent}")
     } else if v.abs() <= 1e-9 * span.abs() {
         format!("{:.3}", 0.0)
     } else if v.abs() < 1e-2 {
@@ -221,7 +371,7 @@ pub(crate) fn figure(
 
 #[cfg(test)]
 mod tests {
-    use super::tick_label;
+    use super::{minor_ticks, tick_label, ticks};
 
     #[test]
     fn a_round_off_tick_at_zero_reads_zero_and_small_stresses_keep_their_exponent() {
@@ -230,16 +380,55 @@ mod tests {
         assert_eq!(tick_label(false, 2.5e-3, 5e-3), "2.50e-3");
         assert_eq!(tick_label(false, -1.0e-4, 1e-3), "-1.00e-4");
         assert_eq!(tick_label(false, 0.2, 2.0), "0.200");
-        assert_eq!(tick_label(true, 2.0, 4.0), "1.0e2");
+        assert_eq!(tick_label(true, 2.0, 4.0), "1e2");
     }
 
     #[test]
-    fn a_log_tick_on_a_narrow_axis_keeps_the_digits_that_tell_it_from_the_next() {
-        // G′_res from 0.267 to 0.350: 0.12 decades, ticks 2.8 % apart.
-        let span = (0.35f64 / 0.267).log10() * 1.1;
-        assert_eq!(tick_label(true, 0.3467f64.log10(), span), "3.47e-1");
-        assert_eq!(tick_label(true, 0.2882f64.log10(), span), "2.88e-1");
-        // Four decades: half-decade ticks keep two digits.
-        assert_eq!(tick_label(true, -1.5, 4.4), "3.2e-2");
+    fn every_log_tick_is_a_round_value_and_its_label_says_which() {
+        // From a fifth of a decade (G′_res against P̂: 0.267 to 0.350) to
+        // twelve decades, anywhere on the axis.
+        for &(lo, hi) in &[
+            (0.267f64, 0.35f64),
+            (398.0, 820.0),
+            (1e-4, 6e-4),
+            (2e-5, 6e-3),
+            (0.009, 110.0),
+            (3e-9, 2e3),
+            (0.99, 1.01),
+            (6e-4, 7e-3),
+        ] {
+            let (a, b) = (lo.log10(), hi.log10());
+            let t = ticks(true, a, b);
+            assert!((2..=12).contains(&t.len()), "{lo}..{hi}: {t:?}");
+            let grid = minor_ticks(true, a, b);
+            assert!(grid.len() <= 60, "{lo}..{hi}: {} grid lines", grid.len());
+            for &v in &t {
+                assert!((a..=b).contains(&v), "{lo}..{hi}: tick {v} outside");
+                let label = tick_label(true, v, b - a);
+                let back: f64 = label.parse().unwrap();
+                assert!(
+                    (back / 10f64.powf(v) - 1.0).abs() < 1e-9,
+                    "{lo}..{hi}: label {label} is not the tick's value {}",
+                    10f64.powf(v)
+                );
+                let mantissa = label.split('e').next().unwrap();
+                let digits = mantissa.chars().filter(char::is_ascii_digit).count();
+                assert!(digits <= 4, "{lo}..{hi}: {label} is not round");
+            }
+        }
+        assert_eq!(tick_label(true, 0.35f64.log10(), 0.12), "3.5e-1");
+        assert_eq!(tick_label(true, -3.0 + 2f64.log10(), 3.0), "2e-3");
+    }
+
+    #[test]
+    fn linear_ticks_step_by_one_two_or_five_and_include_zero_when_it_is_inside() {
+        let t = ticks(false, -1.05, 1.05);
+        assert!(
+            t.contains(&0.0) && t.contains(&1.0) && t.contains(&-1.0),
+            "{t:?}"
+        );
+        let t = ticks(false, 0.0, 3.7e-3);
+        assert_eq!(t.len(), 8, "{t:?}");
+        assert!((t[1] - 5e-4).abs() < 1e-18, "{t:?}");
     }
 }
