@@ -654,8 +654,8 @@ fn a_fault_in_the_second_chunk_is_named_as_on_one_thread() {
     assert_eq!(fault(2), one);
 }
 
-/// A flag renamed in 0.3 still works under its old name, with a one-line
-/// note naming the new one; the new names give no note.
+/// A deprecated flag name still works, with a one-line note naming the
+/// current one; the current names give no note.
 #[test]
 fn renamed_flags_work_under_their_old_names_with_a_note() {
     let dir = tempfile::tempdir().unwrap();

@@ -191,8 +191,8 @@ fn plot_of_a_single_run_writes_its_figures() {
     // The per-cycle moduli figure shows both measured cycles' G′.
     let svg = std::fs::read_to_string(d.join("run/figures/moduli_per_cycle.svg")).unwrap();
     assert!(svg.contains("G′") && svg.contains("G″"));
-    // A folder written before 0.3, with the old column names, still plots
-    // to the same figures.
+    // A folder with granrheo 0.2's column names still plots to the same
+    // figures.
     let old_names = [
         ("strain_over_amplitude", "gamma_over_gamma0"),
         ("coupled_stress", "R"),

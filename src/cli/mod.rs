@@ -87,9 +87,9 @@ pub enum Command {
     Validate(validate::ValidateArgs),
 }
 
-/// Flags renamed in 0.3 so that one name has one meaning in every
-/// subcommand: (subcommand path, old name, new name). The old names are
-/// accepted, with a note, until 0.4.
+/// Deprecated flag names, accepted with a note until 0.4, whose current
+/// names give one name one meaning in every subcommand: (subcommand path,
+/// deprecated name, current name).
 pub const RENAMED_FLAGS: [(&[&str], &str, &str); 4] = [
     (&["prepare"], "--out", "--packing"),
     (&["run"], "--record", "--save"),
@@ -101,7 +101,7 @@ pub const RENAMED_FLAGS: [(&[&str], &str, &str); 4] = [
     ),
 ];
 
-/// The notes for renamed flags among `args` (the process's arguments
+/// The notes for deprecated flag names among `args` (the process's arguments
 /// after the program name), one line each.
 pub fn deprecation_notes(args: &[String]) -> Vec<String> {
     let mut notes = Vec::new();

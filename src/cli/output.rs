@@ -32,9 +32,10 @@ pub struct RunInfo {
 /// Writes `dir/name` through a temporary name unique to this process and a
 /// rename, so that a reader, or another process writing the same file (the
 /// points of a job array in one folder), never sees half of it.
-/// Columns of `timeseries.csv` and `lissajous.csv` renamed in 0.3 to the
-/// names the recordings, `summary.json` and `results.csv` use (new, old):
-/// readers of run folders accept either until 0.4.
+/// Columns of `timeseries.csv` and `lissajous.csv` under the names the
+/// recordings, `summary.json` and `results.csv` use, and under granrheo
+/// 0.2's names (current, 0.2): readers of run folders accept either until
+/// 0.4.
 pub(crate) const RENAMED_COLUMNS: [(&str, &str); 12] = [
     ("sim_time", "t"),
     ("strain", "gamma"),

@@ -74,7 +74,7 @@ pub enum PresetArg {
     Standard,
     /// f = 1e-4, 10 + 10 cycles, N = 4000: the paper's settings.
     Paper,
-    /// The old name of `paper` (deprecated).
+    /// A deprecated name of `paper`, accepted with a warning until 0.4.
     #[value(hide = true)]
     Seed,
 }

@@ -69,10 +69,9 @@ fn keep_freed_memory() {
 fn keep_freed_memory() {}
 
 /// Mesa's software rasteriser (llvmpipe, on machines without a GPU) starts
-/// one thread per core by default and then competes with the simulation (on 2
-/// cores at N = 4000 the simulation keeps 75 % of its headless rate against a
-/// rasteriser thread per core, 92 % against one). So, unless the user set it,
-/// `LP_NUM_THREADS` is the cores the simulation does not use (at least 1).
+/// one thread per core by default and then competes with the simulation for
+/// its cores. So, unless the user set it, `LP_NUM_THREADS` is the cores the
+/// simulation does not use (at least 1).
 /// GPU drivers ignore it.
 #[allow(unsafe_code)]
 fn give_the_rasteriser_the_free_cores(sim_threads: usize) {

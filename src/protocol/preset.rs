@@ -2,8 +2,9 @@
 //! state point, chosen from `granrheo bench accuracy` at P̂ = 1e-3
 //! (docs/accuracy/README.md), and the rule that says whether a
 //! measurement's settings are comparable with the paper's. All keep
-//! Δt = 0.05 and N = 4000: at N = 1000 G′ is 5–8 % lower, five to ten times
-//! the spread between packings.
+//! Δt = 0.05 and N = 4000: at N = 1000 G′ is 8.4 % and 5.0 % lower at
+//! γ0/P̂ = 0.1 and 1 and 4.3 % higher at 10, 3.6 to 11 times the spread
+//! between packings.
 
 use serde::{Deserialize, Serialize};
 
@@ -11,7 +12,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Preset {
-    /// f = 1e-3, 1 + 2 cycles: 2.4e8 grain-steps (1/65 of `paper`). G′
+    /// f = 1e-3, 1 + 2 cycles: 2.4e8 grain-steps (1/67 of `paper`). G′
     /// within 0.3 % / 1.2 % of the paper's settings at γ0/P̂ = 0.1 / 1
     /// (inside the spread between packings), 14 % low at γ0/P̂ = 10; G″ 1.8
     /// to 4 times too large (the dashpots' share grows with f): for G′ in

@@ -327,8 +327,9 @@ pub fn network_per_grain(world: &World) -> (Network, Vec<u32>, Vec<bool>) {
 /// stiffer and more damped than the single contact of
 /// [`super::params::stable_dt_bound`]; above this bound its explicit damping
 /// overshoots, and the moduli and the energy books go wrong without a
-/// blow-up (`bench stability`, 400 grains at P̂ = 1e-3: the books close at
-/// Δt = 0.065 and miss by 92 % at 0.073, where this bound is 0.064).
+/// blow-up (`bench stability`, 400 grains at P̂ = 1e-3, docs/performance.md:
+/// the books close at Δt = 0.057 and miss by 98 % at 0.065, where this
+/// bound is 0.064).
 /// Returns (bound, grain, contacts).
 pub fn network_dt_bound(world: &World) -> (f64, usize, usize) {
     let (_, z, _) = network_per_grain(world);

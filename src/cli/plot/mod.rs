@@ -239,8 +239,8 @@ pub(crate) fn read_csv(path: &Path) -> anyhow::Result<(Vec<String>, Vec<Vec<f64>
     Ok((header, rows))
 }
 
-/// The index of column `name`, or of its name before 0.3 in folders
-/// written by older versions.
+/// The index of column `name`, or of its granrheo 0.2 name
+/// (`RENAMED_COLUMNS`).
 pub(crate) fn column(header: &[String], name: &str) -> anyhow::Result<usize> {
     let old = super::output::RENAMED_COLUMNS
         .iter()
