@@ -577,18 +577,26 @@ fn each_on_jobs<T: Sync>(jobs: usize, items: &[T], stop: &AtomicBool, f: impl Fn
 }
 
 /// Sets the run's μ and numerics on its packing, or says why they are
-/// refused.
+/// refused. The neighbour list is rebuilt only for another skin: a rebuild
+/// wraps the grains that crossed the periodic boundary since the last one
+/// and restarts the list's schedule, which changes the round-off of every
+/// later step, so a run at the packing's own numerics continues the packing
+/// exactly as `run --packing` and `sweep` do, to the bit.
 fn start(world: &mut World, key: &RunKey) -> Result<(), String> {
     let refused = |e: &dyn std::fmt::Display| format!("refused: {e}");
     world
         .set_friction_coeff(key.friction)
         .map_err(|e| refused(&e))?;
     let mut numerics = world.params.numerics;
+    let new_skin = numerics.skin.to_bits() != key.numerics.skin.to_bits();
     numerics.dt = key.numerics.dt;
     numerics.skin = key.numerics.skin;
     numerics.validate().map_err(|e| refused(&e))?;
     world.params.numerics = numerics;
-    world.rebuild_neighbors().map_err(|e| refused(&e))
+    if new_skin {
+        world.rebuild_neighbors().map_err(|e| refused(&e))?;
+    }
+    Ok(())
 }
 
 /// Integrates one run (one sweep step) on the world as it is, on the
@@ -648,6 +656,49 @@ fn integrate(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A run at the packing's own numerics starts from the packing as it is
+    /// (the neighbour list and its schedule included), as `run --packing`
+    /// does; only another skin rebuilds the list.
+    #[test]
+    fn a_run_starts_from_its_packing_unchanged_unless_its_skin_differs() {
+        let prep = PrepareParams {
+            grains: 40,
+            seed: 3,
+            pressure: 1e-3,
+            ..PrepareParams::default()
+        };
+        let stop = AtomicBool::new(false);
+        let packing = prepare_until(&prep, &SimParams::default(), &stop, &mut |_| {})
+            .unwrap()
+            .world;
+        let mut k = key(1e-3, &[]);
+        k.numerics.grains = 40;
+        k.numerics.skin = packing.params.numerics.skin;
+        k.numerics.dt = packing.params.numerics.dt;
+        let mut world = packing.clone();
+        start(&mut world, &k).unwrap();
+        assert_eq!(world.neighbors.rebuilds, packing.neighbors.rebuilds);
+        let mut as_run = packing.clone();
+        as_run.set_friction_coeff(k.friction).unwrap();
+        for _ in 0..200 {
+            world.step().unwrap();
+            as_run.step().unwrap();
+        }
+        let bits = |w: &World| -> Vec<u64> {
+            w.grains
+                .pos
+                .iter()
+                .flat_map(|p| [p.x.to_bits(), p.y.to_bits()])
+                .collect()
+        };
+        assert_eq!(bits(&world), bits(&as_run));
+        // Another skin needs another list.
+        let mut wider = packing.clone();
+        k.numerics.skin *= 2.0;
+        start(&mut wider, &k).unwrap();
+        assert_eq!(wider.neighbors.rebuilds, packing.neighbors.rebuilds + 1);
+    }
 
     fn key(amplitude: f64, preceding: &[f64]) -> RunKey {
         RunKey {
