@@ -260,6 +260,9 @@ struct Row {
     moduli: [f64; 4],
     /// |Δ|/|reference| of each, against the reference on the same seeds.
     errors: [f64; 4],
+    /// Per seed, (G′ − G′_ref)/|mean G′_ref| and the same of G″, signed,
+    /// against the reference on that seed (empty unless every seed ran).
+    per_seed: Vec<[f64; 2]>,
     outcome: String,
 }
 
@@ -463,11 +466,17 @@ fn table(a: &AccuracyArgs, settings: &[Setting], results: &[RunResult]) -> Vec<P
                 |v: &[[f64; 4]], k: usize| v.iter().map(|x| x[k]).sum::<f64>() / v.len() as f64;
             let mut moduli = [f64::NAN; 4];
             let mut errors = [f64::NAN; 4];
+            let mut differences = Vec::new();
             if complete && !all_ref.is_empty() {
                 for k in 0..4 {
                     moduli[k] = mean(&per_seed, k);
                     errors[k] = (moduli[k] - mean(&ref_seed, k)).abs() / ref_mean[k].abs();
                 }
+                differences = per_seed
+                    .iter()
+                    .zip(&ref_seed)
+                    .map(|(v, rv)| [0, 1].map(|k| (v[k] - rv[k]) / ref_mean[k].abs()))
+                    .collect();
                 outcome = "ok".into();
             }
             let grain_steps = s.numerics.grain_steps(s.warmup + s.cycles);
@@ -481,6 +490,7 @@ fn table(a: &AccuracyArgs, settings: &[Setting], results: &[RunResult]) -> Vec<P
                 grain_steps,
                 moduli,
                 errors,
+                per_seed: differences,
                 outcome,
             });
         }

@@ -164,6 +164,7 @@ pub(super) fn write_outputs(a: &AccuracyArgs, tables: &[PointTable]) -> anyhow::
     for t in tables {
         series.push(point_section(a, t, (&mut md, &mut csv)));
     }
+    sweep_section(tables, &mut md);
     let fronts = overall_section(tables, &mut md);
     std::fs::create_dir_all(&a.out)?;
     std::fs::write(a.out.join("accuracy.csv"), csv)?;
@@ -214,6 +215,69 @@ fn point_section(
         line: false,
         marks: true,
         y_err: Vec::new(),
+    }
+}
+
+/// A signed relative difference as a percentage with its sign.
+fn percent(v: f64) -> String {
+    let p = 100.0 * v;
+    if p.abs() < 0.05 {
+        format!("{p:.2} %")
+    } else {
+        format!("{p:+.1} %")
+    }
+    .replace('-', "−")
+}
+
+/// The amplitude-sweep rows against the fresh reference, packing by
+/// packing: whether a step's difference is the same sign on every packing
+/// (the sweep's own bias) or scattered about zero (the spread between
+/// trajectories), and whether the mean lies inside the spread between
+/// packings. Nothing when no row is swept.
+fn sweep_section(tables: &[PointTable], md: &mut String) {
+    let swept = |t: &PointTable| -> Vec<(String, Vec<[f64; 2]>)> {
+        t.rows
+            .iter()
+            .filter(|r| r.setting.swept && r.outcome == "ok")
+            .map(|r| (r.setting.name.clone(), r.per_seed.clone()))
+            .collect()
+    };
+    if tables.iter().all(|t| swept(t).is_empty()) {
+        return;
+    }
+    let _ = write!(
+        md,
+        "\n## Amplitude sweeps against fresh packings, packing by packing\n\n\
+         Each step's (G − G_ref)/G_ref on each packing against the reference on the same packing, their mean, \
+         and the spread between packings; *inside* when the mean's magnitude is below the spread.\n\n\
+         | γ0/P̂ | setting | modulus | mean | per packing | spread between packings | |\n|---|---|---|---|---|---|---|\n"
+    );
+    for t in tables {
+        for (name, per_seed) in swept(t) {
+            for (k, modulus) in ["G′", "G″"].iter().enumerate() {
+                let values: Vec<f64> = per_seed.iter().map(|d| d[k]).collect();
+                let mean = values.iter().sum::<f64>() / values.len().max(1) as f64;
+                let list: Vec<String> = values.iter().map(|&v| percent(v)).collect();
+                let inside = if mean.abs() < t.floor[k] {
+                    "inside"
+                } else if t.floor[k].is_finite() {
+                    "outside"
+                } else {
+                    ""
+                };
+                let _ = writeln!(
+                    md,
+                    "| {} | {} | {} | {} | {} | {:.1} % | {} |",
+                    t.ratio,
+                    name,
+                    modulus,
+                    percent(mean),
+                    list.join(", "),
+                    100.0 * t.floor[k],
+                    inside
+                );
+            }
+        }
     }
 }
 
@@ -321,4 +385,72 @@ fn pareto_figure(
         )?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{PointTable, Row, Setting};
+    use super::sweep_section;
+    use crate::cli::campaign::Numerics;
+
+    fn row(name: &str, swept: bool, per_seed: Vec<[f64; 2]>) -> Row {
+        Row {
+            setting: Setting {
+                name: name.into(),
+                numerics: Numerics {
+                    grains: 4000,
+                    frequency: 1e-4,
+                    dt: 0.05,
+                    skin: 0.3,
+                },
+                warmup: 2,
+                cycles: 5,
+                seeds: vec![1, 2, 3],
+                swept,
+            },
+            seconds: 1.0,
+            grain_steps: 1.0,
+            moduli: [1.0; 4],
+            errors: [0.0; 4],
+            per_seed,
+            outcome: "ok".into(),
+        }
+    }
+
+    #[test]
+    fn a_sweep_step_reads_inside_or_outside_the_spread_from_its_signed_mean() {
+        let table = PointTable {
+            ratio: 10.0,
+            floor: [0.01, 0.05, 0.01, 0.05],
+            reference: [1.0; 4],
+            rows: vec![
+                row("paper (reference)", false, vec![[0.0; 2]; 3]),
+                row(
+                    "amplitude sweep 2+5",
+                    true,
+                    vec![[0.10, -0.02], [0.12, 0.03], [0.08, 0.0]],
+                ),
+            ],
+        };
+        let mut md = String::new();
+        sweep_section(std::slice::from_ref(&table), &mut md);
+        assert!(
+            md.contains("| 10 | amplitude sweep 2+5 | G′ | +10.0 % | +10.0 %, +12.0 %, +8.0 % | 1.0 % | outside |"),
+            "{md}"
+        );
+        // Scattered about zero: a mean of +0.3 % against a 5 % spread.
+        assert!(
+            md.contains("| G″ | +0.3 % | −2.0 %, +3.0 %, 0.00 % | 5.0 % | inside |"),
+            "{md}"
+        );
+        assert!(!md.contains("paper (reference)"), "{md}");
+        // No swept rows, no section.
+        let mut none = String::new();
+        let fresh = PointTable {
+            rows: vec![row("paper (reference)", false, Vec::new())],
+            ..table
+        };
+        sweep_section(std::slice::from_ref(&fresh), &mut none);
+        assert!(none.is_empty());
+    }
 }
