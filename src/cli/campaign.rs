@@ -584,15 +584,16 @@ fn each_on_jobs<T: Sync>(jobs: usize, items: &[T], stop: &AtomicBool, f: impl Fn
 /// exactly as `run --packing` and `sweep` do, to the bit.
 fn start(world: &mut World, key: &RunKey) -> Result<(), String> {
     let refused = |e: &dyn std::fmt::Display| format!("refused: {e}");
-    world
-        .set_friction_coeff(key.friction)
-        .map_err(|e| refused(&e))?;
     let mut numerics = world.params.numerics;
     let new_skin = numerics.skin.to_bits() != key.numerics.skin.to_bits();
     numerics.dt = key.numerics.dt;
     numerics.skin = key.numerics.skin;
     numerics.validate().map_err(|e| refused(&e))?;
     world.params.numerics = numerics;
+    // After Δt: the tangential spring's stability is checked against it.
+    world
+        .set_friction_coeff(key.friction)
+        .map_err(|e| refused(&e))?;
     if new_skin {
         world.rebuild_neighbors().map_err(|e| refused(&e))?;
     }

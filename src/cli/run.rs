@@ -405,14 +405,15 @@ fn load_or_prepare(
             "the packing {} has no walls: prepare it with `granrheo prepare`",
             path.display()
         );
-        if let Some(mu) = a.point.friction {
-            world.set_friction_coeff(mu)?;
-        }
         if let Some(dt) = a.dt {
             let mut n = world.params.numerics;
             n.dt = dt;
             n.validate()?;
             world.params.numerics = n;
+        }
+        // After Δt: the tangential spring's stability is checked against it.
+        if let Some(mu) = a.point.friction {
+            world.set_friction_coeff(mu)?;
         }
         if let Some(p) = a.point.pressure {
             world.set_wall_control(WallControl::Pressure(p))?;

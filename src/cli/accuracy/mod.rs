@@ -506,7 +506,71 @@ fn table(a: &AccuracyArgs, settings: &[Setting], results: &[RunResult]) -> Vec<P
 
 #[cfg(test)]
 mod tests {
-    use super::pareto;
+    use clap::Parser;
+
+    use super::{AccuracyArgs, RunResult, key_of, pareto, settings, table};
+    use crate::protocol::moduli::CycleModuli;
+
+    #[derive(Parser)]
+    struct Command {
+        #[command(flatten)]
+        args: AccuracyArgs,
+    }
+
+    /// A run whose every cycle has G′ = `storage`, G″ = `loss`.
+    fn result(
+        a: &AccuracyArgs,
+        s: &super::Setting,
+        seed: u64,
+        storage: f64,
+        loss: f64,
+    ) -> RunResult {
+        let key = key_of(a, s, a.points[0], seed);
+        let cycle = CycleModuli {
+            storage,
+            loss,
+            storage_fourier: storage,
+            loss_fourier: loss,
+            ..CycleModuli::default()
+        };
+        RunResult {
+            moduli: vec![cycle; key.cycles as usize],
+            seconds: vec![1.0; key.cycles as usize],
+            sliding_fraction: Vec::new(),
+            coordination: Vec::new(),
+            steps: 1,
+            failure: String::new(),
+            key,
+        }
+    }
+
+    /// Each sweep step is compared with the reference on its own packing,
+    /// signed, over the reference's mean.
+    #[test]
+    fn a_sweeps_differences_are_taken_seed_by_seed_against_the_reference() {
+        let a = Command::parse_from(["x", "--only-sweeps", "--points", "1", "--seeds", "2"]).args;
+        let all = settings(&a);
+        let (reference, sweep) = (&all[0], &all[1]);
+        assert!(sweep.swept);
+        // The packings differ (1.0 and 1.2); the sweep is 10 % high on both.
+        let results = vec![
+            result(&a, reference, 1, 1.0, 0.1),
+            result(&a, reference, 2, 1.2, 0.1),
+            result(&a, sweep, 1, 1.1, 0.09),
+            result(&a, sweep, 2, 1.32, 0.11),
+        ];
+        let t = &table(&a, &all, &results)[0];
+        let row = &t.rows[1];
+        assert_eq!(row.outcome, "ok");
+        let close = |x: f64, y: f64| (x - y).abs() < 1e-12;
+        assert!(close(row.per_seed[0][0], 0.1 / 1.1), "{:?}", row.per_seed);
+        assert!(close(row.per_seed[1][0], 0.12 / 1.1), "{:?}", row.per_seed);
+        assert!(close(row.per_seed[0][1], -0.1), "{:?}", row.per_seed);
+        assert!(close(row.per_seed[1][1], 0.1), "{:?}", row.per_seed);
+        // The mean |difference| is the signed mean's size.
+        assert!(close(row.errors[0], 0.11 / 1.1) && close(row.errors[1], 0.0));
+        assert!(t.rows[0].per_seed.iter().all(|d| d == &[0.0, 0.0]));
+    }
 
     #[test]
     fn the_front_keeps_what_nothing_beats_on_both_cost_and_error() {

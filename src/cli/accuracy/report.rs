@@ -221,7 +221,9 @@ fn point_section(
 /// A signed relative difference as a percentage with its sign.
 fn percent(v: f64) -> String {
     let p = 100.0 * v;
-    if p.abs() < 0.05 {
+    if p.abs() < 0.005 {
+        "0.00 %".into()
+    } else if p.abs() < 0.05 {
         format!("{p:.2} %")
     } else {
         format!("{p:+.1} %")

@@ -53,15 +53,17 @@ where
     let tx = |v: f64| if fig.log_x { v.log10() } else { v };
     let ty = |v: f64| if fig.log_y { v.log10() } else { v };
     let ((x0, x1), (y0, y1)) = axis_ranges(fig, series)?;
+    let (x_axis, y_axis) = (Axis::new(fig.log_x, x0, x1), Axis::new(fig.log_y, y0, y1));
+    let (x_step, y_step) = (x_axis.value_step(), y_axis.value_step());
     let mut chart = ChartBuilder::on(&root)
         .caption(fig.title, ("sans-serif", 28))
         .margin(20)
         .x_label_area_size(60)
         .y_label_area_size(90)
-        .build_cartesian_2d(Axis::new(fig.log_x, x0, x1), Axis::new(fig.log_y, y0, y1))
+        .build_cartesian_2d(x_axis, y_axis)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let fmt_x = |v: &f64| tick_label(fig.log_x, *v, x1 - x0);
-    let fmt_y = |v: &f64| tick_label(fig.log_y, *v, y1 - y0);
+    let fmt_x = |v: &f64| tick_label(fig.log_x, *v, x_step);
+    let fmt_y = |v: &f64| tick_label(fig.log_y, *v, y_step);
     chart
         .configure_mesh()
         .x_desc(fig.x_label)
@@ -128,6 +130,7 @@ where
 /// coordinate, which on a log axis are rarely round values).
 struct Axis {
     coord: RangedCoordf64,
+    log: bool,
     ticks: Vec<f64>,
     grid: Vec<f64>,
 }
@@ -136,9 +139,20 @@ impl Axis {
     fn new(log: bool, lo: f64, hi: f64) -> Self {
         Axis {
             coord: (lo..hi).into(),
+            log,
             ticks: ticks(log, lo, hi),
             grid: minor_ticks(log, lo, hi),
         }
+    }
+
+    /// The smallest difference in value between two neighbouring ticks:
+    /// what a label must resolve.
+    fn value_step(&self) -> f64 {
+        let value = |t: f64| if self.log { 10f64.powf(t) } else { t };
+        self.ticks
+            .windows(2)
+            .map(|w| (value(w[1]) - value(w[0])).abs())
+            .fold(f64::INFINITY, f64::min)
     }
 }
 
@@ -203,15 +217,19 @@ fn axis_ranges(fig: &Figure, series: &[Series]) -> anyhow::Result<((f64, f64), (
         let r = x0.abs().max(x1.abs()).max(y0.abs()).max(y1.abs());
         (x0, x1, y0, y1) = (-r, r, -r, r);
     }
-    let pad = |a: f64, b: f64| {
+    // One value alone: half a decade either side on a log axis (log10 of
+    // a value of 1 is 0), half the value on a linear one.
+    let pad = |a: f64, b: f64, log: bool| {
         let d = if b > a {
             0.05 * (b - a)
+        } else if log {
+            0.5
         } else {
             0.5 * a.abs().max(1e-12)
         };
         (a - d, b + d)
     };
-    Ok((pad(x0, x1), pad(y0, y1)))
+    Ok((pad(x0, x1, fig.log_x), pad(y0, y1, fig.log_y)))
 }
 
 /// The 1-2-5 step nearest to `raw` (on a log scale).
@@ -259,7 +277,7 @@ fn ticks(log: bool, lo: f64, hi: f64) -> Vec<f64> {
     }
     let decades = hi - lo;
     let t = if decades >= 3.0 {
-        let stride = (decades / 8.0).ceil() as i64;
+        let stride = nice_step(decades / 8.0).max(1.0) as i64;
         (lo.ceil() as i64..=hi.floor() as i64)
             .filter(|e| e.rem_euclid(stride) == 0)
             .map(|e| e as f64)
@@ -315,14 +333,23 @@ fn minor_ticks(log: bool, lo: f64, hi: f64) -> Vec<f64> {
     }
 }
 
-/// A tick's text: on a log axis the tick's value with the digits it has
-/// (`ticks` puts them at round values: "2e-3", "3.5e-1"), else three
-/// decimals or, for the small stresses in units of k_n (1e-3 and below), an
-/// exponent. The tick at zero of a linear axis spanning `span` comes out of
-/// the tick arithmetic as a round-off: it reads 0.
-fn tick_label(log: bool, v: f64, span: f64) -> String {
+/// A tick's text, with the digits that tell it from a neighbour `step`
+/// away in value: on a log axis the tick's value ("2e-3", "3.5e-1"; `ticks`
+/// puts them at round values), else at least three decimals or, for the
+/// small stresses in units of k_n (below 1e-2), an exponent. The tick at
+/// zero of a linear axis comes out of the tick arithmetic as a round-off:
+/// it reads 0.
+fn tick_label(log: bool, v: f64, step: f64) -> String {
+    let value = if log { 10f64.powf(v) } else { v };
+    let step = if step.is_finite() && step > 0.0 {
+        step
+    } else {
+        value.abs().max(1e-300) * 1e-3
+    };
+    // Significant digits of the value that the step still changes.
+    let significant = ((value.abs() / step).log10().ceil() as i64 + 1).clamp(1, 12) as usize;
     if log {
-        let text = format!("{:.5e}", 10f64.powf(v));
+        let text = format!("{value:.prec$e}", prec = significant.max(6) - 1);
         let (mantissa, exponent) = text.split_once('e').unwrap_or((&text, "0"));
         let mantissa = if mantissa.contains('.') {
             mantissa.trim_end_matches('0').trim_end_matches('.')
@@ -330,12 +357,13 @@ fn tick_label(log: bool, v: f64, span: f64) -> String {
             mantissa
         };
         format!("{mantissa}e{exponent}")
-    } else if v.abs() <= 1e-9 * span.abs() {
+    } else if v.abs() <= 1e-6 * step {
         format!("{:.3}", 0.0)
     } else if v.abs() < 1e-2 {
-        format!("{v:.2e}")
+        format!("{v:.prec$e}", prec = (significant - 1).max(2))
     } else {
-        format!("{v:.3}")
+        let decimals = (-step.log10().floor()).clamp(3.0, 12.0) as usize;
+        format!("{v:.decimals$}")
     }
 }
 
@@ -371,16 +399,38 @@ pub(crate) fn figure(
 
 #[cfg(test)]
 mod tests {
-    use super::{minor_ticks, tick_label, ticks};
+    use plotters::coord::ranged1d::{BoldPoints, LightPoints, Ranged};
+
+    use super::{Axis, Figure, Series, axis_ranges, minor_ticks, tick_label, ticks};
+
+    /// The labels of an axis over [lo, hi] (values, log or linear).
+    fn labels(log: bool, lo: f64, hi: f64) -> Vec<(f64, String)> {
+        let (a, b) = if log {
+            (lo.log10(), hi.log10())
+        } else {
+            (lo, hi)
+        };
+        let axis = Axis::new(log, a, b);
+        let step = axis.value_step();
+        axis.ticks
+            .iter()
+            .map(|&t| {
+                (
+                    if log { 10f64.powf(t) } else { t },
+                    tick_label(log, t, step),
+                )
+            })
+            .collect()
+    }
 
     #[test]
     fn a_round_off_tick_at_zero_reads_zero_and_small_stresses_keep_their_exponent() {
-        assert_eq!(tick_label(false, -2.220446049250313e-16, 2.0), "0.000");
-        assert_eq!(tick_label(false, 0.0, 2.0), "0.000");
-        assert_eq!(tick_label(false, 2.5e-3, 5e-3), "2.50e-3");
-        assert_eq!(tick_label(false, -1.0e-4, 1e-3), "-1.00e-4");
-        assert_eq!(tick_label(false, 0.2, 2.0), "0.200");
-        assert_eq!(tick_label(true, 2.0, 4.0), "1e2");
+        assert_eq!(tick_label(false, -2.220446049250313e-16, 0.2), "0.000");
+        assert_eq!(tick_label(false, 0.0, 0.2), "0.000");
+        assert_eq!(tick_label(false, 2.5e-3, 5e-4), "2.50e-3");
+        assert_eq!(tick_label(false, -1.0e-4, 1e-4), "-1.00e-4");
+        assert_eq!(tick_label(false, 0.2, 0.2), "0.200");
+        assert_eq!(tick_label(true, 2.0, 90.0), "1e2");
     }
 
     #[test]
@@ -402,22 +452,79 @@ mod tests {
             assert!((2..=12).contains(&t.len()), "{lo}..{hi}: {t:?}");
             let grid = minor_ticks(true, a, b);
             assert!(grid.len() <= 60, "{lo}..{hi}: {} grid lines", grid.len());
-            for &v in &t {
-                assert!((a..=b).contains(&v), "{lo}..{hi}: tick {v} outside");
-                let label = tick_label(true, v, b - a);
+            for (value, label) in labels(true, lo, hi) {
+                let inside = value >= lo * (1.0 - 1e-12) && value <= hi * (1.0 + 1e-12);
+                assert!(inside, "{lo}..{hi}: tick {value} outside");
                 let back: f64 = label.parse().unwrap();
                 assert!(
-                    (back / 10f64.powf(v) - 1.0).abs() < 1e-9,
-                    "{lo}..{hi}: label {label} is not the tick's value {}",
-                    10f64.powf(v)
+                    (back / value - 1.0).abs() < 1e-9,
+                    "{lo}..{hi}: label {label} is not the tick's value {value}"
                 );
                 let mantissa = label.split('e').next().unwrap();
                 let digits = mantissa.chars().filter(char::is_ascii_digit).count();
                 assert!(digits <= 4, "{lo}..{hi}: {label} is not round");
             }
         }
-        assert_eq!(tick_label(true, 0.35f64.log10(), 0.12), "3.5e-1");
-        assert_eq!(tick_label(true, -3.0 + 2f64.log10(), 3.0), "2e-3");
+        assert_eq!(tick_label(true, 0.35f64.log10(), 0.01), "3.5e-1");
+        assert_eq!(tick_label(true, -3.0 + 2f64.log10(), 1e-3), "2e-3");
+        // Sixty decades: powers of ten a round number of decades apart.
+        let wide = ticks(true, -30.0, 30.0);
+        assert!(wide.iter().all(|t| (t / 10.0).fract() == 0.0), "{wide:?}");
+    }
+
+    #[test]
+    fn neighbouring_labels_differ_however_narrow_the_axis() {
+        for &(log, lo, hi) in &[
+            (false, 0.998, 1.002),
+            (false, 0.9995e-3, 1.0005e-3),
+            (false, -3.7e-3, 0.0),
+            (false, 2e4, 2.0001e4),
+            (true, 0.99999, 1.00001),
+        ] {
+            let l = labels(log, lo, hi);
+            for w in l.windows(2) {
+                assert_ne!(w[0].1, w[1].1, "{lo}..{hi}: {l:?}");
+            }
+            for (value, label) in &l {
+                let back: f64 = label.parse().unwrap();
+                let step = (l[1].0 - l[0].0).abs();
+                assert!(
+                    (back - value).abs() < 0.01 * step,
+                    "{lo}..{hi}: {label} for {value}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_single_value_on_a_log_axis_gets_half_a_decade_each_side() {
+        let fig = Figure {
+            title: "one point",
+            x_label: "x",
+            y_label: "y",
+            log_x: true,
+            log_y: true,
+            square: false,
+        };
+        let one = Series {
+            name: "one".into(),
+            points: vec![(1.0, 1.0)],
+            line: false,
+            marks: true,
+            y_err: Vec::new(),
+        };
+        let ((x0, x1), _) = axis_ranges(&fig, &[one]).unwrap();
+        assert_eq!((x0, x1), (-0.5, 0.5));
+        let l = labels(true, 10f64.powf(x0), 10f64.powf(x1));
+        assert!(l.len() >= 2 && l.iter().any(|(_, s)| s == "1e0"), "{l:?}");
+    }
+
+    #[test]
+    fn the_axis_labels_its_ticks_and_draws_its_grid_lines_light() {
+        let axis = Axis::new(true, -3.0, 0.0);
+        assert_eq!(axis.key_points(BoldPoints(100)), axis.ticks);
+        assert_eq!(axis.key_points(LightPoints::new(10, 100)), axis.grid);
+        assert!(axis.grid.len() > axis.ticks.len());
     }
 
     #[test]
