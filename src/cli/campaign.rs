@@ -27,6 +27,7 @@ use serde::{Deserialize, Serialize};
 use crate::protocol::moduli::CycleModuli;
 use crate::protocol::prepare::{Packing, Preparation, PrepareParams, prepare_until};
 use crate::protocol::rheometer::{MeasureError, RheometerEvent, RheometerParams, measure};
+use crate::protocol::shear::{PackingChanges, continue_packing};
 use crate::sim::params::SimParams;
 use crate::sim::world::World;
 
@@ -576,28 +577,17 @@ fn each_on_jobs<T: Sync>(jobs: usize, items: &[T], stop: &AtomicBool, f: impl Fn
     });
 }
 
-/// Sets the run's μ and numerics on its packing, or says why they are
-/// refused. The neighbour list is rebuilt only for another skin: a rebuild
-/// wraps the grains that crossed the periodic boundary since the last one
-/// and restarts the list's schedule, which changes the round-off of every
-/// later step, so a run at the packing's own numerics continues the packing
-/// exactly as `run --packing` and `sweep` do, to the bit.
+/// Sets the run's μ and numerics on its packing ([`continue_packing`]: the
+/// bits of `run --packing` and `sweep` on that packing), or says why they
+/// are refused.
 fn start(world: &mut World, key: &RunKey) -> Result<(), String> {
-    let refused = |e: &dyn std::fmt::Display| format!("refused: {e}");
-    let mut numerics = world.params.numerics;
-    let new_skin = numerics.skin.to_bits() != key.numerics.skin.to_bits();
-    numerics.dt = key.numerics.dt;
-    numerics.skin = key.numerics.skin;
-    numerics.validate().map_err(|e| refused(&e))?;
-    world.params.numerics = numerics;
-    // After Δt: the tangential spring's stability is checked against it.
-    world
-        .set_friction_coeff(key.friction)
-        .map_err(|e| refused(&e))?;
-    if new_skin {
-        world.rebuild_neighbors().map_err(|e| refused(&e))?;
-    }
-    Ok(())
+    let changes = PackingChanges {
+        friction: Some(key.friction),
+        dt: Some(key.numerics.dt),
+        skin: Some(key.numerics.skin),
+        pressure: None,
+    };
+    continue_packing(world, &changes).map_err(|e| format!("refused: {e}"))
 }
 
 /// Integrates one run (one sweep step) on the world as it is, on the

@@ -15,6 +15,7 @@ use crate::protocol::prepare::{Packing, PrepareReport};
 use crate::protocol::preset::Preset;
 use crate::protocol::rheometer::{MeasureError, RheometerEvent, RheometerParams, measure};
 use crate::protocol::scene::{PackingSection, Scene};
+use crate::protocol::shear::{PackingChanges, continue_packing};
 use crate::sim::observe;
 use crate::sim::walls::WallControl;
 use crate::sim::world::World;
@@ -405,19 +406,13 @@ fn load_or_prepare(
             "the packing {} has no walls: prepare it with `granrheo prepare`",
             path.display()
         );
-        if let Some(dt) = a.dt {
-            let mut n = world.params.numerics;
-            n.dt = dt;
-            n.validate()?;
-            world.params.numerics = n;
-        }
-        // After Δt: the tangential spring's stability is checked against it.
-        if let Some(mu) = a.point.friction {
-            world.set_friction_coeff(mu)?;
-        }
-        if let Some(p) = a.point.pressure {
-            world.set_wall_control(WallControl::Pressure(p))?;
-        }
+        let changes = PackingChanges {
+            friction: a.point.friction,
+            dt: a.dt,
+            skin: None,
+            pressure: a.point.pressure,
+        };
+        continue_packing(&mut world, &changes)?;
         if let Some(p) = a.point.preset {
             let n = Preset::from(p).settings().grains;
             if n != world.n_grains() && !a.quiet {

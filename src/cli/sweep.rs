@@ -23,9 +23,9 @@ use crate::protocol::prepare::{
     Packing, PrepareError, PrepareParams, PrepareReport, prepare_until,
 };
 use crate::protocol::rheometer::{MeasureError, measure};
+use crate::protocol::shear::{PackingChanges, continue_packing};
 use crate::protocol::sweep::{Plan, Point, RunSettings};
 use crate::sim::params::SimParams;
-use crate::sim::walls::WallControl;
 use crate::sim::world::World;
 
 use super::output;
@@ -460,8 +460,12 @@ fn chain_start(
     // A frictionless packing serves every μ: report the one this point runs.
     report.friction_coeff = p.friction;
     let mut world = packing.world;
-    world.set_friction_coeff(p.friction)?;
-    world.set_wall_control(WallControl::Pressure(p.pressure))?;
+    let changes = PackingChanges {
+        friction: Some(p.friction),
+        pressure: Some(p.pressure),
+        ..PackingChanges::default()
+    };
+    continue_packing(&mut world, &changes)?;
     Ok(ChainStart {
         world,
         report,

@@ -4,6 +4,7 @@
 use crate::sim::error::ParamError;
 use crate::sim::observe;
 use crate::sim::params::{in_range, non_negative};
+use crate::sim::walls::WallControl;
 use crate::sim::world::World;
 
 /// Largest wall displacement per step, in d0. A grain hit at the walls'
@@ -12,6 +13,54 @@ use crate::sim::world::World;
 /// 0.2 d0 for the lightest pair. γ0 = 10 at f = 1e-2 (0.126 d0 per step,
 /// N = 64) blows up within 40 steps; at f = 1e-3 (0.013) it runs.
 pub const MAX_WALL_STEP: f64 = 0.025;
+
+/// What a measurement may change on a loaded packing before its shear
+/// starts; `None` keeps the packing's value.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PackingChanges {
+    /// Coulomb μ of the shear (the packing's is that of its preparation).
+    pub friction: Option<f64>,
+    /// Time step Δt.
+    pub dt: Option<f64>,
+    /// Verlet skin of the neighbour list.
+    pub skin: Option<f64>,
+    /// Wall pressure P̂ held during the shear.
+    pub pressure: Option<f64>,
+}
+
+/// Applies `changes` to a loaded packing, which otherwise continues exactly
+/// as it was saved, neighbour list and schedule included, so that every
+/// command starting from one packing file gets the same bits. Δt comes
+/// first (the tangential spring's stability is checked against it when μ
+/// is set); the list is rebuilt only for another skin, since a rebuild
+/// wraps the grains that crossed the periodic boundary and restarts the
+/// schedule, which changes the round-off of every later step.
+pub fn continue_packing(world: &mut World, changes: &PackingChanges) -> Result<(), ParamError> {
+    let mut numerics = world.params.numerics;
+    if let Some(dt) = changes.dt {
+        numerics.dt = dt;
+    }
+    let new_skin = changes
+        .skin
+        .is_some_and(|skin| skin.to_bits() != numerics.skin.to_bits());
+    if let Some(skin) = changes.skin {
+        numerics.skin = skin;
+    }
+    numerics.validate()?;
+    world.params.numerics = numerics;
+    if new_skin {
+        world
+            .rebuild_neighbors()
+            .map_err(|e| ParamError::new("numerics.skin", e.to_string()))?;
+    }
+    if let Some(mu) = changes.friction {
+        world.set_friction_coeff(mu)?;
+    }
+    if let Some(p) = changes.pressure {
+        world.set_wall_control(WallControl::Pressure(p))?;
+    }
+    Ok(())
+}
 
 /// Checks that the walls move at most [`MAX_WALL_STEP`] per step at (γ0, f)
 /// with the world's Δt.
