@@ -237,14 +237,12 @@ fn percent(v: f64) -> String {
 /// trajectories), and whether the mean lies inside the spread between
 /// packings. Nothing when no row is swept.
 fn sweep_section(tables: &[PointTable], md: &mut String) {
-    let swept = |t: &PointTable| -> Vec<(String, Vec<[f64; 2]>)> {
+    fn swept(t: &PointTable) -> impl Iterator<Item = &Row> {
         t.rows
             .iter()
             .filter(|r| r.setting.swept && r.outcome == "ok")
-            .map(|r| (r.setting.name.clone(), r.per_seed.clone()))
-            .collect()
-    };
-    if tables.iter().all(|t| swept(t).is_empty()) {
+    }
+    if tables.iter().all(|t| swept(t).next().is_none()) {
         return;
     }
     let _ = write!(
@@ -255,9 +253,9 @@ fn sweep_section(tables: &[PointTable], md: &mut String) {
          | γ0/P̂ | setting | modulus | mean | per packing | spread between packings | |\n|---|---|---|---|---|---|---|\n"
     );
     for t in tables {
-        for (name, per_seed) in swept(t) {
+        for row in swept(t) {
             for (k, modulus) in ["G′", "G″"].iter().enumerate() {
-                let values: Vec<f64> = per_seed.iter().map(|d| d[k]).collect();
+                let values: Vec<f64> = row.per_seed.iter().map(|d| d[k]).collect();
                 let mean = values.iter().sum::<f64>() / values.len().max(1) as f64;
                 let list: Vec<String> = values.iter().map(|&v| percent(v)).collect();
                 let inside = if mean.abs() < t.floor[k] {
@@ -271,7 +269,7 @@ fn sweep_section(tables: &[PointTable], md: &mut String) {
                     md,
                     "| {} | {} | {} | {} | {} | {:.1} % | {} |",
                     t.ratio,
-                    name,
+                    row.setting.name,
                     modulus,
                     percent(mean),
                     list.join(", "),

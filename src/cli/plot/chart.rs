@@ -137,22 +137,19 @@ struct Axis {
 
 impl Axis {
     fn new(log: bool, lo: f64, hi: f64) -> Self {
+        let ticks = ticks(log, lo, hi);
+        let grid = minor_ticks(log, lo, hi, value_step(log, &ticks));
         Axis {
             coord: (lo..hi).into(),
             log,
-            ticks: ticks(log, lo, hi),
-            grid: minor_ticks(log, lo, hi),
+            ticks,
+            grid,
         }
     }
 
-    /// The smallest difference in value between two neighbouring ticks:
-    /// what a label must resolve.
+    /// See [`value_step`].
     fn value_step(&self) -> f64 {
-        let value = |t: f64| if self.log { 10f64.powf(t) } else { t };
-        self.ticks
-            .windows(2)
-            .map(|w| (value(w[1]) - value(w[0])).abs())
-            .fold(f64::INFINITY, f64::min)
+        value_step(self.log, &self.ticks)
     }
 }
 
@@ -232,6 +229,19 @@ fn axis_ranges(fig: &Figure, series: &[Series]) -> anyhow::Result<((f64, f64), (
     Ok((pad(x0, x1, fig.log_x), pad(y0, y1, fig.log_y)))
 }
 
+/// Every digit of a decade: the mantissas of a log axis over about one.
+const DIGITS: [f64; 9] = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0];
+
+/// The smallest difference in value between two neighbouring `ticks` (log10
+/// of the values on a log axis): what a label must resolve.
+fn value_step(log: bool, ticks: &[f64]) -> f64 {
+    let value = |t: f64| if log { 10f64.powf(t) } else { t };
+    ticks
+        .windows(2)
+        .map(|w| (value(w[1]) - value(w[0])).abs())
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// The 1-2-5 step nearest to `raw` (on a log scale).
 fn nice_step(raw: f64) -> f64 {
     let base = 10f64.powf(raw.log10().floor());
@@ -285,7 +295,7 @@ fn ticks(log: bool, lo: f64, hi: f64) -> Vec<f64> {
     } else if decades >= 1.2 {
         log_ticks(lo, hi, &[1.0, 2.0, 5.0])
     } else if decades >= 0.6 {
-        log_ticks(lo, hi, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+        log_ticks(lo, hi, &DIGITS)
     } else {
         Vec::new()
     };
@@ -304,26 +314,21 @@ fn ticks(log: bool, lo: f64, hi: f64) -> Vec<f64> {
 /// The unlabelled grid lines between the ticks: every digit of each decade
 /// on a log axis of a few decades, else a fifth of the step where the
 /// ticks are evenly spaced in value (a linear axis, a log axis over a
-/// fraction of a decade).
-fn minor_ticks(log: bool, lo: f64, hi: f64) -> Vec<f64> {
+/// fraction of a decade); `tick_step` is the ticks' [`value_step`].
+fn minor_ticks(log: bool, lo: f64, hi: f64, tick_step: f64) -> Vec<f64> {
     let decades = hi - lo;
     if log && (1.2..=6.0).contains(&decades) {
-        log_ticks(lo, hi, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
-    } else if log && decades >= 0.6 {
+        log_ticks(lo, hi, &DIGITS)
+    } else if (log && decades >= 0.6) || !tick_step.is_finite() {
         // Powers of ten over many decades, every digit over one.
         Vec::new()
     } else {
-        let major = ticks(log, lo, hi);
         let (a, b) = if log {
             (10f64.powf(lo), 10f64.powf(hi))
         } else {
             (lo, hi)
         };
-        let step = match major.as_slice() {
-            [t0, t1, ..] if !log => (t1 - t0) / 5.0,
-            [t0, t1, ..] => (10f64.powf(*t1) - 10f64.powf(*t0)) / 5.0,
-            _ => return Vec::new(),
-        };
+        let step = tick_step / 5.0;
         let (k0, k1) = ((a / step).ceil() as i64, (b / step).floor() as i64);
         (k0..=k1)
             .map(|k| k as f64 * step)
@@ -401,7 +406,7 @@ pub(crate) fn figure(
 mod tests {
     use plotters::coord::ranged1d::{BoldPoints, LightPoints, Ranged};
 
-    use super::{Axis, Figure, Series, axis_ranges, minor_ticks, tick_label, ticks};
+    use super::{Axis, Figure, Series, axis_ranges, tick_label, ticks};
 
     /// The labels of an axis over [lo, hi] (values, log or linear).
     fn labels(log: bool, lo: f64, hi: f64) -> Vec<(f64, String)> {
@@ -450,7 +455,7 @@ mod tests {
             let (a, b) = (lo.log10(), hi.log10());
             let t = ticks(true, a, b);
             assert!((2..=12).contains(&t.len()), "{lo}..{hi}: {t:?}");
-            let grid = minor_ticks(true, a, b);
+            let grid = Axis::new(true, a, b).grid;
             assert!(grid.len() <= 60, "{lo}..{hi}: {} grid lines", grid.len());
             for (value, label) in labels(true, lo, hi) {
                 let inside = value >= lo * (1.0 - 1e-12) && value <= hi * (1.0 + 1e-12);
